@@ -1,0 +1,36 @@
+# adrl — every target runs inside the project's own virtual environment (.venv).
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+export OMP_NUM_THREADS ?= 1
+
+.PHONY: install demo test test-slow lint bench clean
+
+$(BIN)/adrl: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch is pinned to the CPU wheel (2.13.0); never let a resolver pull a CUDA build.
+	$(BIN)/pip install -q -e '.[dev,dashboard]'
+	@touch $@
+
+install: $(BIN)/adrl ## create .venv and install adrl with its dev tools
+
+demo: install ## train a tiny delayed agent (random baseline on Pendulum, Δ=5) into runs/demo
+	$(BIN)/adrl train --algo random --env Pendulum-v1 --delay 5 --steps 2000 \
+	    --eval-interval 500 --eval-episodes 2 --seed 0 --out runs/demo-$$(date +%s)
+
+test: install ## the default test suite (unit + smoke; CI runs this)
+	$(BIN)/python -m pytest -q
+
+test-slow: install ## learning checks (minutes)
+	$(BIN)/python -m pytest -q -m slow
+
+lint: install ## ruff + mypy on adrl/
+	$(BIN)/ruff check adrl tests
+	$(BIN)/mypy adrl
+
+bench: install ## speed and memory benchmarks (figures printed, targets checked)
+	$(BIN)/python benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) runs .mypy_cache .ruff_cache

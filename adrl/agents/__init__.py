@@ -1,0 +1,82 @@
+"""Agent registry: one module per algorithm, found by its ``--algo`` name.
+
+Agents share functions (``adrl.agents.nets`` and friends), never a base class. Each agent module
+exposes:
+
+    Hyperparams                 frozen dataclass of the algorithm's hyper-parameters, with
+                                defaults and validation in ``__post_init__`` (ConfigError naming
+                                the field); may define ``learning_starts``.
+    build(config, spaces) -> Agent
+
+and the returned agent object provides (duck-typed, see :class:`Agent`):
+
+    act(x, x_aux, *, explore) -> action      x: (S + Δ·A,) x_t; x_aux: (S + Δτ·A,) x^τ_t or None
+    update(replay, step) -> None             called after every env step; the agent keeps
+                                             its own schedule (learning starts, train frequency)
+    metrics() -> dict[str, float]            latest losses etc., read at evaluation time
+    state_dict() / load_state_dict(d)        everything needed to resume (nets, optimisers, RNGs)
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any, Protocol
+
+import numpy as np
+
+from adrl.replay import TrajectoryReplay
+
+
+class Agent(Protocol):
+    """What the trial runner calls; see the module docstring."""
+
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> Any: ...
+
+    def update(self, replay: TrajectoryReplay, step: int) -> None: ...
+
+    def metrics(self) -> dict[str, float]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
+@dataclass(frozen=True)
+class AlgoSpec:
+    """Static facts about one ``--algo``.
+
+    Attributes:
+        name: the ``--algo`` value.
+        module: the module implementing it (imported on first use).
+        actions: which action spaces it supports: subset of {"discrete", "continuous"}.
+        uses_aux_delay: it learns an auxiliary task at Δτ < Δ (AD-* algorithms).
+        delay_free: it always runs with Δ forced to 0 (the normaliser's upper reference).
+        tabular: it needs a finite toy env (``adrl.tabular``).
+        summary: one line for ``--help``.
+    """
+
+    name: str
+    module: str
+    actions: frozenset[str]
+    uses_aux_delay: bool = False
+    delay_free: bool = False
+    tabular: bool = False
+    summary: str = ""
+
+    def load(self) -> ModuleType:
+        """Import the implementing module (exposes ``Hyperparams`` and ``build``)."""
+        return importlib.import_module(self.module)
+
+
+_BOTH = frozenset({"discrete", "continuous"})
+
+ALGOS: dict[str, AlgoSpec] = {
+    spec.name: spec
+    for spec in (
+        AlgoSpec("random", "adrl.agents.random_agent", _BOTH,
+                 summary="uniform random actions (the normaliser's lower reference)"),
+    )
+}
+

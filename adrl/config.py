@@ -1,0 +1,165 @@
+"""Frozen, validated trial configuration.
+
+Everything a trial needs is checked once, here, at construction: a bad value raises
+:class:`~adrl.errors.ConfigError` with one line naming the field and the allowed range, before
+any compute starts. Code below this layer does not re-validate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from adrl.errors import ConfigError
+
+BEHAVIORS = ("paper", "delayed")
+
+
+def hyperparams_for(algo: str, overrides: Mapping[str, Any]) -> Any:
+    """Build the algorithm's frozen ``Hyperparams`` from defaults plus ``overrides``.
+
+    Raises:
+        ConfigError: unknown algo, unknown hyper-parameter name, or a value out of range.
+    """
+    from adrl.agents import ALGOS
+
+    spec = ALGOS.get(algo)
+    if spec is None:
+        raise ConfigError(f"algo={algo!r} is unknown; choose one of {sorted(ALGOS)}")
+    cls = spec.load().Hyperparams
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(
+            f"hyper-parameter {unknown[0]!r} is not one of {algo}'s: {sorted(names)}"
+        )
+    try:
+        return cls(**overrides)
+    except TypeError as err:
+        raise ConfigError(f"{algo} hyper-parameters: {err}") from err
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """One trial: algorithm, task, delays, budget and hyper-parameters.
+
+    Attributes:
+        algo: an ``--algo`` name from :data:`adrl.agents.ALGOS`.
+        env: gymnasium id or adrl toy id.
+        delay: observation delay Δ ≥ 0 the task is defined with. Delay-free algorithms run
+            with Δ forced to 0 (see :attr:`effective_delay`) but keep the task's Δ here.
+        aux_delay: Δτ, required by AD algorithms (0 ≤ Δτ < Δ), None for the others.
+        noise: action-noise probability p ∈ [0, 1].
+        seed: seeds everything (env resets, noise, agent, replay sampling).
+        total_steps: environment steps of training.
+        eval_interval: env steps between evaluations (the last step is always evaluated).
+        eval_episodes: episodes per evaluation.
+        behavior: "paper" (act by the paper's conservative two-policy rule, using x^τ_t) or
+            "delayed" (act with the Δ-delayed policy alone, as a truly delayed agent must).
+        eval_sample: evaluate with sampled instead of deterministic actions.
+        torch_threads: torch intra-op threads (1: two threads per trial are 3–30× slower when
+            the other core is busy).
+        hparams: the algorithm's resolved ``Hyperparams`` (defaults + overrides), frozen.
+    """
+
+    algo: str
+    env: str
+    delay: int
+    seed: int
+    total_steps: int
+    aux_delay: int | None = None
+    noise: float = 0.0
+    eval_interval: int = 5000
+    eval_episodes: int = 5
+    behavior: str = "paper"
+    eval_sample: bool = False
+    torch_threads: int = 1
+    hparams: Any = field(default=None, compare=True)
+
+    def __post_init__(self) -> None:
+        from adrl.agents import ALGOS
+        from adrl.envs import env_spaces
+
+        spec = ALGOS.get(self.algo)
+        if spec is None:
+            raise ConfigError(f"algo={self.algo!r} is unknown; choose one of {sorted(ALGOS)}")
+        _int_at_least("delay", self.delay, 0)
+        _int_at_least("seed", self.seed, 0)
+        _int_at_least("total_steps", self.total_steps, 1)
+        _int_at_least("eval_interval", self.eval_interval, 1)
+        _int_at_least("eval_episodes", self.eval_episodes, 1)
+        _int_at_least("torch_threads", self.torch_threads, 1)
+        if not isinstance(self.noise, (int, float)) or not 0.0 <= self.noise <= 1.0:
+            raise ConfigError(f"noise={self.noise} must be in [0, 1]")
+        if self.behavior not in BEHAVIORS:
+            raise ConfigError(f"behavior={self.behavior!r} must be one of {list(BEHAVIORS)}")
+        if spec.uses_aux_delay:
+            if self.aux_delay is None:
+                raise ConfigError(f"aux_delay is required by algo={self.algo}")
+            _int_at_least("aux_delay", self.aux_delay, 0)
+            if self.aux_delay >= self.delay:
+                raise ConfigError(f"aux_delay={self.aux_delay} must be < delay={self.delay}")
+        elif self.aux_delay is not None:
+            raise ConfigError(
+                f"aux_delay={self.aux_delay} is only used by AD algorithms; "
+                f"algo={self.algo} takes none"
+            )
+        spaces = env_spaces(self.env)  # raises ConfigError for unknown / unavailable ids
+        kind = "discrete" if spaces.discrete else "continuous"
+        if kind not in spec.actions:
+            raise ConfigError(
+                f"algo={self.algo} needs {'/'.join(sorted(spec.actions))} actions; "
+                f"env={self.env} has {kind} actions"
+            )
+        from adrl.envs import LOCAL_ENVS
+
+        if spec.tabular and self.env not in LOCAL_ENVS:
+            raise ConfigError(
+                f"algo={self.algo} is tabular; env must be one of {sorted(LOCAL_ENVS)}"
+            )
+        hp = self.hparams
+        if hp is None or isinstance(hp, Mapping):
+            hp = hyperparams_for(self.algo, dict(hp or {}))
+        elif type(hp) is not spec.load().Hyperparams:
+            raise ConfigError(f"hparams must be {self.algo}'s Hyperparams or a mapping")
+        object.__setattr__(self, "hparams", hp)
+        starts = getattr(hp, "learning_starts", 0)
+        if self.total_steps <= starts:
+            raise ConfigError(
+                f"total_steps={self.total_steps} must be > learning_starts={starts} "
+                f"(the budget would end before {self.algo} learns anything)"
+            )
+
+    @property
+    def effective_delay(self) -> int:
+        """The Δ the env actually runs with: 0 for delay-free algorithms, else ``delay``."""
+        from adrl.agents import ALGOS
+
+        return 0 if ALGOS[self.algo].delay_free else self.delay
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict; ``hparams`` as a plain dict."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["hparams"] = dataclasses.asdict(self.hparams)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrialConfig:
+        """Inverse of :meth:`to_dict` (unknown keys are refused)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"config key {unknown[0]!r} is not a TrialConfig field")
+        return cls(**dict(data))
+
+    def replace(self, **changes: Any) -> TrialConfig:
+        """A copy with some fields changed (validated again, hparams kept unless given)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _int_at_least(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"{name}={value!r} must be an integer >= {low}")
+

@@ -1,0 +1,119 @@
+"""The results store: one tidy Parquet table per sweep, the single source of truth.
+
+Resume, dashboards and reports all read this table; nothing else holds results. One row per
+evaluation of a trial (long format):
+
+    column        dtype     meaning
+    sweep         string    sweep name (the sweep directory's name)
+    env           string    env id
+    delay         int64     Δ of the task (delay-free algorithms keep the group's Δ here)
+    aux_delay     Int64     Δτ (nullable: <NA> for algorithms without an auxiliary task)
+    noise         float64   action-noise probability p
+    algo          string    --algo name
+    seed          int64     trial seed
+    trial_id      string    unique id of the trial
+    step          int64     env steps of training at this evaluation
+    return_mean   float64   mean evaluation return
+    return_std    float64   std of evaluation returns (ddof=0)
+    return_count  int64     evaluation episodes
+    total_steps   int64     the trial's budget (never mix budgets in one comparison)
+    trial_state   string    RUNNING | COMPLETE | PRUNED | FAILED (the trial's latest state)
+    wall_s        float64   seconds since the trial started
+    hparams       string    JSON of the resolved hyper-parameters
+    adrl_version  string    provenance
+    git_commit    string    provenance (may be empty)
+
+A (env, delay, noise, algo) tuple is a *group*: Δτ candidates are only compared within one.
+Writes are atomic (temp file + rename), so a crash never leaves a corrupt table.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pandas as pd
+
+RESULTS_FILE = "results.parquet"
+TRIAL_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAILED")
+GROUP_KEYS = ("env", "delay", "noise", "algo")
+
+COLUMNS: dict[str, str] = {
+    "sweep": "string",
+    "env": "string",
+    "delay": "int64",
+    "aux_delay": "Int64",
+    "noise": "float64",
+    "algo": "string",
+    "seed": "int64",
+    "trial_id": "string",
+    "step": "int64",
+    "return_mean": "float64",
+    "return_std": "float64",
+    "return_count": "int64",
+    "total_steps": "int64",
+    "trial_state": "string",
+    "wall_s": "float64",
+    "hparams": "string",
+    "adrl_version": "string",
+    "git_commit": "string",
+}
+
+
+class ResultsError(ValueError):
+    """A results table that is missing, unreadable or lacks required columns."""
+
+
+def results_path(sweep_dir: str | Path) -> Path:
+    """Where a sweep directory keeps its results table."""
+    return Path(sweep_dir) / RESULTS_FILE
+
+
+def empty_table() -> pd.DataFrame:
+    """A zero-row table with the schema's columns and dtypes."""
+    return pd.DataFrame({c: pd.Series(dtype=t) for c, t in COLUMNS.items()})
+
+
+def conform(df: pd.DataFrame) -> pd.DataFrame:
+    """Check required columns and cast to the schema's dtypes (extra columns are kept).
+
+    Raises:
+        ResultsError: naming the missing columns, or a bad trial_state value.
+    """
+    missing = [c for c in COLUMNS if c not in df.columns]
+    if missing:
+        raise ResultsError(f"results table lacks required columns {missing}")
+    out = df.astype(COLUMNS)
+    bad = sorted(set(out["trial_state"].dropna()) - set(TRIAL_STATES))
+    if bad:
+        raise ResultsError(f"trial_state has unknown values {bad}; allowed {list(TRIAL_STATES)}")
+    return out
+
+
+def write_table(df: pd.DataFrame, path: str | Path) -> Path:
+    """Validate and write atomically: to a temp file beside ``path``, then rename over it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table = conform(df)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    table.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+    return path
+
+
+def read_table(path: str | Path) -> pd.DataFrame:
+    """Read a results table (a file, or a sweep directory holding one) and check its schema.
+
+    Raises:
+        ResultsError: the file is missing or unreadable, or columns are missing.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = results_path(path)
+    if not path.exists():
+        raise ResultsError(f"no results table at {path} (is this a sweep directory?)")
+    try:
+        df = pd.read_parquet(path)
+    except Exception as err:  # pyarrow raises several types for corrupt files
+        raise ResultsError(f"cannot read results table {path}: {err}") from err
+    return conform(df)

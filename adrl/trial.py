@@ -1,0 +1,322 @@
+"""One trial: env loop, agent updates, evaluation, records streamed to a sink.
+
+The CLI (``adrl train``) and the sweep's Ray Tune trainable both call :func:`run_trial`; only
+the sink differs (``evals.csv`` vs ``ray.tune.report``).
+
+Per step:  x_t (and x^τ_t) → agent.act → env.step → replay.add(raw s_t, a_t, r_t, flags)
+           → agent.update(replay, step) → every ``eval_interval`` steps: evaluate → sink.
+
+Seeding (reproducible and resumable): training episode i resets with a seed derived from
+(seed, i); evaluation episode j always resets with a seed derived from (seed, "eval", j), so
+every evaluation of a trial faces the same start states and noise (less noisy comparisons
+between checkpoints). The agent draws from its own generator seeded by the trial seed.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from adrl.agents import ALGOS, Agent
+from adrl.config import TrialConfig
+from adrl.envs import EnvSpaces, ObservationDelay, env_spaces, make_env
+from adrl.errors import DivergenceError
+from adrl.replay import TrajectoryReplay
+
+EVAL_COLUMNS = (
+    "step", "return_mean", "return_std", "return_count", "wall_s", "env_steps_per_s",
+)
+_EVAL_SEED_TAG = 0xE7A1
+
+
+@dataclass(frozen=True)
+class EvalRecord:
+    """One evaluation of a trial.
+
+    Attributes:
+        step: env steps of training done.
+        return_mean: mean undiscounted return over the evaluation episodes.
+        return_std: their standard deviation (population, ddof=0).
+        return_count: number of evaluation episodes.
+        wall_s: seconds since the trial started (including earlier runs when resumed).
+        env_steps_per_s: training env steps per second since the previous evaluation.
+        metrics: the agent's latest training metrics (losses, α, ε, ...).
+    """
+
+    step: int
+    return_mean: float
+    return_std: float
+    return_count: int
+    wall_s: float
+    env_steps_per_s: float
+    metrics: dict[str, float] = field(default_factory=dict)
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row (EVAL_COLUMNS)."""
+        d = asdict(self)
+        return {k: d[k] for k in EVAL_COLUMNS}
+
+
+EvalSink = Callable[[EvalRecord, "Trial"], None]
+
+
+def derived_seed(*parts: int) -> int:
+    """A 32-bit seed derived from integers (independent streams for each tuple)."""
+    return int(np.random.SeedSequence(list(parts)).generate_state(1)[0])
+
+
+class Trial:
+    """A trial in progress: env, evaluation env, agent, replay and counters.
+
+    Args:
+        config: the validated config.
+    """
+
+    def __init__(self, config: TrialConfig):
+        self.config = config
+        _set_torch_threads(config.torch_threads)
+        spec = ALGOS[config.algo]
+        self.spaces: EnvSpaces = env_spaces(config.env)
+        self.delay = config.effective_delay
+        self.aux_delay = config.aux_delay
+        self.env: ObservationDelay = make_env(config.env, delay=self.delay, noise_p=config.noise)
+        self.eval_env: ObservationDelay = make_env(
+            config.env, delay=self.delay, noise_p=config.noise
+        )
+        self.agent: Agent = spec.load().build(config, self.spaces)
+        capacity = getattr(config.hparams, "buffer_size", 1024)
+        # A buffer larger than the run (+ one end row per episode) would only reserve memory.
+        capacity = max(2, min(capacity, 2 * config.total_steps + 2))
+        self.replay = TrajectoryReplay(capacity, self.spaces, max_delay=self.delay)
+        self.step = 0
+        self.episode = 0
+        self.records: list[EvalRecord] = []
+        self._wall_before = 0.0  # wall seconds of earlier runs (resume)
+
+    # ------------------------------------------------------------------ loop
+    def run(self, on_eval: EvalSink | None = None, progress: Progress | None = None
+            ) -> list[EvalRecord]:
+        """Train until ``total_steps``; evaluate every ``eval_interval`` steps and at the end.
+
+        Returns:
+            All evaluation records of the trial (including those before a resume).
+        """
+        cfg = self.config
+        env, agent, replay, aux = self.env, self.agent, self.replay, self.aux_delay
+        t0 = time.perf_counter()
+        last_eval_time, last_eval_step = t0, self.step
+        x, info = env.reset(seed=derived_seed(cfg.seed, self.episode))
+        state = info["state"]
+        while self.step < cfg.total_steps:
+            x_aux = env.view(aux) if aux is not None else None
+            action = agent.act(x, x_aux, explore=True)
+            x, reward, terminated, truncated, info = env.step(action)
+            next_state = info["state"]
+            replay.add(state, action, float(reward), terminated, truncated, next_state)
+            state = next_state
+            self.step += 1
+            agent.update(replay, self.step)
+            if terminated or truncated:
+                self.episode += 1
+                x, info = env.reset(seed=derived_seed(cfg.seed, self.episode))
+                state = info["state"]
+            if self.step % cfg.eval_interval == 0 or self.step == cfg.total_steps:
+                now = time.perf_counter()
+                rate = (self.step - last_eval_step) / max(now - last_eval_time, 1e-9)
+                record = self._evaluate(self._wall_before + now - t0, rate)
+                self.records.append(record)
+                if on_eval is not None:
+                    on_eval(record, self)
+                last_eval_time, last_eval_step = time.perf_counter(), self.step
+            if progress is not None:
+                progress.update(self.step, self.records[-1] if self.records else None)
+        self._wall_before += time.perf_counter() - t0
+        if progress is not None:
+            progress.close()
+        return self.records
+
+    def _evaluate(self, wall_s: float, rate: float) -> EvalRecord:
+        cfg = self.config
+        returns = np.empty(cfg.eval_episodes)
+        for j in range(cfg.eval_episodes):
+            x, _ = self.eval_env.reset(seed=derived_seed(cfg.seed, _EVAL_SEED_TAG, j))
+            total, done = 0.0, False
+            while not done:
+                action = self.agent.act(x, None, explore=False)
+                x, reward, terminated, truncated, _ = self.eval_env.step(action)
+                total += float(reward)
+                done = terminated or truncated
+            returns[j] = total
+        metrics = {k: float(v) for k, v in self.agent.metrics().items()}
+        bad = [k for k, v in metrics.items() if not math.isfinite(v)]
+        if bad or not np.isfinite(returns).all():
+            raise DivergenceError(
+                f"{cfg.algo} diverged at step {self.step}: non-finite {bad or ['eval return']}"
+            )
+        return EvalRecord(
+            step=self.step,
+            return_mean=float(returns.mean()),
+            return_std=float(returns.std()),
+            return_count=cfg.eval_episodes,
+            wall_s=wall_s,
+            env_steps_per_s=rate,
+            metrics=metrics,
+        )
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, directory: str | Path) -> Path:
+        """Write a checkpoint atomically (a temp dir renamed into place).
+
+        Holds the agent's and replay's state, counters and records. Resuming continues
+        from the next episode: the episode in progress is cut (its rows stay in the replay).
+        """
+        import torch
+
+        directory = Path(directory)
+        tmp = directory.with_name(directory.name + f".tmp{os.getpid()}")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        np.savez(tmp / "replay.npz", **self.replay.state_dict())
+        torch.save(
+            {
+                "config": self.config.to_dict(),
+                "agent": self.agent.state_dict(),
+                "step": self.step,
+                "episode": self.episode,
+                "records": [asdict(r) for r in self.records],
+                "wall_s": self._wall_before,
+            },
+            tmp / "trial.pt",
+        )
+        old = directory.with_name(directory.name + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        if directory.exists():
+            directory.rename(old)
+        tmp.rename(directory)
+        shutil.rmtree(old, ignore_errors=True)
+        return directory
+
+    @classmethod
+    def restore(cls, config: TrialConfig, directory: str | Path) -> Trial:
+        """Rebuild a trial from :meth:`save`; refuses a checkpoint of another config."""
+        import torch
+
+        directory = Path(directory)
+        blob = torch.load(directory / "trial.pt", weights_only=False)
+        if blob["config"] != config.to_dict():
+            raise ValueError(f"checkpoint {directory} belongs to a different config")
+        trial = cls(config)
+        with np.load(directory / "replay.npz") as arrays:
+            trial.replay.load_state_dict(dict(arrays))
+        trial.replay.cut_episode()
+        trial.agent.load_state_dict(blob["agent"])
+        trial.step = int(blob["step"])
+        trial.episode = int(blob["episode"]) + 1  # the cut episode is not continued
+        trial.records = [EvalRecord(**r) for r in blob["records"]]
+        trial._wall_before = float(blob["wall_s"])
+        return trial
+
+    def close(self) -> None:
+        self.env.close()
+        self.eval_env.close()
+
+
+def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
+              resume_from: str | Path | None = None, progress: Progress | None = None
+              ) -> list[EvalRecord]:
+    """Run one trial to completion, streaming each evaluation to ``on_eval(record, trial)``.
+
+    Args:
+        config: validated config.
+        on_eval: sink called after every evaluation (it may call ``trial.save(dir)``).
+        resume_from: a checkpoint directory written by :meth:`Trial.save`, or None.
+        progress: optional progress display.
+
+    Returns:
+        The trial's evaluation records.
+    """
+    if resume_from is not None and (Path(resume_from) / "trial.pt").exists():
+        trial = Trial.restore(config, resume_from)
+    else:
+        trial = Trial(config)
+    try:
+        return trial.run(on_eval, progress)
+    finally:
+        trial.close()
+
+
+def _set_torch_threads(n: int) -> None:
+    """One intra-op thread per trial by default (see TrialConfig.torch_threads)."""
+    import torch
+
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
+class CsvEvalSink:
+    """Appends each evaluation to ``evals.csv`` (header once, flushed per row)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._file: TextIO = self.path.open("w", newline="")
+        self._writer = csv.DictWriter(self._file, fieldnames=EVAL_COLUMNS)
+        self._writer.writeheader()
+        self._file.flush()
+
+    def __call__(self, record: EvalRecord, trial: Trial) -> None:
+        self._writer.writerow(record.row())
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class Progress:
+    """A one-line progress display: step, %, steps/s, ETA and the latest evaluation return.
+
+    Redraws in place on a terminal; elsewhere prints a line every ``every_s`` seconds.
+    """
+
+    def __init__(self, total: int, stream: TextIO = sys.stderr, every_s: float | None = None):
+        self.total = total
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.every_s = every_s if every_s is not None else (0.5 if self.tty else 30.0)
+        self.t0 = time.perf_counter()
+        self._last = self.t0
+        self._step0: int | None = None
+
+    def update(self, step: int, last: EvalRecord | None) -> None:
+        now = time.perf_counter()
+        if self._step0 is None:
+            self._step0 = step - 1
+        if now - self._last < self.every_s and step < self.total:
+            return
+        self._last = now
+        rate = (step - self._step0) / max(now - self.t0, 1e-9)
+        eta = (self.total - step) / max(rate, 1e-9)
+        ret = f" eval {last.return_mean:.1f}" if last is not None else ""
+        line = (f"[adrl] {step}/{self.total} ({100 * step / self.total:.0f}%) "
+                f"{rate:.0f} steps/s ETA {_hms(eta)}{ret}")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _hms(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
