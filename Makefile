@@ -17,7 +17,7 @@ install: $(BIN)/adrl ## create .venv and install adrl with its dev tools
 
 demo: install ## train a tiny delayed agent (random baseline on Pendulum, Δ=5) into runs/demo
 	$(BIN)/adrl train --algo random --env Pendulum-v1 --delay 5 --steps 2000 \
-	    --eval-interval 500 --eval-episodes 2 --seed 0 --out runs/demo-$$(date +%s)
+	    --eval-interval 500 --eval-episodes 2 --seed 0 --out runs/demo
 
 test: install ## the default test suite (unit + smoke; CI runs this)
 	$(BIN)/python -m pytest -q

@@ -16,7 +16,11 @@ from adrl.errors import ConfigError, EnvUnavailableError
 
 # adrl's own envs (the tabular toy MDPs), by id → "module:callable". They need no gymnasium
 # registration; make_env resolves them first.
-LOCAL_ENVS: dict[str, str] = {}
+LOCAL_ENVS: dict[str, str] = {
+    "toy-deterministic": "adrl.tabular.toys:DeterministicToy",
+    "toy-stochastic": "adrl.tabular.toys:StochasticToy",
+    "toy-tradeoff": "adrl.tabular.toys:TradeoffToy",
+}
 
 
 def _gym_make(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
