@@ -1,0 +1,153 @@
+"""``--algo a-sac``: plain SAC on the augmented state x_t (the augmentation-based baseline).
+
+Networks: actor π(·|x_t), critics Q_1, Q_2 on (x_t, a) with Polyak targets, temperature α.
+x_t = concat(s_{t−Δ}, a_{t−Δ}, …, a_{t−1}) makes the delayed task an MDP again, at the price
+of an input that grows with Δ (the sample inefficiency AD-RL addresses).
+
+    y = Σ_{i<m} γ^i r_{t+i} + γ^m (1 − terminated) · (min_i Q̂_i(x_{t+m}, â) − α log π(â|x_{t+m}))
+    π: minimise mean[α log π(â|x_t) − min_i Q_i(x_t, â)],    â ~ π(·|x_t)
+    α: minimise mean[−α (log π(â|x_t) − |A|)]                (target entropy −|A|)
+
+Acts with a sample of π(x_t) while training (uniform during the warm-up) and with its mean
+action at evaluation (a sample with ``eval_sample``). ``behavior`` makes no difference here.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+
+from adrl.agents.nets import as_tensor, soft_update
+from adrl.agents.sac_parts import (
+    SacHyperparams,
+    TanhGaussianActor,
+    Temperature,
+    TwinCritic,
+    actor_loss,
+    adam_step,
+    batch_tensors,
+    critic_loss,
+    frozen,
+    n_step_target,
+    seeded_init,
+    temperature_loss,
+    to_env_action,
+    uniform_action,
+)
+from adrl.config import TrialConfig
+from adrl.envs import EnvSpaces
+from adrl.replay import TrajectoryReplay
+
+Hyperparams = SacHyperparams
+
+_SEED_TAG = 0xA5AC
+
+
+class ASAC:
+    """SAC on x_t (module docstring).
+
+    Args:
+        config: the validated trial config.
+        spaces: the env's spaces (continuous actions).
+    """
+
+    def __init__(self, config: TrialConfig, spaces: EnvSpaces):
+        hp: SacHyperparams = config.hparams
+        self.hp = hp
+        self.delay = config.effective_delay
+        self.eval_sample = config.eval_sample
+        self.low, self.high = spaces.action_low, spaces.action_high
+        self.target_entropy = -float(spaces.action_dim)
+        self.rng = np.random.default_rng([config.seed, _SEED_TAG])  # replay sampling, warm-up
+        self.gen = seeded_init(config.seed, _SEED_TAG)  # action noise
+        obs_dim = spaces.obs_dim(self.delay)
+        self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
+        self.critic = TwinCritic(obs_dim, spaces.action_dim, hp.hidden)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.alpha = Temperature(hp.init_alpha)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=hp.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=hp.critic_lr)
+        self.alpha_opt = torch.optim.Adam(self.alpha.parameters(), lr=hp.alpha_lr)
+        self.step = 0
+        self._metrics: dict[str, float] = {}
+
+    @torch.no_grad()
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+        """An action in the Box bounds, (A,) float32, from π(x_t); ``x_aux`` is unused."""
+        xt = as_tensor(x).unsqueeze(0)  # (1, S + Δ·A)
+        if explore and self.step < self.hp.learning_starts:
+            return uniform_action(self.rng, self.low, self.high)
+        if explore or self.eval_sample:
+            return to_env_action(self.actor.sample(xt, self.gen)[0], self.low, self.high)
+        return to_env_action(self.actor.mode(xt), self.low, self.high)
+
+    def update(self, replay: TrajectoryReplay, step: int) -> None:
+        """One critic step every env step after the warm-up; actor steps every ``actor_every``."""
+        self.step = step
+        hp = self.hp
+        if step < hp.learning_starts:
+            return
+        batch = replay.sample(hp.batch_size, delay=self.delay, n_step=hp.n_step,
+                              gamma=hp.gamma, rng=self.rng)
+        x, a, r, x2, discount, terminated = batch_tensors(
+            batch.obs, batch.action, batch.reward, batch.next_obs, batch.discount,
+            batch.terminated)
+
+        # Critics Q_i(x_t, a_t) → y (clipped double-Q soft value at x_{t+m}).
+        with torch.no_grad():
+            a2, logp2 = self.actor.sample(x2, self.gen)
+            v = self.critic_target.min_q(x2, a2) - self.alpha.alpha * logp2
+            y = n_step_target(r, discount, terminated, v)
+        q1, q2 = self.critic(x, a)
+        loss_q = critic_loss(q1, q2, y)
+        adam_step(self.critic_opt, loss_q)
+        self._metrics.update(critic_loss=loss_q.item(), q_mean=q1.detach().mean().item())
+
+        # Actor and temperature.
+        if step % hp.actor_every == 0:
+            for _ in range(hp.actor_every):
+                with frozen(self.critic):
+                    a_new, logp = self.actor.sample(x, self.gen)
+                    loss_pi = actor_loss(logp, self.critic.min_q(x, a_new), self.alpha.alpha)
+                    adam_step(self.actor_opt, loss_pi)
+                if hp.autotune:
+                    adam_step(self.alpha_opt,
+                              temperature_loss(self.alpha, logp, self.target_entropy))
+            self._metrics.update(actor_loss=loss_pi.item(), alpha=float(self.alpha.alpha))
+
+        soft_update(self.critic_target, self.critic, hp.tau)
+
+    def metrics(self) -> dict[str, float]:
+        return dict(self._metrics)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "modules": {name: getattr(self, name).state_dict() for name in _MODULES},
+            "optimizers": {name: getattr(self, name).state_dict() for name in _OPTIMIZERS},
+            "rng": self.rng.bit_generator.state,
+            "gen": self.gen.get_state(),
+            "step": self.step,
+            "metrics": dict(self._metrics),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for name in _MODULES:
+            getattr(self, name).load_state_dict(state["modules"][name])
+        for name in _OPTIMIZERS:
+            getattr(self, name).load_state_dict(state["optimizers"][name])
+        self.rng.bit_generator.state = state["rng"]
+        self.gen.set_state(state["gen"])
+        self.step = int(state["step"])
+        self._metrics = dict(state["metrics"])
+
+
+_MODULES = ("actor", "critic", "critic_target", "alpha")
+_OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
+
+
+def build(config: TrialConfig, spaces: EnvSpaces) -> ASAC:
+    """Construct the agent for a validated trial config."""
+    return ASAC(config, spaces)
