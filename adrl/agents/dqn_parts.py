@@ -1,0 +1,355 @@
+"""Shared DQN pieces, as functions: hyper-parameters, schedules, Q-nets, TD targets, acting.
+
+Used by ``dqn`` (delay-free), ``a_dqn`` (DQN on the augmented state x_t) and ``ad_dqn`` (the
+paper's auxiliary-delayed DQN). Each agent's ``update`` composes these top to bottom; there is
+no base class.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import nn
+
+from adrl.agents.nets import as_tensor, mlp
+from adrl.errors import ConfigError
+from adrl.replay import TransitionBatch
+
+
+@dataclass(frozen=True)
+class Hyperparams:
+    """DQN-family hyper-parameters (shared by ``dqn``, ``a-dqn`` and ``ad-dqn``).
+
+    Defaults follow the paper's Appendix A table (MLP [128, 64] ReLU, batch 128, γ 0.99,
+    lr 2.5e-4, ε 1.0 → 0.05, train every 5 steps, hard target copy every 500 steps) except
+    where the paper's table and its reference code disagree; there we take the reference
+    code, because that is what produced the paper's curves:
+
+    * ``buffer_size`` 10 000 (table: 1 000). A 1 000-step buffer holds two Acrobot episodes
+      early on; the code's 1e4 is the working setting.
+    * ``learning_starts`` 10 000 and ``eps_decay_steps`` 200 000 (the table gives neither).
+    * ``lr_anneal`` (linear decay of the learning rate to 0 over the trial) and Adam's
+      ``adam_eps`` 1e-5, both from the code. The loss is the plain squared TD error, as there.
+
+    Short runs (tests, the 100k-step learning check) override these via ``hparams``.
+
+    Attributes:
+        hidden: hidden layer widths of every Q-network.
+        batch_size: transitions per gradient step.
+        gamma: discount γ ∈ (0, 1].
+        lr: Adam learning rate (the start value when ``lr_anneal``).
+        lr_anneal: decay the learning rate linearly towards 0 at ``total_steps``.
+        adam_eps: Adam's ε.
+        eps_start: ε of ε-greedy at step 0.
+        eps_end: ε after ``eps_decay_steps`` (linear in between).
+        eps_decay_steps: env steps of the linear ε decay.
+        buffer_size: replay capacity in env steps.
+        learning_starts: env steps before the first gradient step.
+        train_freq: env steps between gradient steps (one batch each).
+        target_update_freq: env steps between hard target-network copies.
+    """
+
+    hidden: tuple[int, ...] = (128, 64)
+    batch_size: int = 128
+    gamma: float = 0.99
+    lr: float = 2.5e-4
+    lr_anneal: bool = True
+    adam_eps: float = 1e-5
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_decay_steps: int = 200_000
+    buffer_size: int = 10_000
+    learning_starts: int = 10_000
+    train_freq: int = 5
+    target_update_freq: int = 500
+
+    def __post_init__(self) -> None:
+        hidden = tuple(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden
+        if (not isinstance(hidden, tuple) or not hidden
+                or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0
+                           for w in hidden)):
+            raise ConfigError(f"hidden={self.hidden!r} must be a non-empty list of ints > 0")
+        object.__setattr__(self, "hidden", hidden)  # JSON round trips give a list
+        _positive("lr", self.lr)
+        _positive("adam_eps", self.adam_eps)
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"gamma={self.gamma} must be in (0, 1]")
+        for name in ("eps_start", "eps_end"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name}={getattr(self, name)} must be in [0, 1]")
+        _int_at_least("batch_size", self.batch_size, 1)
+        _int_at_least("eps_decay_steps", self.eps_decay_steps, 0)
+        _int_at_least("buffer_size", self.buffer_size, 2)
+        _int_at_least("learning_starts", self.learning_starts, 0)
+        _int_at_least("train_freq", self.train_freq, 1)
+        _int_at_least("target_update_freq", self.target_update_freq, 1)
+        if not isinstance(self.lr_anneal, bool):
+            raise ConfigError(f"lr_anneal={self.lr_anneal!r} must be true or false")
+
+
+def _positive(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ConfigError(f"{name}={value!r} must be > 0")
+
+
+def _int_at_least(name: str, value: object, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"{name}={value!r} must be an integer >= {low}")
+
+
+# ----------------------------------------------------------------------------- schedules
+def epsilon_at(step: int, hp: Hyperparams) -> float:
+    """Linear ε: ``eps_start`` at step 0 to ``eps_end`` at ``eps_decay_steps``, then flat."""
+    if step >= hp.eps_decay_steps:
+        return hp.eps_end
+    return hp.eps_start + (hp.eps_end - hp.eps_start) * step / hp.eps_decay_steps
+
+
+def lr_at(step: int, total_steps: int, hp: Hyperparams) -> float:
+    """Learning rate at env step ``step``: constant, or linear towards 0 (never reaching it)."""
+    if not hp.lr_anneal:
+        return hp.lr
+    return hp.lr * (1.0 - step / (total_steps + 1))
+
+
+def should_train(step: int, hp: Hyperparams) -> bool:
+    """Whether env step ``step`` (1-based count of steps done) gets a gradient step."""
+    return step >= hp.learning_starts and step % hp.train_freq == 0
+
+
+def should_copy_target(step: int, hp: Hyperparams) -> bool:
+    """Whether env step ``step`` ends with a hard target copy (only once learning started)."""
+    return step >= hp.learning_starts and step % hp.target_update_freq == 0
+
+
+# ----------------------------------------------------------------------------- networks
+def net_seed(seed: int, tag: int) -> int:
+    """A 32-bit torch seed for one network of a trial (independent per ``tag``)."""
+    return int(np.random.SeedSequence([seed, tag]).generate_state(1)[0])
+
+
+class QNet(NamedTuple):
+    """A Q-network with its target copy and optimiser.
+
+    ``net`` and ``target`` map (B, in_dim) → (B, n_actions).
+    """
+
+    net: nn.Sequential
+    target: nn.Sequential
+    optimizer: torch.optim.Adam
+
+
+def make_qnet(in_dim: int, n_actions: int, hp: Hyperparams, seed: int) -> QNet:
+    """A freshly initialised Q-network, its target (an exact copy) and Adam.
+
+    Initialisation draws from a private torch generator state seeded by ``seed``, so trials
+    are reproducible and do not disturb (or depend on) the global torch RNG.
+    """
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        net = mlp(in_dim, hp.hidden, n_actions)
+        target = mlp(in_dim, hp.hidden, n_actions)
+    target.load_state_dict(net.state_dict())
+    target.requires_grad_(False)
+    # fused: one kernel for all parameters, ~3x cheaper than the per-tensor loop on CPU.
+    optimizer = torch.optim.Adam(net.parameters(), lr=hp.lr, eps=hp.adam_eps, fused=True)
+    return QNet(net, target, optimizer)
+
+
+def copy_target(q: QNet) -> None:
+    """Hard target update θ̂ ← θ, in place (no new tensors)."""
+    with torch.no_grad():
+        for t, s in zip(q.target.parameters(), q.net.parameters(), strict=True):
+            t.copy_(s)
+
+
+def set_lr(q: QNet, lr: float) -> None:
+    """Set the optimiser's learning rate (used by the annealing schedule)."""
+    for group in q.optimizer.param_groups:
+        group["lr"] = lr
+
+
+# ----------------------------------------------------------------------------- batches
+class Batch(NamedTuple):
+    """A :class:`~adrl.replay.TransitionBatch` as tensors (zero-copy views of the numpy arrays).
+
+    Attributes:
+        obs: (B, S + Δ·A) x_t.
+        aux_obs: (B, S + Δτ·A) x^τ_t, or None.
+        action: (B,) int64.
+        reward: (B,) r_t (n-step return).
+        next_obs: (B, S + Δ·A) x_{t+1}.
+        next_aux_obs: (B, S + Δτ·A) x^τ_{t+1}, or None.
+        bootstrap: (B,) γ^m·(1 − terminated), the weight of the bootstrap term.
+    """
+
+    obs: torch.Tensor
+    aux_obs: torch.Tensor | None
+    action: torch.Tensor
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    next_aux_obs: torch.Tensor | None
+    bootstrap: torch.Tensor
+
+
+def to_batch(b: TransitionBatch) -> Batch:
+    """Tensors of a sampled replay batch (truncation bootstraps, termination does not)."""
+    return Batch(
+        obs=as_tensor(b.obs),
+        aux_obs=None if b.aux_obs is None else as_tensor(b.aux_obs),
+        action=as_tensor(b.action, torch.int64),
+        reward=as_tensor(b.reward),
+        next_obs=as_tensor(b.next_obs),
+        next_aux_obs=None if b.next_aux_obs is None else as_tensor(b.next_aux_obs),
+        bootstrap=as_tensor(b.discount * (1.0 - b.terminated)),
+    )
+
+
+# ----------------------------------------------------------------------------- TD targets
+@torch.no_grad()
+def max_target(target: nn.Module, reward: torch.Tensor, bootstrap: torch.Tensor,
+               next_obs: torch.Tensor) -> torch.Tensor:
+    """DQN target y = r + γ(1 − terminated)·max_a Q̂(x', a).
+
+    Args:
+        target: Q̂, (B, D) → (B, n).
+        reward: (B,). bootstrap: (B,) γ^m·(1 − terminated). next_obs: (B, D) x'.
+
+    Returns:
+        (B,) targets.
+    """
+    return reward + bootstrap * target(next_obs).max(dim=1).values
+
+
+@torch.no_grad()
+def aux_bootstrap_target(q_target: nn.Module, aux_target: nn.Module, reward: torch.Tensor,
+                         bootstrap: torch.Tensor, next_obs: torch.Tensor,
+                         next_aux_obs: torch.Tensor) -> torch.Tensor:
+    """AD-DQN target for Q: y = r + γ(1 − terminated)·Q̂^τ(x^τ', argmax_a Q̂(x', a)).
+
+    The delayed target net picks the action, the auxiliary target net values it (the paper's
+    auxiliary-delayed Bellman operator, Eq. for AD-VI, with target networks as in Alg. 1).
+
+    Args:
+        q_target: Q̂, (B, S + Δ·A) → (B, n). aux_target: Q̂^τ, (B, S + Δτ·A) → (B, n).
+        reward: (B,). bootstrap: (B,). next_obs: (B, S + Δ·A) x'. next_aux_obs: (B, S + Δτ·A).
+
+    Returns:
+        (B,) targets.
+    """
+    next_action = q_target(next_obs).argmax(dim=1, keepdim=True)  # (B, 1)
+    value = aux_target(next_aux_obs).gather(1, next_action).squeeze(1)  # (B,)
+    return reward + bootstrap * value
+
+
+def fit(q: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor
+        ) -> tuple[float, float]:
+    """One Adam step on the mean squared TD error mean((Q(x, a) − y)²).
+
+    Args:
+        q: the network to train. obs: (B, D). action: (B,) int64. target: (B,) y.
+
+    Returns:
+        (loss, mean Q(x, a)) as floats.
+    """
+    q_sa = q.net(obs).gather(1, action.unsqueeze(1)).squeeze(1)  # (B,)
+    loss = torch.nn.functional.mse_loss(q_sa, target)
+    q.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    q.optimizer.step()
+    return float(loss.detach()), float(q_sa.detach().mean())
+
+
+# ----------------------------------------------------------------------------- acting
+Layers = list[tuple[np.ndarray, np.ndarray]]
+
+
+def numpy_layers(net: nn.Sequential) -> Layers:
+    """Zero-copy numpy views (W: (out, in), b: (out,)) of the Linear layers of an :func:`mlp`.
+
+    Acting runs one tiny forward pass per env step; through torch's dispatcher that costs
+    several times more than three numpy mat-vecs. The views share memory with the parameters,
+    so they follow every in-place change (optimiser steps, ``load_state_dict``, target copies).
+    """
+    return [(m.weight.detach().numpy(), m.bias.detach().numpy())
+            for m in net if isinstance(m, nn.Linear)]
+
+
+def q_values(layers: Layers, x: np.ndarray) -> np.ndarray:
+    """Q(x, ·) of one observation, in numpy: x (D,) float32 → (n,) float32 (ReLU MLP)."""
+    h = x
+    for w, b in layers[:-1]:
+        h = w @ h + b
+        np.maximum(h, 0.0, out=h)
+    w, b = layers[-1]
+    return w @ h + b
+
+
+def epsilon_greedy(rng: np.random.Generator, epsilon: float, n_actions: int,
+                   greedy: Callable[[], int]) -> int:
+    """With probability ε a uniform action, else ``greedy()`` (only called when needed, so a
+    random step costs no forward pass)."""
+    if rng.random() < epsilon:
+        return int(rng.integers(n_actions))
+    return greedy()
+
+
+def conservative_action(q_delayed: np.ndarray, q_aux: np.ndarray) -> tuple[int, int, int]:
+    """The paper's behaviour rule (Alg. 1): of the greedy actions of Q(x_t) and Q^τ(x^τ_t),
+    take the one Q^τ values lower (argmin; ties go to the auxiliary action, as in the
+    reference code).
+
+    Note: since the auxiliary action maximises Q^τ, the rule picks the delayed action whenever
+    the two differ and Q^τ does not tie them; it departs from "act on Q(x_t)" only on ties.
+
+    Args:
+        q_delayed: (n,) Q(x_t, ·). q_aux: (n,) Q^τ(x^τ_t, ·).
+
+    Returns:
+        (chosen action, delayed greedy action, auxiliary greedy action).
+    """
+    a_delayed = int(q_delayed.argmax())
+    a_aux = int(q_aux.argmax())
+    chosen = a_delayed if q_aux[a_delayed] < q_aux[a_aux] else a_aux
+    return chosen, a_delayed, a_aux
+
+
+# ----------------------------------------------------------------------------- persistence
+def qnet_state(q: QNet) -> dict[str, object]:
+    """Everything of a QNet to resume (net, target, optimiser)."""
+    return {"net": q.net.state_dict(), "target": q.target.state_dict(),
+            "optimizer": q.optimizer.state_dict()}
+
+
+def load_qnet_state(q: QNet, state: dict[str, object]) -> None:
+    """Inverse of :func:`qnet_state`, in place."""
+    q.net.load_state_dict(state["net"])  # type: ignore[arg-type]
+    q.target.load_state_dict(state["target"])  # type: ignore[arg-type]
+    q.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
+
+
+class RunningMean:
+    """Means of scalar metrics since the last read; the last means are kept when nothing new
+    arrived, so a read never yields NaN (which the runner would take for divergence)."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.last: dict[str, float] = {}
+
+    def add(self, **values: float) -> None:
+        for k, v in values.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+            self.counts[k] = self.counts.get(k, 0) + 1
+
+    def read(self) -> dict[str, float]:
+        for k, total in self.sums.items():
+            self.last[k] = total / self.counts[k]
+        self.sums.clear()
+        self.counts.clear()
+        return dict(self.last)
+
