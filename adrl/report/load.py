@@ -1,0 +1,208 @@
+"""Load a sweep's results table and reduce it to one row per trial, plus normalization references.
+
+The report reads only the results table (``adrl.results``); nothing here knows how the sweep ran.
+Scoring rules, stated once:
+
+- a trial's *final* score is its return at its last evaluation; its *auc* score is the
+  time-averaged return over its evaluations (``stats.area_under_curve``);
+- only COMPLETE trials are scored; PRUNED ones are counted (with the step they stopped at),
+  RUNNING and FAILED ones are counted and otherwise ignored;
+- trials are only ever compared at the same budget (``total_steps``).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from adrl.report import stats
+from adrl.results import COLUMNS, RESULTS_FILE, ResultsError, read_table
+
+#: A comparison group plus its budget: candidates are only compared within one of these.
+GROUP = ("env", "delay", "noise", "algo", "total_steps")
+SELECTIONS = ("final", "auc")
+#: (env, delay, noise, algo, total_steps), typed.
+GroupKey = tuple[str, int, float, str, int]
+RANDOM_ALGO = "random"
+
+
+def group_key(raw: Any) -> GroupKey:
+    """A pandas group key (in GROUP order) with plain Python types."""
+    return (str(raw[0]), int(raw[1]), float(raw[2]), str(raw[3]), int(raw[4]))
+
+
+class ReportError(ValueError):
+    """The report cannot be built at all (no sweep here, unreadable or malformed table)."""
+
+
+@dataclass(frozen=True)
+class SweepData:
+    """A loaded sweep.
+
+    Attributes:
+        sweep_dir: the directory given.
+        table: the conformed results table (one row per evaluation).
+        problems: messages about rows that were dropped or look odd.
+    """
+
+    sweep_dir: Path
+    table: pd.DataFrame
+    problems: tuple[str, ...] = ()
+
+
+def load_sweep(sweep_dir: str | Path) -> SweepData:
+    """Read ``SWEEP_DIR/results.parquet`` with a clear message for every way it can be missing.
+
+    Raises:
+        ReportError: the directory does not exist, holds no results table (a foreign directory),
+            the table is unreadable, lacks required columns, or has no rows.
+    """
+    path = Path(sweep_dir)
+    if not path.exists():
+        raise ReportError(f"{path} does not exist")
+    if not path.is_dir():
+        raise ReportError(f"{path} is not a directory; give the sweep directory")
+    if not (path / RESULTS_FILE).exists():
+        raise ReportError(
+            f"{path} holds no {RESULTS_FILE}: not a sweep directory, or the sweep has not "
+            "recorded an evaluation yet"
+        )
+    try:
+        table = read_table(path)
+    except ResultsError as err:
+        raise ReportError(str(err)) from err
+    if table.empty:
+        raise ReportError(f"{path / RESULTS_FILE} has no rows yet; nothing to report")
+    problems: list[str] = []
+    dupes = table.duplicated(["trial_id", "step"], keep="last")
+    if dupes.any():
+        # A resumed trial can report a step twice; its latest report wins.
+        problems.append(f"{int(dupes.sum())} repeated (trial_id, step) rows; kept the latest")
+        table = table[~dupes]
+    return SweepData(path, table.reset_index(drop=True), tuple(problems))
+
+
+def trial_summary(table: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """One row per trial: its keys, state, last step, final and auc scores, eval count.
+
+    Args:
+        table: a conformed results table.
+
+    Returns:
+        (trials, problems). ``trials`` has the GROUP columns plus aux_delay (Int64), seed,
+        trial_id, trial_state, last_step, final, auc, n_evals.
+    """
+    problems: list[str] = []
+    rows = []
+    for trial_id, g in table.sort_values(["trial_id", "step"]).groupby("trial_id", sort=True):
+        last = g.iloc[-1]
+        steps = g["step"].to_numpy(dtype=float)
+        rets = g["return_mean"].to_numpy(dtype=float)
+        state = str(last["trial_state"])
+        if state == "COMPLETE" and int(last["step"]) < int(last["total_steps"]):
+            problems.append(
+                f"trial {trial_id} is COMPLETE but its last evaluation is at step "
+                f"{int(last['step'])} < budget {int(last['total_steps'])}; scored there"
+            )
+        rows.append({
+            **{k: last[k] for k in GROUP},
+            "aux_delay": last["aux_delay"],
+            "seed": int(last["seed"]),
+            "trial_id": str(trial_id),
+            "trial_state": state,
+            "last_step": int(last["step"]),
+            "final": float(rets[-1]),
+            "auc": stats.area_under_curve(steps, rets),
+            "n_evals": len(g),
+        })
+    trials = pd.DataFrame(rows)
+    if trials.empty:
+        trials = pd.DataFrame(columns=[*GROUP, "aux_delay", "seed", "trial_id", "trial_state",
+                                       "last_step", "final", "auc", "n_evals"])
+    trials = trials.astype({k: COLUMNS[k] for k in (*GROUP, "aux_delay")})
+    return trials, problems
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Random and delay-free returns that normalize one (env, noise, budget).
+
+    Attributes:
+        ret_rand: random-policy return.
+        ret_df: delay-free agent return.
+        source: "measured" (this sweep's own runs) or "paper" (the shipped data file).
+        total_steps: the budget the references were measured at.
+        detail: a short human-readable origin (algos and seed counts, or the citation).
+    """
+
+    ret_rand: float
+    ret_df: float
+    source: str
+    total_steps: int
+    detail: str
+
+    @property
+    def label(self) -> str:
+        """What the tables print, e.g. ``measured@50000`` or ``paper@1000000``."""
+        return f"{self.source}@{self.total_steps}"
+
+
+def paper_references(path: str | Path | None = None) -> pd.DataFrame:
+    """The shipped ``adrl/data/normalization_references.csv`` (or another file of that shape).
+
+    Columns: env, delay_free_return, random_return, total_steps, noise, source.
+    """
+    if path is None:
+        text = resources.files("adrl").joinpath("data/normalization_references.csv").read_text()
+    else:
+        text = Path(path).read_text()
+    rows = list(csv.DictReader(text.splitlines()))
+    df = pd.DataFrame(rows)
+    return df.astype({"delay_free_return": float, "random_return": float, "total_steps": int,
+                      "noise": float})
+
+
+def delay_free_algos() -> frozenset[str]:
+    """Algorithms whose returns serve as the delay-free reference (from the agent registry)."""
+    from adrl.agents import ALGOS
+
+    return frozenset(name for name, spec in ALGOS.items() if spec.delay_free)
+
+
+def reference_algos() -> frozenset[str]:
+    """Algorithms that are normalizers, not methods: random plus the delay-free ones."""
+    return delay_free_algos() | {RANDOM_ALGO}
+
+
+def find_reference(
+    trials: pd.DataFrame, paper: pd.DataFrame, env: str, noise: float, total_steps: int
+) -> Reference | None:
+    """The references for one (env, noise, budget), never mixing budgets or sources.
+
+    Measured references win: COMPLETE random and delay-free trials of the same env, noise and
+    budget (pooled over the Δ they were filed under, which they ignore), final returns averaged
+    over seeds. Both must be measured to use them. Otherwise the paper's row for the env at the
+    same noise, if any (its budget, 1M steps, is carried in the label). Otherwise None.
+    """
+    same = trials[(trials["env"] == env) & np.isclose(trials["noise"], noise)
+                  & (trials["total_steps"] == total_steps) & (trials["trial_state"] == "COMPLETE")]
+    rand = same[same["algo"] == RANDOM_ALGO]
+    df_algos = delay_free_algos()
+    free = same[same["algo"].isin(df_algos)]
+    if len(rand) and len(free):
+        names = ",".join(sorted(set(free["algo"])))
+        return Reference(float(rand["final"].mean()), float(free["final"].mean()), "measured",
+                         int(total_steps),
+                         f"random n={len(rand)}, {names} n={len(free)} at {total_steps} steps")
+    hit = paper[(paper["env"] == env) & np.isclose(paper["noise"], noise)]
+    if len(hit):
+        row = hit.iloc[0]
+        return Reference(float(row["random_return"]), float(row["delay_free_return"]), "paper",
+                         int(row["total_steps"]), str(row["source"]))
+    return None

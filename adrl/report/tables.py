@@ -1,0 +1,432 @@
+"""The report's tables: computed as numeric DataFrames, rendered to Markdown, CSV and LaTeX.
+
+Three tables, all keyed by a group (env, Δ, p, algo) and its budget:
+
+- ``per_aux_delay``: one row per Δτ candidate of an AD algorithm — its score over COMPLETE seeds
+  (mean ± std, IQM with a stratified-bootstrap interval), seed counts, and pruning facts.
+- ``best_aux_delay``: one row per group that has a completed Δτ = 0 — Δτ_best (highest IQM;
+  exact ties go to the smaller Δτ), its score, the paper's relative score, P(Δτ_best beats 0),
+  the runner-up and a ``tie`` flag when their intervals overlap.
+- ``normalized_scores``: methods × envs (the paper's Table 2 view), AD algorithms at their
+  Δτ_best, normalized by the references each row names.
+
+Scores are delay-free-normalized when a reference exists (``scale = normalized``), otherwise raw
+returns (``scale = raw``); the scale and the reference are columns, never implicit.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from adrl.report import stats
+from adrl.report.load import (
+    GROUP,
+    SELECTIONS,
+    Reference,
+    find_reference,
+    group_key,
+    reference_algos,
+)
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Everything the renderers need, as numeric tables plus messages.
+
+    Attributes:
+        per_aux_delay: one row per (group, Δτ) candidate.
+        best_aux_delay: one row per complete group.
+        normalized_scores: long format, one row per (env, Δ, p, budget, method).
+        references: one row per (env, p, budget) that has a reference.
+        problems: why groups or rows were left out (the partial report still renders).
+        selection: "final" or "auc".
+        confidence: interval mass of every CI.
+    """
+
+    per_aux_delay: pd.DataFrame
+    best_aux_delay: pd.DataFrame
+    normalized_scores: pd.DataFrame
+    references: pd.DataFrame
+    problems: list[str] = field(default_factory=list)
+    selection: str = "final"
+    confidence: float = 0.95
+
+
+def _key_seed(seed: int, key: Sequence[object]) -> np.random.Generator:
+    # Each candidate gets its own stream, so adding a group to a sweep leaves the other
+    # groups' intervals unchanged (which ``--compare`` relies on).
+    return np.random.default_rng([seed, zlib.crc32(repr(tuple(key)).encode())])
+
+
+def group_label(key: Sequence[object]) -> str:
+    """``env Δ=… p=… algo (T=…)`` for messages."""
+    env, delay, noise, algo, total = key
+    return f"{env} Δ={delay} p={noise:g} {algo} (T={total})"
+
+
+def analyze(
+    trials: pd.DataFrame,
+    paper: pd.DataFrame,
+    *,
+    selection: str = "final",
+    seed: int = 0,
+    n_boot: int = 2000,
+    confidence: float = 0.95,
+) -> Analysis:
+    """Compute all tables from the per-trial summary (``load.trial_summary``).
+
+    Args:
+        trials: one row per trial.
+        paper: the paper's references (``load.paper_references``).
+        selection: score each trial by its "final" evaluation or its "auc".
+        seed: seeds the bootstrap (per candidate, see ``_key_seed``).
+        n_boot: bootstrap replicates per interval.
+        confidence: interval mass.
+    """
+    if selection not in SELECTIONS:
+        raise ValueError(f"selection={selection!r} must be one of {SELECTIONS}")
+    problems: list[str] = []
+    refs: dict[tuple[str, float, int], Reference | None] = {}
+
+    def ref_for(env: str, noise: float, total: int) -> Reference | None:
+        k = (env, float(noise), int(total))
+        if k not in refs:
+            refs[k] = find_reference(trials, paper, env, noise, total)
+        return refs[k]
+
+    def scaled(rows: pd.DataFrame, ref: Reference | None) -> np.ndarray:
+        raw = rows[selection].to_numpy(dtype=float)
+        return raw if ref is None else stats.normalized_score(raw, ref.ret_rand, ref.ret_df)
+
+    ad = trials[trials["aux_delay"].notna()]
+    per_rows: list[dict[str, object]] = []
+    best_rows: list[dict[str, object]] = []
+    scores_of: dict[tuple[object, ...], np.ndarray] = {}
+    for raw_key, g in ad.groupby(list(GROUP), sort=True):
+        key = group_key(raw_key)
+        ref = ref_for(key[0], key[2], key[4])
+        cands: list[dict[str, object]] = []
+        for raw_aux, c in g.groupby("aux_delay", sort=True):
+            aux = int(raw_aux)  # type: ignore[arg-type]
+            done = c[c["trial_state"] == "COMPLETE"]
+            pruned = c[c["trial_state"] == "PRUNED"]
+            s = scaled(done, ref)
+            mean, std = stats.mean_std(s)
+            if len(s):
+                iqm = float(stats.interquartile_mean(s))
+                lo, hi = stats.stratified_bootstrap_ci(
+                    [s], _key_seed(seed, (*key, int(aux))), n_boot=n_boot, confidence=confidence)
+            else:
+                iqm = lo = hi = math.nan
+            row: dict[str, object] = {
+                **dict(zip(GROUP, key, strict=True)),
+                "aux_delay": int(aux),
+                "score_mean": mean, "score_std": std, "iqm": iqm, "iqm_lo": lo, "iqm_hi": hi,
+                "return_mean": float(done[selection].mean()) if len(done) else math.nan,
+                "n_seeds": len(done),
+                "n_pruned": len(pruned),
+                "pruned_at": " ".join(str(v) for v in sorted(pruned["last_step"].astype(int))),
+                "n_running": int((c["trial_state"] == "RUNNING").sum()),
+                "n_failed": int((c["trial_state"] == "FAILED").sum()),
+                "scale": "raw" if ref is None else "normalized",
+                "reference": "none" if ref is None else ref.label,
+                "is_best": False,
+            }
+            scores_of[(*key, int(aux))] = s
+            cands.append(row)
+        per_rows.extend(cands)
+        best = _pick_best(key, cands, scores_of, ref, problems)
+        if best is not None:
+            best_rows.append(best)
+            for row in cands:
+                row["is_best"] = row["aux_delay"] == best["aux_delay_best"]
+
+    per = pd.DataFrame(per_rows, columns=PER_AUX_COLUMNS)
+    best_df = pd.DataFrame(best_rows, columns=BEST_COLUMNS)
+    for group in ad.groupby(list(GROUP)).groups:
+        gk = group_key(group)
+        if ref_for(gk[0], gk[2], gk[4]) is None:
+            problems.append(f"{group_label(gk)}: no random/delay-free reference at this budget "
+                            "and noise (none measured, none shipped); scores are raw returns")
+    normalized = _normalized_long(trials, best_df, scaled, ref_for, problems)
+    ref_rows = [
+        {"env": k[0], "noise": k[1], "total_steps": k[2], "ret_rand": r.ret_rand,
+         "ret_df": r.ret_df, "reference": r.label, "detail": r.detail}
+        for k, r in sorted(refs.items()) if r is not None
+    ]
+    references = pd.DataFrame(ref_rows, columns=REFERENCE_COLUMNS)
+    return Analysis(per, best_df, normalized, references, sorted(set(problems), key=problems.index),
+                    selection, confidence)
+
+
+PER_AUX_COLUMNS = [*GROUP, "aux_delay", "score_mean", "score_std", "iqm", "iqm_lo", "iqm_hi",
+                   "return_mean", "n_seeds", "n_pruned", "pruned_at", "n_running", "n_failed",
+                   "scale", "reference", "is_best"]
+BEST_COLUMNS = [*GROUP, "aux_delay_best", "score_mean", "score_std", "iqm", "iqm_lo", "iqm_hi",
+                "relative_score", "p_beats_zero", "n_seeds", "runner_up", "runner_up_lo",
+                "runner_up_hi", "tie", "scale", "reference"]
+NORMALIZED_COLUMNS = ["env", "delay", "noise", "total_steps", "algo", "aux_delay", "score_mean",
+                      "score_std", "n_seeds", "ret_df", "ret_rand", "reference"]
+REFERENCE_COLUMNS = ["env", "noise", "total_steps", "ret_rand", "ret_df", "reference", "detail"]
+
+
+def _pick_best(
+    key: tuple[object, ...],
+    cands: list[dict[str, object]],
+    scores_of: dict[tuple[object, ...], np.ndarray],
+    ref: Reference | None,
+    problems: list[str],
+) -> dict[str, object] | None:
+    scored = [c for c in cands if int(c["n_seeds"]) > 0]  # type: ignore[call-overload]
+    if not scored:
+        problems.append(f"{group_label(key)}: no COMPLETE trial yet; left out of best_aux_delay")
+        return None
+    zero = next((c for c in scored if c["aux_delay"] == 0), None)
+    if zero is None:
+        problems.append(f"{group_label(key)}: no completed Δτ=0 run to compare against; "
+                        "left out of best_aux_delay")
+        return None
+    # Candidates are sorted by Δτ, so an exact IQM tie goes to the smaller (cheaper) Δτ.
+    order = np.argsort([-float(c["iqm"]) for c in scored], kind="stable")  # type: ignore[arg-type]
+    best = scored[int(order[0])]
+    runner = scored[int(order[1])] if len(scored) > 1 else None
+    ival = (float(best["iqm_lo"]), float(best["iqm_hi"]))  # type: ignore[arg-type]
+    tie = runner is not None and stats.intervals_overlap(
+        ival, (float(runner["iqm_lo"]), float(runner["iqm_hi"])))  # type: ignore[arg-type]
+    s_best = scores_of[(*key, int(best["aux_delay"]))]  # type: ignore[call-overload]
+    s_zero = scores_of[(*key, 0)]
+    if best is zero:
+        p_beats, relative = math.nan, 0.0
+    else:
+        p_beats = stats.probability_of_improvement(s_best, s_zero)
+        relative = math.nan
+    if ref is not None and best is not zero:
+        relative = stats.relative_score(float(best["return_mean"]),  # type: ignore[arg-type]
+                                        float(zero["return_mean"]),  # type: ignore[arg-type]
+                                        ref.ret_rand)
+    return {
+        **dict(zip(GROUP, key, strict=True)),
+        "aux_delay_best": best["aux_delay"],
+        "score_mean": best["score_mean"], "score_std": best["score_std"],
+        "iqm": best["iqm"], "iqm_lo": best["iqm_lo"], "iqm_hi": best["iqm_hi"],
+        "relative_score": relative if ref is not None else math.nan,
+        "p_beats_zero": p_beats,
+        "n_seeds": best["n_seeds"],
+        "runner_up": pd.NA if runner is None else runner["aux_delay"],
+        "runner_up_lo": math.nan if runner is None else runner["iqm_lo"],
+        "runner_up_hi": math.nan if runner is None else runner["iqm_hi"],
+        "tie": bool(tie),
+        "scale": best["scale"], "reference": best["reference"],
+    }
+
+
+def _normalized_long(
+    trials: pd.DataFrame,
+    best: pd.DataFrame,
+    scaled: Callable[[pd.DataFrame, Reference | None], np.ndarray],
+    ref_for: Callable[[str, float, int], Reference | None],
+    problems: list[str],
+) -> pd.DataFrame:
+    refs_only = reference_algos()
+    done = trials[(trials["trial_state"] == "COMPLETE") & ~trials["algo"].isin(refs_only)]
+    best_aux = {group_key([r[k] for k in GROUP]): int(r["aux_delay_best"])
+                for _, r in best.iterrows()}
+    rows = []
+    for raw_key, g in done.groupby(list(GROUP), sort=True):
+        key = group_key(raw_key)
+        ref = ref_for(key[0], key[2], key[4])
+        if ref is None:
+            continue
+        aux: int | None = None
+        if g["aux_delay"].notna().any():
+            if key not in best_aux:
+                continue  # its problem was reported by best_aux_delay
+            aux = best_aux[key]
+            g = g[g["aux_delay"] == aux]
+        mean, std = stats.mean_std(scaled(g, ref))
+        rows.append({"env": key[0], "delay": key[1], "noise": key[2], "total_steps": key[4],
+                     "algo": key[3], "aux_delay": aux, "score_mean": mean, "score_std": std,
+                     "n_seeds": len(g), "ret_df": ref.ret_df, "ret_rand": ref.ret_rand,
+                     "reference": ref.label})
+    out = pd.DataFrame(rows, columns=NORMALIZED_COLUMNS)
+    if out.empty and len(done):
+        problems.append("normalized_scores: no method has a reference (random and delay-free "
+                        "runs at the same budget, or a shipped paper reference)")
+    return out.astype({"aux_delay": "Int64"})
+
+
+# ---------------------------------------------------------------------------------------------
+# Rendering: every table becomes (headers, rows of strings), then Markdown / LaTeX text.
+
+
+@dataclass(frozen=True)
+class Rendered:
+    """A table ready to print: Markdown headers, LaTeX headers, string cells, numeric CSV."""
+
+    name: str
+    headers: list[str]
+    tex_headers: list[str]
+    rows: list[list[str]]
+    csv: pd.DataFrame
+
+
+DASH = "—"
+
+
+def fmt(x: object, digits: int = 2) -> str:
+    """A number with fixed decimals; NaN/NA as an em dash."""
+    if x is None or x is pd.NA or (isinstance(x, float) and math.isnan(x)):
+        return DASH
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    return f"{float(x):.{digits}f}"  # type: ignore[arg-type]
+
+
+def fmt_pm(mean: object, std: object) -> str:
+    """``mean ± std``."""
+    return DASH if fmt(mean) == DASH else f"{fmt(mean)} ± {fmt(std)}"
+
+
+def fmt_ci(center: object, lo: object, hi: object) -> str:
+    """``iqm [lo, hi]``."""
+    return DASH if fmt(center) == DASH else f"{fmt(center)} [{fmt(lo)}, {fmt(hi)}]"
+
+
+def _noise(p: object) -> str:
+    return f"{float(p):g}"  # type: ignore[arg-type]
+
+
+def render_best(a: Analysis) -> Rendered:
+    """``best_aux_delay`` for display."""
+    pct = f"{a.confidence:.0%}"
+    headers = ["env", "Δ", "p", "algo", "budget", "Δτ_best", "score (mean ± std)",
+               f"IQM [{pct} CI]", "relative", "P(beats Δτ=0)", "seeds", "runner-up", "tie",
+               "scale", "reference"]
+    tex = ["env", r"$\Delta$", "$p$", "algo", "budget", r"$\Delta^\tau_{best}$", "score",
+           rf"IQM [{pct.replace('%', chr(92) + '%')} CI]", "relative",
+           r"P(beats $\Delta^\tau{=}0$)", "seeds", "runner-up", "tie", "scale", "reference"]
+    rows = []
+    for _, r in a.best_aux_delay.iterrows():
+        runner = DASH if r["runner_up"] is pd.NA else (
+            f"{int(r['runner_up'])} [{fmt(r['runner_up_lo'])}, {fmt(r['runner_up_hi'])}]")
+        rows.append([str(r["env"]), str(r["delay"]), _noise(r["noise"]), str(r["algo"]),
+                     str(r["total_steps"]), str(r["aux_delay_best"]),
+                     fmt_pm(r["score_mean"], r["score_std"]),
+                     fmt_ci(r["iqm"], r["iqm_lo"], r["iqm_hi"]), fmt(r["relative_score"]),
+                     fmt(r["p_beats_zero"]), str(r["n_seeds"]), runner,
+                     "tie" if r["tie"] else "", str(r["scale"]), str(r["reference"])])
+    return Rendered("best_aux_delay", headers, tex, rows, a.best_aux_delay)
+
+
+def render_per_aux(a: Analysis) -> Rendered:
+    """``per_aux_delay`` for display."""
+    pct = f"{a.confidence:.0%}"
+    headers = ["env", "Δ", "p", "algo", "budget", "Δτ", "score (mean ± std)",
+               f"IQM [{pct} CI]", "seeds", "pruned (at step)", "running", "failed", "best",
+               "scale"]
+    tex = ["env", r"$\Delta$", "$p$", "algo", "budget", r"$\Delta^\tau$", "score",
+           rf"IQM [{pct.replace('%', chr(92) + '%')} CI]", "seeds", "pruned (at step)",
+           "running", "failed", "best", "scale"]
+    rows = []
+    for _, r in a.per_aux_delay.iterrows():
+        pruned = str(r["n_pruned"]) + (f" ({r['pruned_at'].replace(' ', ', ')})"
+                                       if r["n_pruned"] else "")
+        rows.append([str(r["env"]), str(r["delay"]), _noise(r["noise"]), str(r["algo"]),
+                     str(r["total_steps"]), str(r["aux_delay"]),
+                     fmt_pm(r["score_mean"], r["score_std"]),
+                     fmt_ci(r["iqm"], r["iqm_lo"], r["iqm_hi"]), str(r["n_seeds"]), pruned,
+                     str(r["n_running"]), str(r["n_failed"]), "best" if r["is_best"] else "",
+                     str(r["scale"])])
+    return Rendered("per_aux_delay", headers, tex, rows, a.per_aux_delay)
+
+
+def render_normalized(a: Analysis) -> Rendered:
+    """``normalized_scores`` wide: one row per (env, p, Δ, budget), one column per method."""
+    long = a.normalized_scores
+    methods = sorted(set(long["algo"]))
+    headers = ["env", "p", "Δ", "budget", "Ret_df", "Ret_rand", "reference", *methods]
+    tex = ["env", "$p$", r"$\Delta$", "budget", r"Ret$_{df}$", r"Ret$_{rand}$", "reference",
+           *methods]
+    rows = []
+    keys = ["env", "noise", "delay", "total_steps"]
+    for key, g in long.groupby(keys, sort=True):
+        first = g.iloc[0]
+        cells = [str(key[0]), _noise(key[1]), str(key[2]), str(key[3]), fmt(first["ret_df"]),
+                 fmt(first["ret_rand"]), str(first["reference"])]
+        by = {r["algo"]: r for _, r in g.iterrows()}
+        for m in methods:
+            if m not in by:
+                cells.append(DASH)
+                continue
+            r = by[m]
+            tag = "" if r["aux_delay"] is pd.NA else f" (Δτ={int(r['aux_delay'])})"
+            cells.append(fmt_pm(r["score_mean"], r["score_std"]) + tag)
+        rows.append(cells)
+    return Rendered("normalized_scores", headers, tex, rows, long)
+
+
+def render_references(a: Analysis) -> Rendered:
+    """The normalization references each (env, p, budget) used."""
+    headers = ["env", "p", "budget", "Ret_rand", "Ret_df", "reference", "source"]
+    tex = ["env", "$p$", "budget", r"Ret$_{rand}$", r"Ret$_{df}$", "reference", "source"]
+    rows = [[str(r["env"]), _noise(r["noise"]), str(r["total_steps"]), fmt(r["ret_rand"]),
+             fmt(r["ret_df"]), str(r["reference"]), str(r["detail"])]
+            for _, r in a.references.iterrows()]
+    return Rendered("references", headers, tex, rows, a.references)
+
+
+def to_markdown(t: Rendered) -> str:
+    """A GitHub-flavoured pipe table (``|`` in cells escaped); a note when there are no rows."""
+    if not t.rows:
+        return "_(no rows)_\n"
+
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(c.replace("|", r"\|") for c in cells) + " |"
+
+    out = [line(t.headers), "|" + "|".join("---" for _ in t.headers) + "|"]
+    out += [line(r) for r in t.rows]
+    return "\n".join(out) + "\n"
+
+
+_TEX_ESCAPES = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+                "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}",
+                "^": r"\textasciicircum{}"}
+_TEX_SYMBOLS = {"±": r"$\pm$", DASH: "--", "Δτ": r"$\Delta^\tau$", "Δ": r"$\Delta$"}
+
+
+def tex_cell(text: str) -> str:
+    """Escape LaTeX specials, then map the few Unicode symbols the tables use."""
+    out = "".join(_TEX_ESCAPES.get(ch, ch) for ch in text)
+    for sym, tex in _TEX_SYMBOLS.items():
+        out = out.replace(sym, tex)
+    return out
+
+
+def to_latex(t: Rendered, caption: str = "") -> str:
+    """A booktabs ``tabular`` (needs ``\\usepackage{booktabs}``), first column left-aligned."""
+    spec = "l" * min(4, len(t.headers)) + "r" * max(0, len(t.headers) - 4)
+    out = [f"% {caption}" if caption else f"% adrl report table {t.name}",
+           rf"\begin{{tabular}}{{{spec}}}", r"\toprule", " & ".join(t.tex_headers) + r" \\",
+           r"\midrule"]
+    out += [" & ".join(tex_cell(c) for c in r) + r" \\" for r in t.rows]
+    out += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(out) + "\n"
+
+
+def to_csv(t: Rendered) -> str:
+    """The numeric table (not the formatted strings), for other tools."""
+    return str(t.csv.to_csv(index=False))
+
+
+RENDERERS: dict[str, Callable[[Analysis], Rendered]] = {
+    "best_aux_delay": render_best,
+    "per_aux_delay": render_per_aux,
+    "normalized_scores": render_normalized,
+    "references": render_references,
+}
