@@ -156,7 +156,40 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a hyper-parameter (repeatable), e.g. --set lr=1e-3")
     train.add_argument("--quiet", action="store_true", help="no progress line")
     train.set_defaults(func=_train)
+
+    report = sub.add_parser("report", help="write SWEEP_DIR/report (tables, plots, index.html)",
+                            description="Build a sweep's report from its results table, or "
+                            "compare the Δτ_best of two sweeps (--compare OLD NEW).")
+    report.add_argument("sweep_dir", nargs="?", help="sweep directory (holds results.parquet)")
+    report.add_argument("--compare", nargs=2, metavar=("OLD", "NEW"),
+                        help="print which Δτ_best changed between two sweep directories")
+    report.add_argument("--out", default=None, help="report directory (default SWEEP_DIR/report)")
+    report.add_argument("--select", choices=("final", "auc"), default="final",
+                        help="choose Δτ_best by the final evaluation or the area under the curve")
+    report.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    report.add_argument("--n-boot", type=int, default=2000, help="bootstrap replicates")
+    report.add_argument("--no-plots", action="store_true", help="tables and pages only")
+    report.set_defaults(func=_report)
+
+    dash = sub.add_parser("dashboard", help="serve optuna-dashboard on a sweep's Optuna journal",
+                          description="Start optuna-dashboard (localhost) on SWEEP_DIR's journal.")
+    dash.add_argument("sweep_dir", help="sweep directory (holds optuna.journal)")
+    dash.add_argument("--host", default="127.0.0.1")
+    dash.add_argument("--port", type=int, default=8080)
+    dash.set_defaults(func=_dashboard)
     return parser
+
+
+def _report(args: argparse.Namespace) -> int:
+    from adrl.report.cli import run_report
+
+    return run_report(args)
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    from adrl.report.cli import run_dashboard
+
+    return run_dashboard(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

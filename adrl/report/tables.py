@@ -151,9 +151,13 @@ def analyze(
     best_df = pd.DataFrame(best_rows, columns=BEST_COLUMNS)
     for group in ad.groupby(list(GROUP)).groups:
         gk = group_key(group)
-        if ref_for(gk[0], gk[2], gk[4]) is None:
+        r = ref_for(gk[0], gk[2], gk[4])
+        if r is None:
             problems.append(f"{group_label(gk)}: no random/delay-free reference at this budget "
                             "and noise (none measured, none shipped); scores are raw returns")
+        elif r.total_steps != gk[4]:
+            problems.append(f"{gk[0]} p={gk[2]:g} (T={gk[4]}): normalized by the {r.label} "
+                            "references, measured at a different budget than the trials")
     normalized = _normalized_long(trials, best_df, scaled, ref_for, problems)
     ref_rows = [
         {"env": k[0], "noise": k[1], "total_steps": k[2], "ret_rand": r.ret_rand,
