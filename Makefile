@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: install demo test test-slow lint bench clean
+.PHONY: install demo test test-slow lint bench report dashboard clean
 
 $(BIN)/adrl: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -31,6 +31,18 @@ lint: install ## ruff + mypy on adrl/
 
 bench: install ## speed and memory benchmarks (figures printed, targets checked)
 	$(BIN)/python benchmarks/run.py
+
+report: install ## write SWEEP/report (tables, plots, index.html): make report SWEEP=sweeps/NAME
+	@test -n "$(SWEEP)" || { echo "usage: make report SWEEP=<sweep dir>"; exit 2; }
+	$(BIN)/adrl report $(SWEEP)
+
+PORT ?= 8080
+dashboard: install ## optuna-dashboard on SWEEP's Optuna journal (localhost:$(PORT))
+	@test -n "$(SWEEP)" || { echo "usage: make dashboard SWEEP=<sweep dir> [PORT=8080]"; exit 2; }
+	@# The journal's location comes from adrl.report.dashboard, the one place that knows it.
+	journal=$$($(BIN)/python -m adrl.report.dashboard $(SWEEP)) && \
+	    $(BIN)/optuna-dashboard --host 127.0.0.1 --port $(PORT) \
+	    --storage-class JournalFileStorage "$$journal"
 
 clean:
 	rm -rf $(VENV) runs .mypy_cache .ruff_cache
