@@ -1,0 +1,106 @@
+"""The plan printed before a sweep starts: trials, env steps, and an ETA from a probe."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from adrl.sweep.spec import SweepSpec
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a sweep will cost at most (pruning only lowers it).
+
+    Attributes:
+        groups: (env, Δ, p, algo) groups = Optuna studies.
+        trials: Tune trials (candidates) over all groups.
+        seed_runs: trials × seeds (each one a full ``run_trial``).
+        env_steps: seed_runs × total_steps (training steps; evaluation excluded).
+        workers: concurrent trials.
+        steps_per_s: measured training throughput of one trial (all its seeds), or None.
+    """
+
+    groups: int
+    trials: int
+    seed_runs: int
+    env_steps: int
+    workers: int
+    steps_per_s: float | None = None
+
+    @property
+    def eta_s(self) -> float | None:
+        """Upper-bound wall time if every trial runs its full budget (no pruning)."""
+        if not self.steps_per_s:
+            return None
+        parallel = max(1, min(self.workers, self.trials))
+        return self.env_steps / (self.steps_per_s * parallel)
+
+    def describe(self, spec: SweepSpec) -> str:
+        b = spec.budget
+        cands = ", ".join(
+            f"{g.key}: Δτ∈{list(g.aux_delays)}" for g in spec.groups[:4]
+        ) + (" …" if len(spec.groups) > 4 else "")
+        lines = [
+            f"[sweep] plan '{spec.name}' (profile {b.profile}): {self.groups} group(s), "
+            f"{self.trials} trial(s) × {len(spec.seeds)} seed(s) = {self.seed_runs} runs of "
+            f"{b.total_steps} steps → {self.env_steps:,} env steps at most",
+            f"[sweep]   {cands}",
+            f"[sweep]   search {spec.sampler} (seed {spec.sampler_seed}), pruner {spec.pruner}, "
+            f"{self.workers} worker(s)",
+        ]
+        if self.eta_s is not None:
+            lines.append(f"[sweep]   probe {self.steps_per_s:,.0f} steps/s per trial → ETA ≤ "
+                         f"{_hms(self.eta_s)} without pruning")
+        return "\n".join(lines)
+
+
+def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
+              probe_steps: int = 300) -> Plan:
+    """Count the sweep and (optionally) time a short run of its first candidate."""
+    trials = len(spec.groups) * spec.num_samples
+    seed_runs = trials * len(spec.seeds)
+    rate = probe_throughput(spec, probe_steps) if probe else None
+    if rate is not None:
+        rate /= len(spec.seeds)  # a trial runs its seeds on one CPU
+    return Plan(len(spec.groups), trials, seed_runs, seed_runs * spec.budget.total_steps,
+                workers, rate)
+
+
+def probe_throughput(spec: SweepSpec, steps: int = 300) -> float:
+    """Training env steps per second of one seed of the first candidate, learning included.
+
+    Runs ``learning_starts`` warm-up steps, then ``steps`` timed steps (one evaluation
+    episode at the end is excluded from the timing).
+    """
+    from adrl.trial import Trial
+
+    group = spec.groups[0]
+    base = spec.trial_config(group, group.aux_delays[-1], spec.seeds[0])
+    starts = int(getattr(base.hparams, "learning_starts", 0))
+    total = min(spec.budget.total_steps, starts + steps)
+    config = base.replace(total_steps=total, eval_interval=total, eval_episodes=1)
+    trial = Trial(config)
+    marks: list[tuple[int, float]] = []
+
+    class _Clock:
+        def update(self, step: int, last: object) -> None:
+            if step in (starts, total - 1) or (starts == 0 and step == 1):
+                marks.append((step, time.perf_counter()))
+
+        def close(self) -> None:
+            pass
+
+    try:
+        trial.run(None, _Clock())  # type: ignore[arg-type]
+    finally:
+        trial.close()
+    if len(marks) < 2 or marks[-1][0] <= marks[0][0]:
+        return float("nan")
+    (s0, t0), (s1, t1) = marks[0], marks[-1]
+    return (s1 - s0) / max(t1 - t0, 1e-9)
+
+
+def _hms(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"

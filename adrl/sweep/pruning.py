@@ -1,0 +1,213 @@
+"""Optuna pruning inside a Ray Tune run.
+
+Ray's ``OptunaSearch`` creates its study with a ``NopPruner`` and tells every stopped trial
+as COMPLETE. Two small pieces fix that:
+
+* :class:`StudySearch` — ``OptunaSearch`` that reports intermediate values under the trial's
+  *env step* (not Tune's iteration counter), tells a trial that stopped before the budget as
+  PRUNED (FAIL when it errored), and tags each Optuna trial with its Tune trial id.
+* :class:`OptunaPruningScheduler` — a Tune ``TrialScheduler``: on every result it writes the
+  intermediate value into the Optuna trial and asks a real Optuna pruner (median, successive
+  halving, hyperband, ...) whether to stop; STOP kills the trial's actor, so a pruned trial
+  stops using CPU at the report that condemned it.
+
+Soundness rules (see docs/sweep.md):
+
+* one study per (env, Δ, p, algo) group, so only like is compared with like;
+* one Optuna trial per Δτ *candidate*, whose intermediate value at step s is the **mean over
+  all its seeds** of the evaluation return at s (the trainable runs the seeds in lockstep) —
+  the pruner never sees a single seed;
+* the reference candidate Δτ=0 (BPQL-equivalent) is never pruned, and no trial is pruned at
+  its final evaluation (it has finished; pruning would only hide a result).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import optuna
+from optuna.trial import TrialState
+from ray.tune.schedulers import FIFOScheduler, TrialScheduler
+from ray.tune.search.optuna import OptunaSearch
+
+from adrl.errors import ConfigError
+
+METRIC = "score"
+STEP = "step"
+
+
+def make_pruner(name: str, args: Mapping[str, Any], budget: Any) -> optuna.pruners.BasePruner | None:
+    """The Optuna pruner a spec asks for (None for ``asha``, which is Ray's own scheduler).
+
+    Resource-based pruners count *env steps*: defaults are ``min_resource = eval_interval``
+    and ``max_resource = total_steps``.
+
+    Raises:
+        ConfigError: unknown pruner or bad arguments, naming ``pruner.<arg>``.
+    """
+    p = optuna.pruners
+    kwargs = dict(args)
+    try:
+        if name == "none":
+            return p.NopPruner()
+        if name == "median":
+            kwargs.setdefault("n_startup_trials", 1)
+            return p.MedianPruner(**kwargs)
+        if name == "percentile":
+            kwargs.setdefault("percentile", 25.0)
+            kwargs.setdefault("n_startup_trials", 1)
+            return p.PercentilePruner(**kwargs)
+        if name == "successive-halving":
+            kwargs.setdefault("min_resource", budget.eval_interval)
+            kwargs.setdefault("reduction_factor", 2)
+            return p.SuccessiveHalvingPruner(**kwargs)
+        if name == "hyperband":
+            kwargs.setdefault("min_resource", budget.eval_interval)
+            kwargs.setdefault("max_resource", budget.total_steps)
+            kwargs.setdefault("reduction_factor", 2)
+            return p.HyperbandPruner(**kwargs)
+        if name == "threshold":
+            return p.ThresholdPruner(**kwargs)
+        if name == "asha":
+            bad = sorted(set(kwargs) - {"grace_period", "reduction_factor"})
+            if bad:
+                raise TypeError(f"unexpected keyword argument {bad[0]!r}")
+            return None
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"spec key 'pruner' ({name}): {err}") from err
+    raise ConfigError(f"spec key 'pruner.type': {name!r} is unknown")
+
+
+def report_once(study: optuna.Study, trial_id: int, value: float, step: int) -> bool:
+    """Store an intermediate value unless that step already has one (resumed trials re-report).
+
+    Returns:
+        Whether the value was written.
+    """
+    storage = study._storage
+    frozen = storage.get_trial(trial_id)
+    if (frozen.state.is_finished() or step in frozen.intermediate_values
+            or not math.isfinite(value)):
+        return False
+    storage.set_trial_intermediate_value(trial_id, step, float(value))
+    return True
+
+
+class TuneGridSampler(optuna.samplers.GridSampler):
+    """GridSampler without its ``study.stop()`` (only legal inside ``study.optimize``).
+
+    Tune's ``num_samples`` (= the grid size) already bounds the number of trials.
+    """
+
+    def after_trial(self, study: optuna.Study, trial: Any, state: TrialState,
+                    values: Any) -> None:
+        return None
+
+
+class StudySearch(OptunaSearch):
+    """``OptunaSearch`` that records intermediate values by env step and tells PRUNED/FAIL.
+
+    Args:
+        total_steps: every trial's budget; a trial that ends before it was stopped early.
+        **kwargs: passed to ``OptunaSearch`` (space, metric, mode, sampler, storage, ...).
+    """
+
+    def __init__(self, *, total_steps: int, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.total_steps = total_steps
+
+    def suggest(self, trial_id: str) -> dict | None:
+        params = super().suggest(trial_id)
+        ot = self._ot_trials.get(trial_id)
+        if ot is not None:
+            ot.set_user_attr("tune_trial_id", trial_id)
+        return params
+
+    def optuna_trial(self, trial_id: str) -> optuna.Trial | None:
+        """The Optuna trial behind a Tune trial (None if unknown, e.g. after a crash)."""
+        return self._ot_trials.get(trial_id)
+
+    @property
+    def study(self) -> optuna.Study:
+        return self._ot_study
+
+    def on_trial_result(self, trial_id: str, result: dict) -> None:
+        ot = self._ot_trials.get(trial_id)
+        if ot is None or trial_id in self._completed_trials:
+            return
+        if METRIC in result and STEP in result:
+            report_once(self._ot_study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
+
+    def on_trial_complete(self, trial_id: str, result: dict | None = None,
+                          error: bool = False) -> None:
+        ot = self._ot_trials.get(trial_id)
+        if ot is None or trial_id in self._completed_trials:
+            return
+        storage = self._ot_study._storage
+        if storage.get_trial(ot._trial_id).state.is_finished():
+            self._completed_trials.add(trial_id)
+            return
+        if error or not result or METRIC not in result:
+            state, value = TrialState.FAIL, None
+        else:
+            report_once(self._ot_study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
+            if int(result[STEP]) < self.total_steps:
+                state, value = TrialState.PRUNED, None  # Optuna keeps the last intermediate
+            else:
+                state, value = TrialState.COMPLETE, float(result[METRIC])
+        self._ot_study.tell(ot, value, state=state)
+        self._completed_trials.add(trial_id)
+
+
+class OptunaPruningScheduler(FIFOScheduler):
+    """A Tune scheduler that asks an Optuna pruner whether each trial goes on.
+
+    Args:
+        searcher: the sweep's :class:`StudySearch` (owner of the Optuna study and trials).
+        pruner: any Optuna pruner; it sees the study (same group only) and the trial's
+            seed-aggregated intermediate values.
+        total_steps: the budget; a trial is never pruned at its final evaluation.
+        protect: ``(config key, value)`` of trials that always run to completion
+            (default: the Δτ=0 reference).
+    """
+
+    def __init__(self, searcher: StudySearch, pruner: optuna.pruners.BasePruner,
+                 total_steps: int, protect: tuple[str, Any] = ("aux_delay", 0)):
+        super().__init__()
+        self.searcher = searcher
+        self.pruner = pruner
+        self.total_steps = total_steps
+        self.protect = protect
+        self.pruned: dict[str, int] = {}  # tune trial id → step at which it was pruned
+
+    def on_trial_result(self, tune_controller: Any, trial: Any, result: dict) -> str:
+        ot = self.searcher.optuna_trial(trial.trial_id)
+        if ot is None or METRIC not in result or STEP not in result:
+            return TrialScheduler.CONTINUE
+        step = int(result[STEP])
+        return self.decide(ot.study, ot._trial_id, trial.config, float(result[METRIC]), step,
+                           key=trial.trial_id)
+
+    def decide(self, study: optuna.Study, optuna_trial_id: int, config: Mapping[str, Any],
+               value: float, step: int, key: str | None = None) -> str:
+        """Record ``value`` at ``step`` for the Optuna trial, then CONTINUE or STOP.
+
+        Split from :meth:`on_trial_result` so it can be driven with plain Optuna ask/tell.
+        """
+        report_once(study, optuna_trial_id, value, step)
+        key_name, protected_value = self.protect
+        if config.get(key_name) == protected_value or step >= self.total_steps:
+            return TrialScheduler.CONTINUE
+        frozen = study._storage.get_trial(optuna_trial_id)
+        if frozen.state.is_finished():
+            return TrialScheduler.CONTINUE
+        if self.pruner.prune(study, frozen):
+            study._storage.set_trial_user_attr(optuna_trial_id, "pruned_at_step", step)
+            self.pruned[key or str(optuna_trial_id)] = step
+            return TrialScheduler.STOP
+        return TrialScheduler.CONTINUE
+
+    def debug_string(self) -> str:
+        return f"Optuna pruning with {type(self.pruner).__name__}"

@@ -1,0 +1,445 @@
+"""Run a sweep: one Ray Tune experiment and one Optuna study per group; resume; results table.
+
+    spec → for each (env, Δ, p, algo) group:
+             StudySearch (OptunaSearch: grid over Δτ, or TPE with extra hyper-parameters)
+             + OptunaPruningScheduler (an Optuna pruner; Δτ=0 protected) or Ray's ASHA
+             → Tuner(train_candidate, 1 CPU per trial, ``workers`` concurrent)
+             → SweepMonitor: results table rows, live progress, trial states
+         → results.parquet (atomic) + optuna.journal + tune/<group>/
+
+Re-running the same command on the same directory resumes: finished groups are skipped,
+finished trials are kept, interrupted trials restart from their last checkpoint (Tune's
+``Tuner.restore``). A different spec is refused before Ray starts.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import logging
+import math
+import os
+import sys
+import time
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import pandas as pd
+from ray.tune import Callback
+
+from adrl.results import COLUMNS, empty_table, read_table, results_path, write_table
+from adrl.sweep import store
+from adrl.sweep.plan import Plan, make_plan
+from adrl.sweep.pruning import METRIC, STEP
+from adrl.sweep.spec import Group, SweepSpec
+
+EXTRA_COLUMNS = {"tune_trial_id": "string"}  # beyond adrl.results.COLUMNS (kept by conform)
+
+
+class SweepInterrupted(RuntimeError):
+    """The sweep stopped before finishing (Ctrl-C); re-running the same command resumes."""
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What a finished sweep leaves behind.
+
+    Attributes:
+        sweep_dir: the sweep directory.
+        table: the results table (also at ``results_path(sweep_dir)``).
+        best: per group key, the Δτ of the best completed candidate (seed-mean final score).
+        plan: the plan printed before launching.
+        wall_s: seconds the sweep ran in this invocation.
+    """
+
+    sweep_dir: Path
+    table: pd.DataFrame
+    best: dict[str, Any]
+    plan: Plan
+    wall_s: float
+
+
+def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = None,
+              address: str | None = None, probe: bool = True, stream: TextIO = sys.stderr,
+              verbose: bool = False, progress_every_s: float = 10.0) -> SweepOutcome:
+    """Run (or resume) a sweep into ``sweep_dir``.
+
+    Args:
+        spec: a validated spec.
+        sweep_dir: the sweep directory (created; a re-run resumes it).
+        workers: concurrent trials (default: all local cores, or the cluster's CPUs).
+        address: an existing Ray cluster (default: ``RAY_ADDRESS`` if set, else local Ray).
+        probe: time a short run before launching for the ETA.
+        stream: where the plan and progress lines go.
+        verbose: let Ray's own logs through.
+        progress_every_s: seconds between progress lines.
+
+    Raises:
+        ConfigError: the directory holds a different sweep.
+        SweepInterrupted: stopped by Ctrl-C (state saved; re-run to resume).
+    """
+    sweep_dir = Path(sweep_dir).resolve()
+    store.check_or_write_spec(sweep_dir, spec)
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    local_workers = workers or os.cpu_count() or 1
+    plan = make_plan(spec, local_workers, probe=probe)
+    print(plan.describe(spec), file=stream, flush=True)
+    t0 = time.perf_counter()
+    monitor = SweepMonitor(spec, sweep_dir, plan, stream, progress_every_s)
+    with ray_session(sweep_dir, workers, address, verbose) as n_cpus:
+        n_workers = workers or n_cpus
+        for group in spec.groups:
+            done_mark = store.tune_root(sweep_dir) / group.key / store.DONE_MARK
+            if done_mark.exists():
+                print(f"[sweep] {group.key}: already finished, kept", file=stream)
+                continue
+            _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
+            monitor.flush()
+            if monitor.interrupted:
+                raise SweepInterrupted(
+                    f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
+                    "command to resume")
+            _close_orphans(sweep_dir, group)
+            done_mark.write_text("done\n")
+    monitor.flush()
+    table = monitor.table()
+    best = best_aux_delays(table)
+    for key, value in best.items():
+        print(f"[sweep] {key}: best Δτ = {value}", file=stream)
+    print(f"[sweep] results: {results_path(sweep_dir)}; Optuna: "
+          f"{store.journal_path(sweep_dir)}", file=stream, flush=True)
+    return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0)
+
+
+@contextlib.contextmanager
+def ray_session(sweep_dir: Path, workers: int | None, address: str | None,
+                verbose: bool = False) -> Iterator[int]:
+    """Start local Ray (temp dir under the sweep) or connect to ``address``; yield the CPUs.
+
+    A session that is already initialised (e.g. by a test fixture) is reused and left running.
+    """
+    import ray
+
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "100")
+    if not verbose:
+        warnings.filterwarnings("ignore", module="ray")
+        logging.getLogger("ray").setLevel(logging.ERROR)
+        logging.getLogger("ray.tune").setLevel(logging.ERROR)
+        logging.getLogger("optuna").setLevel(logging.WARNING)
+    owned = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = dict(
+            include_dashboard=False,
+            log_to_driver=verbose,
+            logging_level=logging.INFO if verbose else logging.ERROR,
+            configure_logging=True,
+        )
+        if address:
+            ray.init(address=address, **kwargs)
+        else:
+            ray.init(num_cpus=workers or os.cpu_count(), _temp_dir=str(store.ray_temp_dir(
+                sweep_dir)), **kwargs)
+        owned = True
+    try:
+        yield max(1, int(ray.cluster_resources().get("CPU", 1)))
+    finally:
+        if owned:
+            ray.shutdown()
+
+
+def _search_space(spec: SweepSpec, group: Group) -> dict[str, Any]:
+    from optuna.distributions import (
+        CategoricalDistribution,
+        FloatDistribution,
+        IntDistribution,
+    )
+
+    space: dict[str, Any] = {"aux_delay": CategoricalDistribution(list(group.aux_delays))}
+    for p in spec.search:
+        if p.type == "choice":
+            space[p.name] = CategoricalDistribution(list(p.values))
+        elif p.type == "int":
+            space[p.name] = IntDistribution(int(p.low or 0), int(p.high or 0))
+        else:
+            space[p.name] = FloatDistribution(float(p.low or 0.0), float(p.high or 0.0),
+                                              log=p.type == "loguniform")
+    return space
+
+
+def _sampler(spec: SweepSpec, group: Group) -> Any:
+    import optuna
+
+    if spec.sampler == "grid":
+        from adrl.sweep.pruning import TuneGridSampler
+
+        return TuneGridSampler({"aux_delay": list(group.aux_delays)}, seed=spec.sampler_seed)
+    if spec.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=spec.sampler_seed)
+    return optuna.samplers.TPESampler(seed=spec.sampler_seed)
+
+
+def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
+               monitor: SweepMonitor, verbose: bool) -> None:
+    from ray import tune
+
+    from adrl.sweep.pruning import OptunaPruningScheduler, StudySearch, make_pruner
+    from adrl.sweep.trainable import train_candidate
+
+    root = store.tune_root(sweep_dir)
+    exp_dir = root / group.key
+    trainable = tune.with_resources(
+        tune.with_parameters(train_candidate, spec=spec, group=group), {"cpu": 1})
+    monitor.start_group(group)
+    if tune.Tuner.can_restore(str(exp_dir)):
+        print(f"[sweep] {group.key}: resuming from {exp_dir}", file=monitor.stream, flush=True)
+        tuner = tune.Tuner.restore(str(exp_dir), trainable, resume_unfinished=True,
+                                   resume_errored=False, restart_errored=False)
+    else:
+        searcher = StudySearch(
+            space=_search_space(spec, group), metric=METRIC, mode="max",
+            sampler=_sampler(spec, group), study_name=group.key,
+            storage=store.open_storage(sweep_dir), total_steps=spec.budget.total_steps)
+        pruner = make_pruner(spec.pruner, spec.pruner_args, spec.budget)
+        scheduler: Any
+        if spec.pruner == "asha":
+            from ray.tune.schedulers import ASHAScheduler
+
+            scheduler = ASHAScheduler(
+                time_attr=STEP, metric=METRIC, mode="max", max_t=spec.budget.total_steps,
+                grace_period=int(spec.pruner_args.get("grace_period",
+                                                      spec.budget.eval_interval)),
+                reduction_factor=float(spec.pruner_args.get("reduction_factor", 2)))
+        elif pruner is None or spec.pruner == "none":
+            scheduler = None
+        else:
+            scheduler = OptunaPruningScheduler(searcher, pruner, spec.budget.total_steps)
+        tuner = tune.Tuner(
+            trainable,
+            tune_config=tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
+                                        num_samples=spec.num_samples,
+                                        max_concurrent_trials=workers),
+            run_config=tune.RunConfig(
+                name=group.key, storage_path=str(root),
+                failure_config=tune.FailureConfig(max_failures=spec.retries),
+                checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
+                callbacks=[MonitorProxy(str(sweep_dir))],
+                verbose=1 if verbose else 0,
+            ),
+        )
+    tuner.fit()
+
+
+def _close_orphans(sweep_dir: Path, group: Group) -> None:
+    """Mark Optuna trials left RUNNING by a killed driver (never known to Tune) as FAIL."""
+    import optuna
+    from optuna.trial import TrialState
+
+    study = optuna.load_study(study_name=group.key, storage=store.open_storage(sweep_dir))
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        study._storage.set_trial_user_attr(t._trial_id, "orphaned", True)
+        study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
+
+
+# ---------------------------------------------------------------------------- monitoring
+_ACTIVE: dict[str, SweepMonitor] = {}
+
+
+class SweepMonitor:
+    """Driver-side sink for every Tune result: table rows, trial states, progress lines."""
+
+    def __init__(self, spec: SweepSpec, sweep_dir: Path, plan: Plan, stream: TextIO,
+                 every_s: float):
+        from adrl.provenance import git_commit, package_versions
+
+        self.spec, self.sweep_dir, self.plan, self.stream = spec, sweep_dir, plan, stream
+        self.every_s = every_s
+        self.version = package_versions().get("adrl") or ""
+        self.commit = git_commit() or ""
+        self.rows: dict[tuple[str, int, int], dict[str, Any]] = {}
+        self.states: dict[str, str] = {}
+        self.group: Group | None = None
+        self.interrupted = False
+        self._last_write = self._last_print = 0.0
+        self._t0 = time.perf_counter()
+        self._steps0: int | None = None
+        path = results_path(sweep_dir)
+        if path.exists():
+            for row in read_table(path).to_dict("records"):
+                key = (str(row["tune_trial_id"]), int(row["seed"]), int(row["step"]))
+                self.rows[key] = row
+                self.states[str(row["tune_trial_id"])] = str(row["trial_state"])
+        _ACTIVE[str(sweep_dir)] = self
+
+    # ---------------------------------------------------------------- Tune events
+    def start_group(self, group: Group) -> None:
+        self.group = group
+        self.interrupted = False
+
+    def on_result(self, trial: Any, result: dict[str, Any]) -> None:
+        if "seeds" not in result or self.group is None:
+            return
+        tid, step = trial.trial_id, int(result[STEP])
+        # A trial restarted from a checkpoint re-reports later steps: drop its stale rows.
+        for key in [k for k in self.rows if k[0] == tid and k[2] > step]:
+            del self.rows[key]
+        aux = trial.config.get("aux_delay")
+        extra = {k: v for k, v in trial.config.items() if k != "aux_delay"}
+        hp = json.dumps(dataclasses.asdict(
+            self.spec.trial_config(self.group, aux, self.spec.seeds[0], extra).hparams),
+            sort_keys=True)
+        for rec in json.loads(result["seeds"]):
+            self.rows[(tid, int(rec["seed"]), step)] = {
+                "sweep": self.spec.name, "env": self.group.env, "delay": self.group.delay,
+                "aux_delay": aux, "noise": self.group.noise, "algo": self.group.algo,
+                "seed": int(rec["seed"]), "trial_id": f"{tid}-s{rec['seed']}", "step": step,
+                "return_mean": rec["return_mean"], "return_std": rec["return_std"],
+                "return_count": rec["return_count"], "total_steps": self.spec.budget.total_steps,
+                "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
+                "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
+            }
+        self.states[tid] = "RUNNING"
+        self._set_state(tid, "RUNNING")
+        self.tick()
+
+    def on_end(self, trial: Any, failed: bool) -> None:
+        last = trial.last_result or {}
+        if failed:
+            state = "FAILED"
+        elif int(last.get(STEP, 0)) < self.spec.budget.total_steps:
+            state = "PRUNED"
+        else:
+            state = "COMPLETE"
+        self._set_state(trial.trial_id, state)
+        self.flush()
+
+    def on_experiment_end(self, trials: list[Any]) -> None:
+        """Reconcile states with Tune's (it knows trials finished before a driver crash)."""
+        for t in trials:
+            if t.status == "TERMINATED":
+                self.on_end(t, failed=False)
+            elif t.status == "ERROR":
+                self.on_end(t, failed=True)
+            else:
+                self.interrupted = True
+        self.flush()
+
+    # ---------------------------------------------------------------- output
+    def _set_state(self, tid: str, state: str) -> None:
+        self.states[tid] = state
+        for key, row in self.rows.items():
+            if key[0] == tid:
+                row["trial_state"] = state
+
+    def table(self) -> pd.DataFrame:
+        if not self.rows:
+            return empty_table().assign(tune_trial_id=pd.Series(dtype="string"))
+        df = pd.DataFrame(list(self.rows.values()))
+        df = df.sort_values(["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id",
+                             "seed", "step"], kind="stable", na_position="first")
+        return df[[*COLUMNS, *EXTRA_COLUMNS]].astype(EXTRA_COLUMNS).reset_index(drop=True)
+
+    def flush(self) -> None:
+        write_table(self.table(), results_path(self.sweep_dir))
+        self._last_write = time.perf_counter()
+
+    def tick(self) -> None:
+        now = time.perf_counter()
+        if now - self._last_write >= 5.0:
+            self.flush()
+        if now - self._last_print >= self.every_s:
+            self._last_print = now
+            print(self.progress_line(), file=self.stream, flush=True)
+
+    def progress_line(self) -> str:
+        counts = {s: 0 for s in ("RUNNING", "COMPLETE", "PRUNED", "FAILED")}
+        for state in self.states.values():
+            counts[state] = counts.get(state, 0) + 1
+        steps = sum(int(r["step"]) for r in self._latest_rows())
+        if self._steps0 is None:
+            self._steps0 = steps
+        elapsed = time.perf_counter() - self._t0
+        rate = (steps - self._steps0) / max(elapsed, 1e-9)
+        left = max(self.plan.env_steps - steps, 0)
+        eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
+        best = best_aux_delays(self.table(), provisional=True)
+        best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
+        done = counts["COMPLETE"] + counts["PRUNED"] + counts["FAILED"]
+        return (f"[sweep] trials {done}/{self.plan.trials} done (complete {counts['COMPLETE']}, "
+                f"pruned {counts['PRUNED']}, failed {counts['FAILED']}), running "
+                f"{counts['RUNNING']}; best so far {best_s}; ETA ≤ {eta}")
+
+    def _latest_rows(self) -> list[dict[str, Any]]:
+        latest: dict[tuple[str, int], dict[str, Any]] = {}
+        for (tid, seed, step), row in self.rows.items():
+            if (tid, seed) not in latest or step > latest[(tid, seed)]["step"]:
+                latest[(tid, seed)] = row
+        return list(latest.values())
+
+
+def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str, Any]:
+    """Per group: the Δτ whose seed-mean return at the final step is highest.
+
+    Only COMPLETE candidates count (pruned ones stopped early). With ``provisional`` a group
+    without a completed candidate reports its current leader at the latest common step.
+    """
+    out: dict[str, Any] = {}
+    if table.empty:
+        return out
+    for key, g in table.groupby(["env", "delay", "noise", "algo"], sort=False):
+        name = f"{key[0]}_d{key[1]}_p{key[2]:g}_{key[3]}"
+        done = g[g["trial_state"] == "COMPLETE"]
+        done = done[done["step"] == done["total_steps"]]
+        pool = done if not done.empty else (g if provisional else done)
+        if pool.empty:
+            continue
+        last = pool[pool["step"] == pool.groupby("tune_trial_id")["step"].transform("max")]
+        scores = last.groupby("tune_trial_id").agg(aux=("aux_delay", "first"),
+                                                    score=("return_mean", "mean"))
+        top = scores["score"].idxmax()
+        aux = scores.loc[top, "aux"]
+        out[name] = None if pd.isna(aux) else int(aux)
+        if math.isnan(float(scores.loc[top, "score"])):
+            out[name] = None
+    return out
+
+
+class MonitorProxy(Callback):
+    """Tune callback forwarding to the live :class:`SweepMonitor` of a sweep directory.
+
+    Tune pickles its callbacks with the experiment; after a resume the unpickled proxy finds
+    the new process's monitor by the sweep directory instead of carrying stale state.
+    """
+
+    def __init__(self, key: str):
+        self.key = key
+
+    def _monitor(self) -> SweepMonitor | None:
+        return _ACTIVE.get(self.key)
+
+    def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict,
+                        **info: Any) -> None:
+        m = self._monitor()
+        if m is not None:
+            m.on_result(trial, result)
+
+    def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        m = self._monitor()
+        if m is not None:
+            m.on_end(trial, failed=False)
+
+    def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        m = self._monitor()
+        if m is not None:
+            m.on_end(trial, failed=True)
+
+    def on_experiment_end(self, trials: list, **info: Any) -> None:
+        m = self._monitor()
+        if m is not None:
+            m.on_experiment_end(trials)

@@ -1,0 +1,466 @@
+"""Sweep specs: a YAML study design → validated, frozen groups of trial configs.
+
+A spec names the task grid (envs × delays × noises, one algo), the Δτ candidates, seeds, a
+budget profile, optional hyper-parameters to search, the sampler and the pruner::
+
+    name: acrobot
+    algo: ad-dqn
+    envs: [Acrobot-v1]
+    delays: [10]
+    noises: [0.1]
+    aux_delays: auto          # auto = 0..min(5, Δ-1); or a list [0, 2, 4]; or "0..5" (inclusive)
+    profile: quick            # smoke | quick | paper (each overridable under `profiles:`)
+    profiles:
+      smoke: {total_steps: 3000, eval_interval: 1000, eval_episodes: 2, seeds: 2}
+    hparams: {lr: 0.001}      # fixed overrides of the algo's Hyperparams
+    search:                   # optional: extra hyper-parameters searched by TPE
+      lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
+    num_samples: 12           # candidates per group when `search` is given
+    sampler: {type: auto, seed: 0}           # auto | grid | tpe | random
+    pruner: {type: median, n_startup_trials: 1}   # median | percentile | successive-halving
+                                                  # | hyperband | threshold | asha | none
+    retries: 2                # re-runs of a crashed / diverged trial before it is FAILED
+
+Every problem is reported as one :class:`~adrl.errors.ConfigError` naming the key, before any
+compute (or Ray) starts. A *group* is one (env, Δ, p, algo) tuple: it gets its own Optuna study
+and Δτ candidates are only ever compared inside it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from adrl.errors import ConfigError
+
+PROFILES = ("smoke", "quick", "paper")
+SAMPLERS = ("auto", "grid", "tpe", "random")
+PRUNERS = ("none", "median", "percentile", "successive-halving", "hyperband", "threshold", "asha")
+SEARCH_TYPES = ("uniform", "loguniform", "int", "choice")
+
+# Budget defaults per profile; a spec's `profiles:` section overrides any of these keys.
+DEFAULT_PROFILES: dict[str, dict[str, int]] = {
+    "smoke": {"total_steps": 2000, "eval_interval": 500, "eval_episodes": 2, "seeds": 2},
+    "quick": {"total_steps": 50_000, "eval_interval": 5000, "eval_episodes": 5, "seeds": 3},
+    "paper": {"total_steps": 1_000_000, "eval_interval": 5000, "eval_episodes": 10, "seeds": 10},
+}
+_PROFILE_KEYS = ("total_steps", "eval_interval", "eval_episodes", "seeds")
+_TOP_KEYS = {
+    "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
+    "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
+    "checkpoint_every", "description",
+}
+_REQUIRED = ("algo", "envs", "delays")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """A resolved budget profile (same for every trial of the sweep)."""
+
+    profile: str
+    total_steps: int
+    eval_interval: int
+    eval_episodes: int
+
+
+@dataclass(frozen=True)
+class SearchParam:
+    """One extra hyper-parameter to search (a TPE / random dimension)."""
+
+    name: str
+    type: str
+    low: float | None = None
+    high: float | None = None
+    values: tuple[Any, ...] = ()
+
+
+@dataclass(frozen=True)
+class Group:
+    """One (env, Δ, p, algo) comparison: its Δτ candidates share one Optuna study.
+
+    Attributes:
+        env, delay, noise, algo: the task and algorithm.
+        aux_delays: Δτ candidates, ascending ((None,) for algorithms without Δτ).
+    """
+
+    env: str
+    delay: int
+    noise: float
+    algo: str
+    aux_delays: tuple[int | None, ...]
+
+    @property
+    def key(self) -> str:
+        """Study name / directory name of the group, e.g. ``Acrobot-v1_d10_p0.1_ad-dqn``."""
+        return f"{self.env}_d{self.delay}_p{self.noise:g}_{self.algo}"
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: groups × Δτ candidates × seeds under one budget.
+
+    Attributes:
+        name: sweep name (used for the default sweep directory).
+        groups: the (env, Δ, p, algo) groups, in spec order.
+        seeds: seeds every candidate is evaluated on (scores are seed means).
+        budget: steps / evaluation schedule of every trial.
+        hparams: fixed hyper-parameter overrides (validated against the algo).
+        search: extra searched hyper-parameters (empty: the space is only Δτ × seeds).
+        num_samples: candidates per group (= number of Δτ when ``search`` is empty).
+        sampler: resolved sampler name ("grid", "tpe" or "random") and ``sampler_seed``.
+        pruner: pruner name and its keyword arguments.
+        retries: re-runs of a crashed or diverged trial before it is recorded FAILED.
+        behavior: TrialConfig.behavior of every trial.
+        checkpoint_every: save a trial checkpoint every this many evaluations.
+    """
+
+    name: str
+    groups: tuple[Group, ...]
+    seeds: tuple[int, ...]
+    budget: Budget
+    hparams: Mapping[str, Any] = field(default_factory=dict)
+    search: tuple[SearchParam, ...] = ()
+    num_samples: int = 0
+    sampler: str = "grid"
+    sampler_seed: int = 0
+    pruner: str = "median"
+    pruner_args: Mapping[str, Any] = field(default_factory=dict)
+    retries: int = 2
+    behavior: str = "paper"
+    checkpoint_every: int = 1
+
+    def trial_config(self, group: Group, aux_delay: int | None, seed: int,
+                     extra: Mapping[str, Any] | None = None) -> Any:
+        """The validated :class:`~adrl.config.TrialConfig` of one seed of one candidate."""
+        from adrl.config import TrialConfig
+
+        return TrialConfig(
+            algo=group.algo, env=group.env, delay=group.delay, aux_delay=aux_delay,
+            noise=group.noise, seed=seed, total_steps=self.budget.total_steps,
+            eval_interval=self.budget.eval_interval, eval_episodes=self.budget.eval_episodes,
+            behavior=self.behavior, hparams={**self.hparams, **(extra or {})},
+        )
+
+    def identity(self) -> dict[str, Any]:
+        """Everything that decides the results; a sweep directory refuses a different one."""
+        out = dataclasses.asdict(self)
+        out.pop("name")
+        out.pop("checkpoint_every")  # changes when checkpoints are taken, not the results
+        return json.loads(json.dumps(out, default=str))
+
+
+# ---------------------------------------------------------------------------- loading
+def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
+    """Read a YAML spec, apply command-line ``overrides`` (same keys as the YAML), validate.
+
+    Raises:
+        ConfigError: unreadable YAML, unknown / missing keys, or any invalid value.
+    """
+    import yaml
+
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"--spec {path}: no such sweep spec (see sweeps/*.yaml)")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"--spec {path}: invalid YAML: {err}".splitlines()[0]) from err
+    if not isinstance(raw, dict):
+        raise ConfigError(f"--spec {path}: top level must be a mapping of keys")
+    raw.setdefault("name", path.stem)
+    return parse_spec(raw, overrides)
+
+
+def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = None) -> SweepSpec:
+    """Validate a spec mapping (as read from YAML) with optional overrides.
+
+    Raises:
+        ConfigError: naming the offending key.
+    """
+    data = dict(raw)
+    for key, value in (overrides or {}).items():
+        if value is not None:
+            data[key] = value
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise ConfigError(f"spec key {unknown[0]!r} is unknown; allowed: {sorted(_TOP_KEYS)}")
+    for key in _REQUIRED:
+        if key not in data:
+            raise ConfigError(f"spec key {key!r} is missing")
+
+    from adrl.agents import ALGOS
+
+    algo = data["algo"]
+    if algo not in ALGOS:
+        raise ConfigError(f"spec key 'algo': {algo!r} is unknown; choose one of {sorted(ALGOS)}")
+    uses_aux = ALGOS[algo].uses_aux_delay
+    envs = _str_list("envs", data["envs"])
+    delays = _int_list("delays", data["delays"], low=0)
+    noises = _float_list("noises", data.get("noises", [0.0]))
+    for p in noises:
+        if not 0.0 <= p <= 1.0:
+            raise ConfigError(f"spec key 'noises': {p} must be in [0, 1]")
+
+    budget, n_seeds = _budget(data)
+    seeds = _seeds(data.get("seeds", n_seeds))
+
+    hparams = data.get("hparams") or {}
+    if not isinstance(hparams, Mapping):
+        raise ConfigError("spec key 'hparams' must be a mapping of hyper-parameter: value")
+    search = _search(data.get("search") or {})
+    clash = sorted(set(hparams) & {s.name for s in search})
+    if clash:
+        raise ConfigError(f"spec key 'search': {clash[0]!r} is also fixed under 'hparams'")
+    if "aux_delay" in {s.name for s in search}:
+        raise ConfigError("spec key 'search': Δτ is searched through 'aux_delays', not 'search'")
+
+    groups = []
+    for env in envs:
+        for delay in delays:
+            for noise in noises:
+                cands = _aux_delays(data.get("aux_delays", "auto"), delay, uses_aux)
+                groups.append(Group(env, delay, float(noise), algo, cands))
+    if not groups:
+        raise ConfigError("spec keys 'envs' × 'delays' × 'noises' make an empty grid")
+
+    sampler_cfg = data.get("sampler") or {}
+    if isinstance(sampler_cfg, str):
+        sampler_cfg = {"type": sampler_cfg}
+    sampler = sampler_cfg.get("type", "auto")
+    if sampler not in SAMPLERS:
+        raise ConfigError(f"spec key 'sampler.type': {sampler!r} is unknown; choose {SAMPLERS}")
+    if sampler == "auto":
+        sampler = "tpe" if search else "grid"
+    if sampler == "grid" and search:
+        raise ConfigError("spec key 'sampler.type': grid cannot search continuous 'search' keys")
+    sampler_seed = _int("sampler.seed", sampler_cfg.get("seed", 0), 0)
+
+    n_cands = len(groups[0].aux_delays)
+    num_samples = _int("num_samples", data.get("num_samples", n_cands if not search else 8), 1)
+    if not search:
+        num_samples = n_cands  # the grid is exhausted exactly once
+
+    pruner_cfg = data.get("pruner", {"type": "median"})
+    if isinstance(pruner_cfg, str) or pruner_cfg is None:
+        pruner_cfg = {"type": pruner_cfg or "none"}
+    if not isinstance(pruner_cfg, Mapping) or "type" not in pruner_cfg:
+        raise ConfigError("spec key 'pruner' must be a name or a mapping with 'type'")
+    pruner = str(pruner_cfg["type"])
+    if pruner not in PRUNERS:
+        raise ConfigError(f"spec key 'pruner.type': {pruner!r} is unknown; choose {PRUNERS}")
+    pruner_args = {k: v for k, v in pruner_cfg.items() if k != "type"}
+
+    spec = SweepSpec(
+        name=_name(data.get("name", "sweep")),
+        groups=tuple(groups),
+        seeds=seeds,
+        budget=budget,
+        hparams=dict(hparams),
+        search=search,
+        num_samples=num_samples,
+        sampler=sampler,
+        sampler_seed=sampler_seed,
+        pruner=pruner,
+        pruner_args=pruner_args,
+        retries=_int("retries", data.get("retries", 2), 0),
+        behavior=str(data.get("behavior", "paper")),
+        checkpoint_every=_int("checkpoint_every", data.get("checkpoint_every", 1), 1),
+    )
+    _check_trials(spec)
+    from adrl.sweep.pruning import make_pruner
+
+    make_pruner(spec.pruner, spec.pruner_args, spec.budget)  # bad pruner arguments fail here
+    return spec
+
+
+def parse_aux_delays(text: str) -> list[int] | str:
+    """Command-line Δτ list: ``"0,2,4"``, ``"0..5"`` (inclusive) or ``"auto"``."""
+    text = text.strip()
+    if text == "auto" or ".." in text:
+        return text
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError as err:
+        raise ConfigError(f"--aux-delays {text!r} must look like 0,1,2 or 0..5 or auto") from err
+
+
+# ---------------------------------------------------------------------------- helpers
+def _aux_delays(value: Any, delay: int, uses_aux: bool) -> tuple[int | None, ...]:
+    if not uses_aux:
+        if value not in ("auto", None):
+            raise ConfigError("spec key 'aux_delays' is only used by AD algorithms")
+        return (None,)
+    if delay < 1:
+        raise ConfigError(f"spec key 'delays': an AD algorithm needs Δ >= 1, got {delay}")
+    if value in ("auto", None):
+        cands = list(range(min(5, delay - 1) + 1))
+    elif isinstance(value, str):
+        m = re.fullmatch(r"\s*(\d+)\s*\.\.\s*(\d+)\s*", value)
+        if not m:
+            raise ConfigError(f"spec key 'aux_delays': {value!r} must be auto, a list or 'A..B'")
+        lo, hi = int(m.group(1)), int(m.group(2))
+        if hi >= delay:
+            raise ConfigError(f"spec key 'aux_delays': Δτ={hi} must be < delay={delay}")
+        cands = list(range(lo, hi + 1))
+    elif isinstance(value, Mapping):
+        start, stop = _int("aux_delays.start", value.get("start", 0), 0), value.get("stop")
+        if stop is None:
+            raise ConfigError("spec key 'aux_delays.stop' is missing")
+        step = _int("aux_delays.step", value.get("step", 1), 1)
+        cands = list(range(start, _int("aux_delays.stop", stop, 0), step))
+        if cands and cands[-1] >= delay:
+            raise ConfigError(f"spec key 'aux_delays': Δτ={cands[-1]} must be < delay={delay}")
+    else:
+        cands = _int_list("aux_delays", value, low=0)
+        bad = [k for k in cands if k >= delay]
+        if bad:
+            raise ConfigError(f"spec key 'aux_delays': Δτ={bad[0]} must be < delay={delay}")
+    cands = sorted(set(cands))
+    if not cands:
+        raise ConfigError(f"spec key 'aux_delays' leaves no Δτ candidate for delay={delay}")
+    return tuple(cands)
+
+
+def _budget(data: Mapping[str, Any]) -> tuple[Budget, int]:
+    profile = data.get("profile", "quick")
+    if profile not in PROFILES:
+        raise ConfigError(f"spec key 'profile': {profile!r} is unknown; choose {PROFILES}")
+    table = data.get("profiles") or {}
+    if not isinstance(table, Mapping):
+        raise ConfigError("spec key 'profiles' must map profile names to budgets")
+    for name, section in table.items():
+        if name not in PROFILES:
+            raise ConfigError(f"spec key 'profiles.{name}' is unknown; choose {PROFILES}")
+        if not isinstance(section, Mapping):
+            raise ConfigError(f"spec key 'profiles.{name}' must be a mapping")
+        bad = sorted(set(section) - set(_PROFILE_KEYS))
+        if bad:
+            raise ConfigError(f"spec key 'profiles.{name}.{bad[0]}' is unknown; "
+                              f"allowed {list(_PROFILE_KEYS)}")
+    merged = {**DEFAULT_PROFILES[profile], **(table.get(profile) or {})}
+    vals = {k: _int(f"profiles.{profile}.{k}", merged[k], 1) for k in _PROFILE_KEYS}
+    budget = Budget(profile, vals["total_steps"], vals["eval_interval"], vals["eval_episodes"])
+    if budget.eval_interval > budget.total_steps:
+        raise ConfigError(f"spec key 'profiles.{profile}.eval_interval'={budget.eval_interval} "
+                          f"must be <= total_steps={budget.total_steps}")
+    return budget, vals["seeds"]
+
+
+def _seeds(value: Any) -> tuple[int, ...]:
+    if isinstance(value, int) and not isinstance(value, bool):
+        if value < 1:
+            raise ConfigError(f"spec key 'seeds'={value} must be >= 1 (or a list of seeds)")
+        return tuple(range(value))
+    seeds = _int_list("seeds", value, low=0)
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError("spec key 'seeds' lists a seed twice")
+    return tuple(seeds)
+
+
+def _search(raw: Any) -> tuple[SearchParam, ...]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError("spec key 'search' must map hyper-parameter names to distributions")
+    out = []
+    for name, dist in raw.items():
+        where = f"search.{name}"
+        if not isinstance(dist, Mapping) or "type" not in dist:
+            raise ConfigError(f"spec key '{where}' must be a mapping with 'type'")
+        kind = dist["type"]
+        if kind not in SEARCH_TYPES:
+            raise ConfigError(f"spec key '{where}.type': {kind!r} is unknown; choose {SEARCH_TYPES}")
+        if kind == "choice":
+            values = dist.get("values")
+            if not isinstance(values, list) or not values:
+                raise ConfigError(f"spec key '{where}.values' must be a non-empty list")
+            out.append(SearchParam(str(name), kind, values=tuple(values)))
+            continue
+        for k in ("low", "high"):
+            if not isinstance(dist.get(k), (int, float)) or isinstance(dist.get(k), bool):
+                raise ConfigError(f"spec key '{where}.{k}' must be a number")
+        low, high = float(dist["low"]), float(dist["high"])
+        if not low < high:
+            raise ConfigError(f"spec key '{where}': low={low} must be < high={high}")
+        if kind == "loguniform" and low <= 0:
+            raise ConfigError(f"spec key '{where}.low'={low} must be > 0 for loguniform")
+        out.append(SearchParam(str(name), kind, low=low, high=high))
+    return tuple(out)
+
+
+def _check_trials(spec: SweepSpec) -> None:
+    """Build one TrialConfig per group (and search corner) so bad envs/hparams fail now."""
+    for group in spec.groups:
+        where = f"group env={group.env} delay={group.delay} noise={group.noise}"
+        for param in spec.search:
+            probe = param.values[0] if param.type == "choice" else param.low
+            if param.type == "int" and probe is not None:
+                probe = int(probe)
+            try:
+                spec.trial_config(group, group.aux_delays[0], spec.seeds[0], {param.name: probe})
+            except ConfigError as err:
+                raise ConfigError(f"spec key 'search.{param.name}': {err}") from err
+        try:
+            spec.trial_config(group, group.aux_delays[-1], spec.seeds[0])
+        except ConfigError as err:
+            raise ConfigError(f"{where}: {err}") from err
+
+
+def _name(value: Any) -> str:
+    name = str(value)
+    if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
+        raise ConfigError(f"spec key 'name'={name!r} may only hold letters, digits and _.+-")
+    return name
+
+
+def _int(key: str, value: Any, low: int) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"spec key '{key}'={value!r} must be an integer >= {low}")
+    return value
+
+
+def _as_list(key: str, value: Any) -> list[Any]:
+    if isinstance(value, (str, int, float)) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, Sequence) or isinstance(value, str):
+        raise ConfigError(f"spec key {key!r} must be a list")
+    if not value:
+        raise ConfigError(f"spec key {key!r} is empty (the grid would have no trials)")
+    return list(value)
+
+
+def _str_list(key: str, value: Any) -> list[str]:
+    items = _as_list(key, value)
+    if isinstance(value, str):
+        items = [v.strip() for v in value.split(",") if v.strip()]
+    return [str(v) for v in items]
+
+
+def _int_list(key: str, value: Any, low: int) -> list[int]:
+    if isinstance(value, str):
+        value = [v for v in value.split(",") if v.strip()]
+    items = _as_list(key, value)
+    out = []
+    for v in items:
+        try:
+            iv = int(v)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"spec key {key!r}: {v!r} is not an integer") from err
+        if iv < low or (isinstance(v, float) and not v.is_integer()):
+            raise ConfigError(f"spec key {key!r}: {v!r} must be an integer >= {low}")
+        out.append(iv)
+    return out
+
+
+def _float_list(key: str, value: Any) -> list[float]:
+    if isinstance(value, str):
+        value = [v for v in value.split(",") if v.strip()]
+    try:
+        return [float(v) for v in _as_list(key, value)]
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"spec key {key!r} must be a list of numbers") from err

@@ -1,0 +1,90 @@
+"""Sweep directory layout and the spec-compatibility guard.
+
+    <sweep_dir>/
+      sweep.json          the resolved spec identity (a re-run must match it) + provenance
+      optuna.journal      Optuna JournalStorage: one study per group (optuna-dashboard reads it)
+      results.parquet     the tidy results table (adrl.results schema), written atomically
+      tune/<group key>/   the Ray Tune experiment of each group (trials, checkpoints)
+      ray/                Ray's temp dir (a symlink to a short /tmp path when the sweep path
+                          is too long for Ray's Unix sockets)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from adrl.errors import ConfigError
+from adrl.sweep.spec import SweepSpec
+
+SPEC_FILE = "sweep.json"
+JOURNAL_FILE = "optuna.journal"
+DONE_MARK = ".adrl-done"
+# Ray appends ~70 characters of session/socket names; Unix socket paths must stay < 108.
+_MAX_TEMP_LEN = 36
+
+
+def journal_path(sweep_dir: Path) -> Path:
+    return sweep_dir / JOURNAL_FILE
+
+
+def tune_root(sweep_dir: Path) -> Path:
+    return sweep_dir / "tune"
+
+
+def open_storage(sweep_dir: Path) -> Any:
+    """The sweep's Optuna JournalStorage (file-locked, safe for concurrent writers)."""
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    return JournalStorage(JournalFileBackend(str(journal_path(sweep_dir))))
+
+
+def ray_temp_dir(sweep_dir: Path) -> Path:
+    """Ray's temp dir: ``<sweep_dir>/ray``, or a short /tmp path linked from there."""
+    preferred = sweep_dir.resolve() / "ray"
+    if len(str(preferred)) <= _MAX_TEMP_LEN:
+        preferred.mkdir(parents=True, exist_ok=True)
+        return preferred
+    digest = hashlib.sha1(str(sweep_dir.resolve()).encode()).hexdigest()[:10]
+    short = Path("/tmp") / f"adrl-ray-{digest}"
+    short.mkdir(parents=True, exist_ok=True)
+    link = sweep_dir / "ray"
+    if not link.is_symlink() and not link.exists():
+        os.symlink(short, link)
+    return short
+
+
+def check_or_write_spec(sweep_dir: Path, spec: SweepSpec) -> bool:
+    """Record the spec identity in a new sweep dir, or refuse a different one.
+
+    Returns:
+        True if the directory already held this sweep (a resume).
+
+    Raises:
+        ConfigError: the directory holds a sweep with a different design, naming the keys.
+    """
+    from adrl.provenance import provenance
+
+    path = sweep_dir / SPEC_FILE
+    identity = spec.identity()
+    if path.exists():
+        stored = json.loads(path.read_text()).get("identity", {})
+        if stored != identity:
+            keys = sorted(k for k in set(stored) | set(identity)
+                          if stored.get(k) != identity.get(k))
+            raise ConfigError(
+                f"sweep directory {sweep_dir} holds a sweep with a different design "
+                f"(differs in {keys}); mixing them would corrupt its results — "
+                "use another --out or the original spec"
+            )
+        return True
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    meta = {"name": spec.name, "identity": identity, "provenance": provenance()}
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(meta, indent=2) + "\n")
+    os.replace(tmp, path)
+    return False

@@ -1,0 +1,156 @@
+"""The Ray Tune function trainable: one Δτ candidate, all its seeds, in lockstep.
+
+A Tune trial is one *candidate* (Δτ plus any searched hyper-parameters). It runs
+:func:`adrl.trial.run_trial` once per seed, each in its own thread; every seed's evaluation
+sink waits at a barrier, so when all seeds have evaluated step s the trainable reports
+
+    score = mean over seeds of return_mean at s        (what the pruner and Optuna see)
+    seeds = JSON list of the per-seed records         (what the results table stores)
+
+together with one checkpoint holding every seed's trial state. The seeds share one CPU (the
+threads interleave; each trial uses one torch thread), so a trial needs exactly one CPU and a
+pruning decision is always taken on all seeds at the same step. Resuming restores every seed
+from that checkpoint; the step counters agree because the checkpoint is taken at a barrier.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import threading
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adrl.sweep.pruning import METRIC, STEP
+from adrl.sweep.spec import Group, SweepSpec
+
+
+def eval_steps(total_steps: int, eval_interval: int) -> list[int]:
+    """The steps at which every trial evaluates (multiples of the interval, and the last)."""
+    steps = list(range(eval_interval, total_steps + 1, eval_interval))
+    if not steps or steps[-1] != total_steps:
+        steps.append(total_steps)
+    return steps
+
+
+def candidate_params(config: Mapping[str, Any]) -> tuple[int | None, dict[str, Any]]:
+    """Split a Tune config into (Δτ, searched hyper-parameter overrides)."""
+    extra = {k: v for k, v in config.items() if k != "aux_delay"}
+    return config.get("aux_delay"), extra
+
+
+class _Lockstep:
+    """Barriers that hold every seed at an evaluation until the reporter has read them all."""
+
+    def __init__(self, n: int):
+        self.arrive = threading.Barrier(n + 1)
+        self.leave = threading.Barrier(n + 1)
+        self.records: list[Any] = [None] * n
+        self.error: BaseException | None = None
+
+    def fail(self, err: BaseException) -> None:
+        if self.error is None:
+            self.error = err
+        self.arrive.abort()
+        self.leave.abort()
+
+    def wait(self, barrier: threading.Barrier) -> None:
+        try:
+            barrier.wait()
+        except threading.BrokenBarrierError:
+            if self.error is not None:
+                raise self.error from None
+            raise
+
+
+def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) -> None:
+    """Tune function trainable (see the module docstring)."""
+    from ray import tune
+
+    from adrl.trial import run_trial
+
+    aux, extra = candidate_params(config)
+    configs = [spec.trial_config(group, aux, seed, extra) for seed in spec.seeds]
+    work = Path(tempfile.mkdtemp(prefix="adrl-trial-"))
+    try:
+        resume_dirs: list[Path | None] = [None] * len(configs)
+        start = 0
+        checkpoint = tune.get_checkpoint()
+        if checkpoint is not None:
+            with checkpoint.as_directory() as src:
+                shutil.copytree(src, work / "resume")
+            meta = json.loads((work / "resume" / "meta.json").read_text())
+            start = int(meta["step"])
+            resume_dirs = [work / "resume" / f"seed{s}" for s in spec.seeds]
+        todo = [s for s in eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+                if s > start]
+        if not todo:
+            return
+        lock = _Lockstep(len(configs))
+        stage = work / "stage"
+
+        def seed_loop(i: int) -> None:
+            def on_eval(record: Any, trial: Any) -> None:
+                if record.step <= start:
+                    return
+                if _wants_checkpoint(record.step, todo, spec.checkpoint_every):
+                    trial.save(stage / f"seed{spec.seeds[i]}")
+                lock.records[i] = record
+                lock.wait(lock.arrive)
+                lock.wait(lock.leave)
+
+            try:
+                run_trial(configs[i], on_eval, resume_from=resume_dirs[i])
+            except BaseException as err:  # surfaces in the reporting thread, which raises it
+                lock.fail(err)
+
+        threads = [threading.Thread(target=seed_loop, args=(i,), daemon=True,
+                                    name=f"adrl-seed{spec.seeds[i]}")
+                   for i in range(len(configs))]
+        for t in threads:
+            t.start()
+        for step in todo:
+            lock.wait(lock.arrive)  # every seed has evaluated `step` (and saved if due)
+            records = list(lock.records)
+            assert all(r.step == step for r in records), [r.step for r in records]
+            metrics = _metrics(step, records, spec.seeds)
+            if _wants_checkpoint(step, todo, spec.checkpoint_every):
+                (stage / "meta.json").write_text(json.dumps({"step": step}))
+                snapshot = work / f"ckpt{step}"
+                shutil.copytree(stage, snapshot)
+                tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(snapshot)))
+                shutil.rmtree(snapshot, ignore_errors=True)
+            else:
+                tune.report(metrics)
+            lock.wait(lock.leave)
+        for t in threads:
+            t.join()
+        if lock.error is not None:
+            raise lock.error
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _wants_checkpoint(step: int, todo: list[int], every: int) -> bool:
+    index = todo.index(step) + 1 if step in todo else 0
+    return index % every == 0 or step == todo[-1]
+
+
+def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str, Any]:
+    returns = np.array([r.return_mean for r in records], dtype=np.float64)
+    per_seed = [
+        {"seed": seed, "return_mean": r.return_mean, "return_std": r.return_std,
+         "return_count": r.return_count, "wall_s": r.wall_s, "env_steps_per_s": r.env_steps_per_s}
+        for seed, r in zip(seeds, records, strict=True)
+    ]
+    return {
+        STEP: step,
+        METRIC: float(returns.mean()),
+        "score_std": float(returns.std()),
+        "env_steps": step * len(records),
+        "seeds": json.dumps(per_seed),
+    }
