@@ -256,7 +256,7 @@ def render_html(
     sections = []
     for name, t in tables.items():
         sections.append(f'<section id="{name}"><h2>{html.escape(TITLES[name])}</h2>'
-                        f'<p class="note">{html.escape(NOTES[name])}</p>'
+                        f'<p class="note">{html.escape(NOTES[name].replace("`", ""))}</p>'
                         f'<div class="scroll">{_html_table(t)}</div></section>')
     figures = []
     for p in plot_paths:
