@@ -7,6 +7,7 @@ no base class.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -326,10 +327,13 @@ def qnet_state(q: QNet) -> dict[str, object]:
 
 
 def load_qnet_state(q: QNet, state: dict[str, object]) -> None:
-    """Inverse of :func:`qnet_state`, in place."""
+    """Inverse of :func:`qnet_state`, in place (parameters are copied into the live tensors,
+    so :func:`numpy_layers` views stay valid)."""
     q.net.load_state_dict(state["net"])  # type: ignore[arg-type]
     q.target.load_state_dict(state["target"])  # type: ignore[arg-type]
-    q.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
+    # Adam adopts same-device moment tensors as they are; copy so that no two optimisers
+    # ever share (and doubly update) one buffer.
+    q.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))  # type: ignore[arg-type]
 
 
 class RunningMean:
