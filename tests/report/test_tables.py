@@ -1,0 +1,121 @@
+"""adrl.report.tables on the golden synthetic sweep (answers worked out in conftest.py)."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+from report_synth import golden_table, ramp, trial_rows
+
+from adrl.report.load import paper_references, trial_summary
+from adrl.report.tables import (
+    Analysis,
+    analyze,
+    render_best,
+    render_normalized,
+    tex_cell,
+    to_latex,
+    to_markdown,
+)
+
+
+def _analyze(df: pd.DataFrame, **kw: object) -> Analysis:
+    trials, _ = trial_summary(df)
+    return analyze(trials, paper_references(), n_boot=500, **kw)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def golden() -> Analysis:
+    return _analyze(golden_table())
+
+
+def _best(a: Analysis, env: str, delay: int) -> pd.Series:
+    b = a.best_aux_delay
+    rows = b[(b["env"] == env) & (b["delay"] == delay)]
+    assert len(rows) == 1
+    return rows.iloc[0]
+
+
+def test_planted_best_is_found_with_its_scores(golden: Analysis) -> None:
+    r = _best(golden, "toy-stochastic", 4)
+    assert r["aux_delay_best"] == 1
+    assert (r["score_mean"], r["score_std"], r["iqm"]) == pytest.approx((0.55, 0.05, 0.55))
+    assert r["iqm_lo"] <= 0.55 <= r["iqm_hi"]
+    assert r["relative_score"] == pytest.approx(1.2)  # (5.5 − 2.5) / (2.5 − 0)
+    assert r["p_beats_zero"] == 1.0
+    assert r["runner_up"] == 2 and not r["tie"]
+    assert (r["n_seeds"], r["scale"], r["reference"]) == (4, "normalized", "measured@4000")
+
+
+def test_overlapping_runner_up_is_flagged_as_a_tie(golden: Analysis) -> None:
+    r = _best(golden, "toy-stochastic", 8)
+    assert r["aux_delay_best"] == 3 and r["runner_up"] == 0 and r["tie"]
+    assert r["iqm"] == pytest.approx(0.40) and r["p_beats_zero"] == pytest.approx(0.625)
+    assert r["relative_score"] == pytest.approx((4 - 3.5) / 3.5)
+
+
+def test_group_without_zero_is_reported_and_others_still_render(golden: Analysis) -> None:
+    assert not ((golden.best_aux_delay["env"] == "toy-stochastic")
+                & (golden.best_aux_delay["delay"] == 6)).any()
+    assert any("Δ=6" in p and "no completed Δτ=0" in p for p in golden.problems)
+    assert len(golden.best_aux_delay) == 3  # the complete groups
+    per = golden.per_aux_delay
+    assert len(per[per["delay"] == 6]) == 1  # still listed as a candidate
+
+
+def test_pruning_facts_and_paper_reference(golden: Analysis) -> None:
+    per = golden.per_aux_delay.set_index(["env", "delay", "aux_delay"])
+    row = per.loc[("toy-stochastic", 4, 2)]
+    assert (row["n_seeds"], row["n_pruned"], row["pruned_at"]) == (4, 1, "2000")
+    hop = _best(golden, "Hopper-v4", 5)
+    assert hop["aux_delay_best"] == 2 and hop["reference"] == "paper@1000000"
+    assert hop["score_mean"] == pytest.approx((1200 - 12.93) / (2455.18 - 12.93))
+    assert any("paper@1000000" in p and "different budget" in p for p in golden.problems)
+
+
+def test_normalized_scores_use_best_aux_delay_and_skip_references(golden: Analysis) -> None:
+    n = golden.normalized_scores.set_index(["env", "delay", "algo"])
+    assert set(golden.normalized_scores["algo"]) == {"a-ql", "ad-ql", "ad-sac"}
+    assert n.loc[("toy-stochastic", 4, "a-ql"), ["score_mean", "score_std"]].tolist() == \
+        pytest.approx([0.15, 0.05])
+    assert n.loc[("toy-stochastic", 4, "ad-ql"), "aux_delay"] == 1
+    wide = render_normalized(golden)
+    assert wide.headers[-3:] == ["a-ql", "ad-ql", "ad-sac"]
+    assert "0.55 ± 0.05 (Δτ=1)" in wide.rows[1]
+
+
+def test_auc_selection_prefers_the_early_learner() -> None:
+    rows = []
+    for s in range(3):
+        rows += trial_rows("toy", 3, 0.0, "ad-ql", 0, s, [0.0, 0.0, 0.0, 10.0])  # late, higher
+        rows += trial_rows("toy", 3, 0.0, "ad-ql", 1, s, [8.0, 8.0, 8.0, 8.0])   # early, flat
+    df = pd.DataFrame(rows)
+    final = _analyze(df, selection="final").best_aux_delay.iloc[0]
+    auc = _analyze(df, selection="auc").best_aux_delay.iloc[0]
+    assert (final["aux_delay_best"], auc["aux_delay_best"]) == (0, 1)
+    assert final["scale"] == "raw" and math.isnan(final["relative_score"])
+    assert auc["score_mean"] == pytest.approx(8.0)
+
+
+def test_exact_tie_goes_to_the_smaller_aux_delay() -> None:
+    rows = []
+    for s in range(2):
+        rows += trial_rows("toy", 3, 0.0, "ad-ql", 0, s, ramp(5.0))
+        rows += trial_rows("toy", 3, 0.0, "ad-ql", 2, s, ramp(5.0))
+    r = _analyze(pd.DataFrame(rows)).best_aux_delay.iloc[0]
+    assert r["aux_delay_best"] == 0 and r["tie"] and math.isnan(r["p_beats_zero"])
+
+
+def test_renderers_markdown_and_booktabs(golden: Analysis) -> None:
+    t = render_best(golden)
+    md = to_markdown(t)
+    assert md.splitlines()[0].startswith("| env | Δ | p | algo |")
+    assert len(md.splitlines()) == 2 + len(golden.best_aux_delay)
+    tex = to_latex(t)
+    for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}"):
+        assert rule in tex
+    assert r"0.55 $\pm$ 0.05" in tex and "measured@4000" in tex
+    assert tex_cell("a_b & 5% ±") == r"a\_b \& 5\% $\pm$"
+    assert to_markdown(type(t)("x", ["a"], ["a"], [["p|q"]], pd.DataFrame())) == \
+        "| a |\n|---|\n| p\\|q |\n"
