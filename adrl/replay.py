@@ -255,17 +255,21 @@ class TrajectoryReplay:
 
     def latest(self, *, delay: int, aux_delay: int | None = None, gamma: float = 0.99
                ) -> TransitionBatch | None:
-        """The newest complete 1-step transition, or None (for online learners).
+        """The 1-step transitions completed by the most recent ``add`` (for online learners).
 
-        Row total-2 is it: in a running episode s_{t+1} becomes known only with the next add,
-        and after an episode's last step the newest row is its end row. Called once per env
-        step, this visits every transition exactly once, one step late within an episode.
+        Within an episode s_{t+1} becomes known only with the next add, so each add completes
+        the previous step's transition (B = 1); the add that ends an episode also completes its
+        own (B = 2); the first add of an episode completes none (None). Called after every add,
+        this visits every transition exactly once, in order.
         """
-        rows = np.array([self.total - 2])
-        if rows[0] < self.oldest:
+        newest = self.total - 1
+        if newest < self.oldest:
             return None
+        start = self.total - (3 if self.is_end[newest % self.capacity] else 2)
+        rows = np.arange(max(start, self.oldest), self.total - 1)
         valid, m = self._lookahead(rows, 1)
-        if not valid[0]:
+        rows, m = rows[valid], m[valid]
+        if len(rows) == 0:
             return None
         return self.batch(rows, m, delay=delay, aux_delay=aux_delay, gamma=gamma)
 
