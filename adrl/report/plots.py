@@ -31,7 +31,7 @@ DPI = 110
 def slug(*parts: object) -> str:
     """A filename-safe name from key parts."""
     text = "_".join(str(p) for p in parts)
-    return re.sub(r"[^A-Za-z0-9.=-]+", "-", text).strip("-")
+    return re.sub(r"[^A-Za-z0-9._=-]+", "-", text).strip("-")
 
 
 def _save(fig: Figure, path: Path) -> Path:

@@ -176,10 +176,3 @@ def intervals_overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
     """Whether closed intervals [a0, a1] and [b0, b1] share a point."""
     return bool(a[0] <= b[1] and b[0] <= a[1])
 
-
-def argmax_first(values: Sequence[float]) -> int:
-    """Index of the largest finite value, the first one on exact ties (i.e. the smaller Δτ)."""
-    v = np.asarray(values, dtype=float)
-    if v.size == 0 or not np.isfinite(v).any():
-        raise ValueError("argmax_first needs at least one finite value")
-    return int(np.argmax(np.where(np.isfinite(v), v, -np.inf)))

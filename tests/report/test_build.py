@@ -1,0 +1,94 @@
+"""adrl.report.build end to end on synthetic sweeps: golden Markdown, files, page, bad input."""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from report_synth import golden_table, ramp, trial_rows
+
+from adrl.cli import main
+from adrl.report import build_report
+from adrl.report.load import ReportError
+
+GOLDEN = Path(__file__).parent / "golden" / "report.md"
+# Matches src=/href= values and CSS url(...) that would make the page fetch something.
+EXTERNAL = re.compile(
+    r"""(?:src|href|action)\s*=\s*["']?\s*(?:(?!data:)[a-z][a-z0-9+.-]*:|//)"""
+    r"""|url\(\s*["']?(?!data:)|@import""", re.I)
+
+
+def _markdown_body(path: Path) -> str:
+    # The provenance section names a tmp path and times; everything above it is deterministic.
+    return path.read_text().split("## Provenance")[0]
+
+
+def test_golden_markdown(make_sweep: Callable[..., Path]) -> None:
+    report = build_report(make_sweep(golden_table()), make_plots=False)
+    body = _markdown_body(report.out_dir / "report.md")
+    if os.environ.get("ADRL_UPDATE_GOLDEN"):
+        GOLDEN.write_text(body)
+    assert body == GOLDEN.read_text(), "report.md changed; ADRL_UPDATE_GOLDEN=1 rewrites it"
+
+
+def test_all_files_written_and_page_is_self_contained(make_sweep: Callable[..., Path]) -> None:
+    rows = []
+    for s, f in enumerate([2, 3, 2]):
+        rows += trial_rows("toy-stochastic", 4, 0.1, "ad-ql", 0, s, ramp(f))
+        rows += trial_rows("toy-stochastic", 4, 0.1, "ad-ql", 1, s, ramp(f + 3))
+    sweep = make_sweep(pd.DataFrame(rows))
+    (sweep / "spec.yaml").write_text("name: synthetic\ngroups: []\n")
+    report = build_report(sweep)
+    out = sweep / "report"
+    for name in ("best_aux_delay", "per_aux_delay", "normalized_scores", "references"):
+        for ext in ("md", "csv", "tex"):
+            assert (out / "tables" / f"{name}.{ext}").stat().st_size > 0
+    assert sorted(p.name for p in report.plots) == [
+        "best_aux_delay_vs_delay.png", "curves_toy-stochastic_4_0.1_ad-ql_4000.png",
+        "efficiency_toy-stochastic_4_0.1_ad-ql_4000.png",
+        "heatmap_toy-stochastic_0.1_ad-ql_4000.png"]
+    for p in report.plots:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    page = (out / "index.html").read_text()
+    assert EXTERNAL.findall(page) == []
+    assert page.count('<table class="data"') == 2  # normalized/references empty: no refs
+    assert page.count("data:image/png;base64,") == 4
+    assert "name: synthetic" in page and "abc123" in page  # spec and commit provenance
+    csv = pd.read_csv(out / "tables" / "best_aux_delay.csv")
+    assert csv.loc[0, "aux_delay_best"] == 1 and csv.loc[0, "scale"] == "raw"
+
+
+def test_external_reference_check_can_fail() -> None:
+    assert EXTERNAL.findall('<img src="https://cdn.example/x.png">')
+    assert EXTERNAL.findall("<link href='//cdn.example/x.css'>")
+    assert EXTERNAL.findall('<script src="file:///etc/x.js">')
+    assert EXTERNAL.findall("body { background: url(http://x/y.png) }")
+    assert EXTERNAL.findall('<img src="data:image/png;base64,AAAA"><a href="#top">') == []
+
+
+def test_failed_build_keeps_the_previous_report(make_sweep: Callable[..., Path]) -> None:
+    sweep = make_sweep(golden_table())
+    build_report(sweep, make_plots=False)
+    before = (sweep / "report" / "report.md").read_text()
+    pd.DataFrame({"env": ["x"]}).to_parquet(sweep / "results.parquet")
+    with pytest.raises(ReportError, match="lacks required columns"):
+        build_report(sweep, make_plots=False)
+    assert (sweep / "report" / "report.md").read_text() == before
+    assert [p.name for p in sweep.iterdir() if p.name.startswith(".")] == []
+
+
+def test_cli_report_ok_and_bad_input(make_sweep: Callable[..., Path], tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    sweep = make_sweep(golden_table())
+    assert main(["report", str(sweep), "--no-plots", "--n-boot", "200"]) == 0
+    out, err = capsys.readouterr()
+    assert "3 groups with a Δτ_best" in out and "no completed Δτ=0 run" in err
+    (tmp_path / "foreign").mkdir()
+    assert main(["report", str(tmp_path / "foreign")]) == 2
+    assert "not a sweep directory" in capsys.readouterr().err
+    assert main(["report"]) == 2
+    assert "give SWEEP_DIR" in capsys.readouterr().err
