@@ -116,6 +116,9 @@ class TanhGaussianActor(nn.Module):
         high: (A,) upper action bounds.
     """
 
+    scale: torch.Tensor  # (A,) half-widths of the Box (a buffer: saved, not trained)
+    bias: torch.Tensor  # (A,) centres of the Box
+
     def __init__(self, in_dim: int, hidden: Sequence[int], low: np.ndarray, high: np.ndarray):
         super().__init__()
         self.action_dim = len(low)
