@@ -60,7 +60,7 @@ def _coerce(key: str, raw: str, default: Any) -> Any:
         if isinstance(default, tuple):
             return tuple(int(v) for v in raw.split(",") if v)
     except ValueError as err:
-        raise ConfigError(f"--set {key}={raw!r} must be a {type(default).__name__}") from err
+        raise ConfigError(f"--set {key}={raw!r} must be of type {type(default).__name__}") from err
     return raw
 
 
@@ -89,7 +89,8 @@ def _train(args: argparse.Namespace) -> int:
     if config_path.exists():
         existing = json.loads(config_path.read_text()).get("config")
         if existing != resolved:
-            changed = sorted(k for k in resolved if existing is None or existing.get(k) != resolved[k])
+            old = existing or {}
+            changed = sorted(k for k in resolved if old.get(k) != resolved[k])
             raise ConfigError(
                 f"--out {out} holds a run with a different config (differs in {changed}); "
                 "choose another directory"
@@ -177,7 +178,50 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument("--host", default="127.0.0.1")
     dash.add_argument("--port", type=int, default=8080)
     dash.set_defaults(func=_dashboard)
+
+    sw = sub.add_parser("sweep", help="find the best auxiliary delay: Ray Tune + Optuna sweep",
+                        description="Run (or resume) a sweep over Δτ candidates × seeds for "
+                        "each (env, Δ, p, algo) group; YAML spec values can be overridden.")
+    sw.add_argument("--spec", default=None,
+                    help="YAML under sweeps/ (default: chosen by --env: toy/acrobot/mujoco)")
+    sw.add_argument("--env", default=None, help="env id(s), comma-separated")
+    sw.add_argument("--delay", default=None, help="delay(s) Δ, comma-separated")
+    sw.add_argument("--noise", default=None, help="action-noise probability p (list ok)")
+    sw.add_argument("--algo", default=None, help="algorithm (default: the spec's)")
+    sw.add_argument("--aux-delays", default=None, help="Δτ candidates: 0,2,4 or 0..5 or auto")
+    sw.add_argument("--seeds", default=None, help="seeds per candidate: a count or a list")
+    sw.add_argument("--profile", choices=("smoke", "quick", "paper"), default=None)
+    sw.add_argument("--pruner", default=None, help="override the spec's pruner type")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="fixed hyper-parameter override (repeatable)")
+    sw.add_argument("--workers", type=int, default=None,
+                    help="concurrent trials (default: all local cores / the cluster's CPUs)")
+    sw.add_argument("--address", default=None,
+                    help="existing Ray cluster (default: $RAY_ADDRESS, else local Ray)")
+    sw.add_argument("--out", default=None, help="sweep directory (default runs/sweeps/NAME)")
+    sw.add_argument("--name", default=None, help="sweep name (default: the spec's)")
+    sw.add_argument("--plan-only", action="store_true", help="print the plan and exit")
+    sw.add_argument("--no-probe", action="store_true", help="skip the throughput probe")
+    sw.add_argument("--no-report", action="store_true", help="do not build the report after")
+    sw.add_argument("--verbose", action="store_true", help="show Ray's own logs")
+    sw.set_defaults(func=_sweep)
     return parser
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    from adrl.sweep.command import run
+
+    code, sweep_dir = run(args)
+    # The sweep and report wings never import each other; the CLI chains them.
+    if code == 0 and sweep_dir is not None and not args.no_report \
+            and importlib.util.find_spec("adrl.report") is not None:
+        rc = main(["report", str(sweep_dir)])
+        if rc != 0:
+            print(f"adrl sweep: the report failed (exit {rc}); results are in {sweep_dir}",
+                  file=sys.stderr)
+    return code
 
 
 def _report(args: argparse.Namespace) -> int:

@@ -155,10 +155,11 @@ class TrajectoryReplay:
         offsets = np.arange(-delay, 0)  # (k,) a_{t-k} .. a_{t-1}
         act_rows = (rows[:, None] + offsets[None, :]) % self.capacity  # (B, k)
         before_start = offsets[None, :] < -back[:, None]  # (B, k) slots "before the episode"
-        if self.spaces.discrete:
-            acts = self._eye[self.actions[act_rows]]  # (B, k, n)
-        else:
-            acts = self.actions[act_rows]  # (B, k, A)
+        acts: np.ndarray = (
+            self._eye[self.actions[act_rows]]  # (B, k, n) one-hot
+            if self.spaces.discrete
+            else self.actions[act_rows]  # (B, k, A)
+        )
         acts[before_start] = 0.0
         return np.concatenate([state, acts.reshape(len(rows), -1)], axis=1)
 

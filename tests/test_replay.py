@@ -120,7 +120,7 @@ def test_sample_is_sample_rows_then_batch() -> None:
                       rng=np.random.default_rng(1))
     rows, m = replay.sample_rows(16, 2, np.random.default_rng(1))
     b = replay.batch(rows, m, delay=3, aux_delay=1, gamma=0.9)
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
 
 
@@ -130,7 +130,7 @@ def test_unsampleable_rows_are_never_drawn() -> None:
     replay = TrajectoryReplay(64, sp, max_delay=6)
     log = fill(replay, 200, rng)
     rows, m = replay.sample_rows(4000, 3, rng)
-    for row, k in zip(rows, m):
+    for row, k in zip(rows, m, strict=True):
         assert not log[row][7]  # no end rows
         assert row + k < replay.total  # look-ahead rows exist
         assert row - min(6, log[row][1]) >= replay.oldest  # oldest rows' windows were cut
@@ -145,7 +145,7 @@ def test_episode_cut_without_end_row_is_not_bridged() -> None:
     replay = TrajectoryReplay(1000, sp, max_delay=3)
     log = fill(replay, 300, rng, cut_at=37)
     rows, m = replay.sample_rows(3000, 4, rng)
-    for row, k in zip(rows, m):
+    for row, k in zip(rows, m, strict=True):
         assert log[row + k][0] == log[row][0]
 
 
@@ -192,7 +192,7 @@ def test_state_dict_round_trip() -> None:
     b.load_state_dict(a.state_dict())
     ba = a.sample(32, delay=4, aux_delay=1, n_step=3, rng=np.random.default_rng(9))
     bb = b.sample(32, delay=4, aux_delay=1, n_step=3, rng=np.random.default_rng(9))
-    for x, y in zip(ba, bb):
+    for x, y in zip(ba, bb, strict=True):
         np.testing.assert_array_equal(x, y)
 
 

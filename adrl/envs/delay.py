@@ -154,7 +154,7 @@ class RandomDelay(ObservationDelay):
     k_t = min{k : d_{t-k} ≤ k} ≤ max_delay, followed by the actions taken since then, laid out in
     the same (S + max_delay·A,) vector as ``ObservationDelay(env, max_delay)``:
 
-        x_t = concat(s_{t-k_t}, 0, ..., 0, a_{t-k_t}, ..., a_{t-1})      (max_delay - k_t zero slots)
+        x_t = concat(s_{t-k_t}, 0, ..., 0, a_{t-k_t}, ..., a_{t-1})   (max_delay - k_t zero slots)
 
     This is exactly the constant wrapper's padding rule applied to a state of age k_t, so with
     k_t = max_delay it equals the constant-delay observation. ``info["obs_delay"]`` holds k_t.

@@ -1,0 +1,54 @@
+"""TrialConfig: every invalid input fails at construction with a one-line message naming it."""
+
+from __future__ import annotations
+
+import pytest
+
+from adrl.config import TrialConfig
+from adrl.errors import ConfigError
+
+
+def make(**kw):
+    base = {"algo": "random", "env": "Pendulum-v1", "delay": 3, "seed": 0, "total_steps": 100}
+    base.update(kw)
+    return TrialConfig(**base)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"env": "NoSuchEnv-v0"}, "env='NoSuchEnv-v0'"),
+        ({"delay": -1}, "delay=-1 must be an integer >= 0"),
+        ({"noise": 1.5}, r"noise=1.5 must be in \[0, 1\]"),
+        ({"noise": -0.1}, "noise=-0.1"),
+        ({"algo": "nope"}, "algo='nope' is unknown"),
+        ({"total_steps": 0}, "total_steps=0"),
+        ({"seed": -3}, "seed=-3"),
+        ({"behavior": "greedy"}, "behavior='greedy'"),
+        ({"aux_delay": 1}, "aux_delay=1 is only used by AD algorithms"),
+        ({"delay": True}, "delay=True"),
+        ({"hparams": {"nope": 1}}, "hyper-parameter 'nope'"),
+    ],
+)
+def test_invalid_fields_are_named(changes, message) -> None:
+    with pytest.raises(ConfigError, match=message):
+        make(**changes)
+
+
+def test_resolved_config_round_trips() -> None:
+    cfg = make(noise=0.1, eval_interval=10)
+    again = TrialConfig.from_dict(cfg.to_dict())
+    assert again == cfg
+    assert cfg.to_dict()["hparams"] == {"learning_starts": 0}
+    assert cfg.effective_delay == 3
+
+
+def test_config_is_frozen() -> None:
+    cfg = make()
+    with pytest.raises(AttributeError):
+        cfg.delay = 4  # type: ignore[misc]
+
+
+def test_from_dict_refuses_unknown_keys() -> None:
+    with pytest.raises(ConfigError, match="'colour'"):
+        TrialConfig.from_dict({**make().to_dict(), "colour": "red"})
