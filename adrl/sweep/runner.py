@@ -144,14 +144,17 @@ def ray_session(sweep_dir: Path, workers: int | None, address: str | None,
         if address:
             ray.init(address=address, **kwargs)
         else:
-            ray.init(num_cpus=workers or os.cpu_count(), _temp_dir=str(store.ray_temp_dir(
-                sweep_dir)), **kwargs)
+            temp = store.ray_temp_dir(sweep_dir)
+            store.reap_stale_ray(temp)  # agents left behind by a kill -9'd earlier driver
+            ray.init(num_cpus=workers or os.cpu_count(), _temp_dir=str(temp), **kwargs)
         owned = True
     try:
         yield max(1, int(ray.cluster_resources().get("CPU", 1)))
     finally:
         if owned:
             ray.shutdown()
+            if not address:
+                store.reap_stale_ray(store.ray_temp_dir(sweep_dir))
 
 
 def _search_space(spec: SweepSpec, group: Group) -> dict[str, Any]:

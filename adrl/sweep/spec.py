@@ -11,7 +11,8 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
     aux_delays: auto          # auto = 0..min(5, Δ-1); or a list [0, 2, 4]; or "0..5" (inclusive)
     profile: quick            # smoke | quick | paper (each overridable under `profiles:`)
     profiles:
-      smoke: {total_steps: 3000, eval_interval: 1000, eval_episodes: 2, seeds: 2}
+      smoke: {total_steps: 3000, eval_interval: 1000, eval_episodes: 2, seeds: 2,
+              hparams: {learning_starts: 500}}   # budget-tied overrides win over `hparams`
     hparams: {lr: 0.001}      # fixed overrides of the algo's Hyperparams
     search:                   # optional: extra hyper-parameters searched by TPE
       lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
@@ -66,6 +67,7 @@ class Budget:
     total_steps: int
     eval_interval: int
     eval_episodes: int
+    hparams: Mapping[str, Any] = field(default_factory=dict)  # budget-tied, e.g. learning_starts
 
 
 @dataclass(frozen=True)
@@ -212,6 +214,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     hparams = data.get("hparams") or {}
     if not isinstance(hparams, Mapping):
         raise ConfigError("spec key 'hparams' must be a mapping of hyper-parameter: value")
+    hparams = {**hparams, **budget.hparams}  # the profile's budget-tied values win
     search = _search(data.get("search") or {})
     clash = sorted(set(hparams) & {s.name for s in search})
     if clash:
@@ -271,7 +274,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         behavior=str(data.get("behavior", "paper")),
         checkpoint_every=_int("checkpoint_every", data.get("checkpoint_every", 1), 1),
     )
-    _check_trials(spec)
+    check_trials(spec)
     from adrl.sweep.pruning import make_pruner
 
     make_pruner(spec.pruner, spec.pruner_args, spec.budget)  # bad pruner arguments fail here
@@ -338,13 +341,17 @@ def _budget(data: Mapping[str, Any]) -> tuple[Budget, int]:
             raise ConfigError(f"spec key 'profiles.{name}' is unknown; choose {PROFILES}")
         if not isinstance(section, Mapping):
             raise ConfigError(f"spec key 'profiles.{name}' must be a mapping")
-        bad = sorted(set(section) - set(_PROFILE_KEYS))
+        bad = sorted(set(section) - {*_PROFILE_KEYS, "hparams"})
         if bad:
             raise ConfigError(f"spec key 'profiles.{name}.{bad[0]}' is unknown; "
                               f"allowed {list(_PROFILE_KEYS)}")
     merged = {**DEFAULT_PROFILES[profile], **(table.get(profile) or {})}
     vals = {k: _int(f"profiles.{profile}.{k}", merged[k], 1) for k in _PROFILE_KEYS}
-    budget = Budget(profile, vals["total_steps"], vals["eval_interval"], vals["eval_episodes"])
+    hparams = merged.get("hparams") or {}
+    if not isinstance(hparams, Mapping):
+        raise ConfigError(f"spec key 'profiles.{profile}.hparams' must be a mapping")
+    budget = Budget(profile, vals["total_steps"], vals["eval_interval"], vals["eval_episodes"],
+                    dict(hparams))
     if budget.eval_interval > budget.total_steps:
         raise ConfigError(f"spec key 'profiles.{profile}.eval_interval'={budget.eval_interval} "
                           f"must be <= total_steps={budget.total_steps}")
@@ -391,7 +398,7 @@ def _search(raw: Any) -> tuple[SearchParam, ...]:
     return tuple(out)
 
 
-def _check_trials(spec: SweepSpec) -> None:
+def check_trials(spec: SweepSpec) -> None:
     """Build one TrialConfig per group (and search corner) so bad envs/hparams fail now."""
     for group in spec.groups:
         where = f"group env={group.env} delay={group.delay} noise={group.noise}"

@@ -11,9 +11,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import signal
+import time
 from pathlib import Path
 from typing import Any
 
@@ -88,3 +91,54 @@ def check_or_write_spec(sweep_dir: Path, spec: SweepSpec) -> bool:
     tmp.write_text(json.dumps(meta, indent=2) + "\n")
     os.replace(tmp, path)
     return False
+
+
+def reap_stale_ray(temp_dir: Path, grace_s: float = 3.0) -> list[int]:
+    """Stop leftovers of this sweep's earlier local Ray sessions whose raylet is gone.
+
+    After ``kill -9`` of a driver, Ray's reaper stops the raylet and GCS, but the node's
+    dashboard / runtime-env agents can outlive it. They are found by the node ids recorded
+    in ``<temp_dir>/session_*`` (``*_port_<node id>`` files) and their ``RAY_RAYLET_PID``,
+    so only processes of this sweep's dead sessions are touched.
+
+    Returns:
+        The pids that were signalled.
+    """
+    nodes: set[str] = set()
+    for f in Path(temp_dir).glob("session_*/gcs_server_port_*"):
+        nodes.add(f.name.rsplit("_", 1)[-1])
+    if not nodes:
+        return []
+    victims = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            env = dict(
+                kv.split("=", 1) for kv in (proc / "environ").read_bytes().decode(
+                    errors="replace").split("\0") if "=" in kv)
+        except OSError:
+            continue
+        if env.get("RAY_NODE_ID") in nodes and not _alive(env.get("RAY_RAYLET_PID")):
+            victims.append(int(proc.name))
+    for pid in victims:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    while victims and time.monotonic() < deadline and any(_alive(str(p)) for p in victims):
+        time.sleep(0.1)
+    for pid in victims:
+        if _alive(str(pid)):
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+    return victims
+
+
+def _alive(pid: str | None) -> bool:
+    if not pid or not pid.isdigit():
+        return False
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[-1].split()[0] != "Z"  # a zombie is not alive

@@ -1,0 +1,138 @@
+"""``adrl sweep``: command-line values → spec overrides, default spec and sweep directory.
+
+The parser lives in :mod:`adrl.cli`; this module turns its namespace into a validated
+:class:`~adrl.sweep.spec.SweepSpec` and a sweep directory, then runs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from adrl.errors import ConfigError
+from adrl.sweep.spec import SweepSpec, load_spec, parse_aux_delays
+
+SPEC_DIR = Path(__file__).resolve().parents[2] / "sweeps"
+
+
+def find_spec_file(name: str | None, env: str | None) -> Path:
+    """The YAML to read: ``--spec`` (a path or a name under sweeps/), else one chosen by env.
+
+    Without ``--spec``: toy ids → ``toy.yaml``, discrete-action envs → ``acrobot.yaml``,
+    continuous-action envs → ``mujoco-stochastic.yaml``.
+    """
+    if name:
+        for cand in (Path(name), Path("sweeps") / name, Path("sweeps") / f"{name}.yaml",
+                     SPEC_DIR / name, SPEC_DIR / f"{name}.yaml"):
+            if cand.is_file():
+                return cand
+        raise ConfigError(f"--spec {name}: no such file (looked in ./, sweeps/ and {SPEC_DIR})")
+    if not env:
+        raise ConfigError("--spec or --env is required (e.g. --env Acrobot-v1 --delay 10)")
+    from adrl.envs import LOCAL_ENVS, env_spaces
+
+    first = env.split(",")[0].strip()
+    if first in LOCAL_ENVS:
+        stem = "toy"
+    else:
+        stem = "acrobot" if env_spaces(first).discrete else "mujoco-stochastic"
+    for base in (Path("sweeps"), SPEC_DIR):
+        if (base / f"{stem}.yaml").is_file():
+            return base / f"{stem}.yaml"
+    raise ConfigError(f"default spec {stem}.yaml not found in sweeps/; pass --spec")
+
+
+def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
+    """Spec keys set on the command line (None = keep the YAML's value)."""
+    out: dict[str, Any] = {
+        "envs": _split(args.env),
+        "delays": _split(args.delay),
+        "noises": _split(args.noise),
+        "algo": args.algo,
+        "profile": args.profile,
+        "aux_delays": parse_aux_delays(args.aux_delays) if args.aux_delays else None,
+        "seeds": _seeds(args.seeds) if args.seeds else None,
+        "name": args.name,
+    }
+    if args.pruner:
+        out["pruner"] = {"type": args.pruner}
+    return out
+
+
+def default_sweep_dir(spec: SweepSpec, args: argparse.Namespace) -> Path:
+    """``runs/sweeps/<spec name>-<profile>``, or named after the task when it was overridden."""
+    if args.out:
+        return Path(args.out)
+    if args.env or args.delay or args.noise:
+        envs = "+".join(sorted({g.env for g in spec.groups}))
+        delays = "+".join(str(d) for d in sorted({g.delay for g in spec.groups}))
+        noises = "+".join(f"{p:g}" for p in sorted({g.noise for g in spec.groups}))
+        stem = f"{envs}-d{delays}-p{noises}-{spec.groups[0].algo}"
+    else:
+        stem = spec.name
+    stem = re.sub(r"[^A-Za-z0-9_.+-]", "_", f"{stem}-{spec.budget.profile}")
+    return Path("runs") / "sweeps" / stem
+
+
+def resolve(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
+    """Spec (with overrides and ``--set`` hyper-parameters) and sweep directory."""
+    path = find_spec_file(args.spec, args.env)
+    overrides = overrides_from(args)
+    spec = load_spec(path, overrides)
+    if args.set:  # command-line hyper-parameters win over the YAML's and the profile's
+        import dataclasses
+
+        from adrl.cli import parse_overrides
+        from adrl.sweep.spec import check_trials
+
+        hp = {**spec.hparams, **parse_overrides(spec.groups[0].algo, args.set)}
+        spec = dataclasses.replace(spec, hparams=hp)
+        check_trials(spec)
+    return spec, default_sweep_dir(spec, args)
+
+
+def run(args: argparse.Namespace) -> tuple[int, Path | None]:
+    """Run ``adrl sweep``; returns (exit code, sweep dir when it finished)."""
+    from adrl.sweep.plan import make_plan
+
+    spec, sweep_dir = resolve(args)
+    if args.plan_only:
+        plan = make_plan(spec, args.workers or _cpus(), probe=not args.no_probe)
+        print(plan.describe(spec))
+        print(f"[sweep] would write to {sweep_dir}")
+        return 0, None
+    from adrl.sweep.runner import SweepInterrupted, run_sweep
+
+    try:
+        run_sweep(spec, sweep_dir, workers=args.workers, address=args.address,
+                  probe=not args.no_probe, verbose=args.verbose)
+    except (SweepInterrupted, KeyboardInterrupt) as err:
+        print(f"[sweep] {err or 'interrupted'}; re-run the same command to resume",
+              file=sys.stderr)
+        return 130, None
+    return 0, sweep_dir
+
+
+def _cpus() -> int:
+    import os
+
+    return os.cpu_count() or 1
+
+
+def _split(value: str | None) -> list[str] | None:
+    if value is None:
+        return None
+    return [v.strip() for v in str(value).split(",") if v.strip()]
+
+
+def _seeds(value: str) -> Any:
+    value = value.strip()
+    if "," in value:
+        return [int(v) for v in value.split(",") if v.strip()]
+    try:
+        return int(value)
+    except ValueError as err:
+        raise ConfigError(f"--seeds {value!r} must be a count (3) or a list (0,1,2)") from err
