@@ -1,0 +1,109 @@
+"""Shared tabular pieces: hyper-parameter validation, TD step sizes, ε-greedy, the step tracker."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adrl.envs import env_spaces, make_env
+from adrl.errors import ConfigError
+from adrl.replay import TrajectoryReplay
+from adrl.tabular.qtable import (
+    Hyperparams,
+    QTable,
+    StepTracker,
+    argmax_random,
+    epsilon_greedy,
+    resolve_gamma,
+)
+
+
+def test_hyperparams_defaults_and_validation():
+    hp = Hyperparams()
+    assert (hp.lr, hp.epsilon, hp.gamma, hp.lr_decay) == (0.2, 0.1, None, 0.0)
+    assert Hyperparams(gamma="0.9").gamma == 0.9  # the CLI's --set passes text
+    for bad, field in [({"lr": 0.0}, "lr="), ({"epsilon": 1.5}, "epsilon="),
+                       ({"gamma": 2.0}, "gamma="), ({"lr_decay": -1.0}, "lr_decay="),
+                       ({"buffer_size": 8}, "buffer_size="), ({"gamma": "x"}, "gamma=")]:
+        with pytest.raises(ConfigError, match=field):
+            Hyperparams(**bad)
+
+
+def test_gamma_defaults_to_the_toys():
+    assert resolve_gamma(Hyperparams(), "toy-deterministic") == 1.0
+    assert resolve_gamma(Hyperparams(), "toy-tradeoff") == 0.95
+    assert resolve_gamma(Hyperparams(gamma=0.5), "toy-tradeoff") == 0.5
+
+
+def test_td_update_constant_and_decaying_step():
+    q = QTable(2, q_init=1.0)
+    assert q.td_update(b"x", 0, 3.0, 0.5, 0.0) == 2.0  # TD error from the initial 1.0
+    assert q.rows[b"x"].tolist() == [2.0, 1.0]
+    q.td_update(b"x", 0, 3.0, 0.5, 0.0)
+    assert q.rows[b"x"][0] == 2.5
+    d = QTable(1)
+    d.td_update(b"y", 0, 4.0, 1.0, 1.0)  # α_1 = 1: jumps to the target
+    d.td_update(b"y", 0, 0.0, 1.0, 1.0)  # α_2 = 1/2: the running mean
+    d.td_update(b"y", 0, 2.0, 1.0, 1.0)  # α_3 = 1/3
+    assert d.rows[b"y"][0] == pytest.approx(2.0)
+    assert d.counts[b"y"][0] == 3
+
+
+def test_argmax_random_breaks_ties_uniformly():
+    rng = np.random.default_rng(0)
+    picks = [argmax_random(np.array([1.0, 3.0, 3.0, 0.0]), rng) for _ in range(2000)]
+    assert set(picks) == {1, 2}
+    assert abs(np.mean(np.array(picks) == 1) - 0.5) < 0.05
+    assert argmax_random(np.array([0.0, 2.0, 1.0]), rng) == 1
+
+
+def test_epsilon_greedy_rate():
+    rng = np.random.default_rng(1)
+    acts = np.array([epsilon_greedy(3, 4, 0.2, rng) for _ in range(20000)])
+    # a uniform action is non-greedy 3/4 of the time: rate ε·3/4 = 0.15
+    assert abs(np.mean(acts != 3) - 0.15) < 0.01
+    assert all(epsilon_greedy(2, 4, 0.0, rng) == 2 for _ in range(100))
+
+
+@pytest.mark.parametrize(("env_id", "delay", "aux"), [("toy-tradeoff", 3, 1),
+                                                       ("toy-deterministic", 2, 0)])
+def test_step_tracker_emits_every_transition_once_with_the_env_views(env_id, delay, aux):
+    """Ground truth straight from the env: (x_t, x^τ_t, a_t, r_t, x_{t+1}, x^τ_{t+1})."""
+    env = make_env(env_id, delay=delay, seed=0)
+    spaces = env_spaces(env_id)
+    replay = TrajectoryReplay(1024, spaces, delay)
+    tracker = StepTracker(delay, aux, gamma=0.9)
+    rng = np.random.default_rng(0)
+    truth, got = [], []
+    x, info = env.reset(seed=0)
+    state = info["state"]
+    for _ in range(250):  # 2.5 episodes
+        x_aux = env.view(aux)
+        a = int(rng.integers(spaces.n_actions))
+        tracker.observe(x, x_aux, a)
+        x2, r, term, trunc, info = env.step(a)
+        truth.append((x.tobytes(), x_aux.tobytes(), a, float(np.float32(r)), 0.0 if term else 0.9,
+                      x2.tobytes(), env.view(aux).tobytes()))
+        replay.add(state, a, float(r), term, trunc, info["state"])
+        state = info["state"]
+        got += [(t.x, t.x_aux, t.action, t.reward, t.cont, t.x_next, t.x_aux_next)
+                for t in tracker.collect(replay)]
+        x = x2
+        if term or trunc:
+            x, info = env.reset()
+            state = info["state"]
+    # every transition of a finished episode has been emitted, in order
+    assert got == truth[: len(got)] and len(got) >= len(truth) - 1
+    assert any(t[4] == 0.0 for t in truth) == (env_id == "toy-deterministic")
+
+
+def test_step_tracker_skips_steps_it_did_not_see():
+    spaces = env_spaces("toy-tradeoff")
+    replay = TrajectoryReplay(64, spaces, 2)
+    tracker = StepTracker(2, None, gamma=0.9)
+    s = np.eye(2, dtype=np.float32)[0]
+    replay.add(s, 1, 1.0, False, False, s)
+    assert tracker.collect(replay) == []  # no observe(): nothing to emit, no crash
+    tracker.observe(np.zeros(10, np.float32), None, 3)
+    replay.add(s, 2, 1.0, False, False, s)  # the replay holds another action than observed
+    assert tracker.collect(replay) == []
