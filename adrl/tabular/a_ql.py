@@ -25,7 +25,7 @@ from adrl.tabular.qtable import (
     Transition,
     argmax_random,
     epsilon_greedy,
-    resolve_gamma,
+    resolve,
 )
 
 __all__ = ["AQLAgent", "Hyperparams", "build"]
@@ -38,16 +38,18 @@ class AQLAgent:
         hp: hyper-parameters.
         n_actions: number of discrete actions.
         delay: Δ.
-        gamma: the discount in use.
+        gamma: the discount in use. q_init: the initial table value in use.
         seed: seeds the agent's generator (exploration, tie-breaking).
     """
 
-    def __init__(self, hp: Hyperparams, n_actions: int, delay: int, gamma: float, seed: int):
+    def __init__(self, hp: Hyperparams, n_actions: int, delay: int, gamma: float,
+                 q_init: float, seed: int):
         self.hp = hp
         self.n_actions = n_actions
         self.delay = delay
         self.gamma = gamma
-        self.q = QTable(n_actions, hp.q_init)
+        self.q_init = q_init
+        self.q = QTable(n_actions, q_init)
         self.rng = np.random.default_rng([seed, 0xA91])
         self.tracker = StepTracker(delay, None, gamma)
         self.updates = 0
@@ -99,5 +101,5 @@ class AQLAgent:
 
 def build(config: TrialConfig, spaces: EnvSpaces) -> AQLAgent:
     """Construct the agent for a validated trial config (a toy env)."""
-    return AQLAgent(config.hparams, spaces.n_actions, config.delay,
-                    resolve_gamma(config.hparams, config.env), config.seed)
+    gamma, q_init = resolve(config.hparams, config.env)
+    return AQLAgent(config.hparams, spaces.n_actions, config.delay, gamma, q_init, config.seed)

@@ -35,7 +35,7 @@ from adrl.tabular.qtable import (
     Transition,
     argmax_random,
     epsilon_greedy,
-    resolve_gamma,
+    resolve,
 )
 
 __all__ = ["ADQLAgent", "Hyperparams", "build"]
@@ -49,20 +49,22 @@ class ADQLAgent:
         n_actions: number of discrete actions.
         delay: Δ. aux_delay: Δτ < Δ.
         gamma: the discount in use (resolved from the toy if ``hp.gamma`` is None).
+        q_init: the initial table value in use (resolved likewise).
         behavior: "paper" or "delayed".
         seed: seeds the agent's generator (exploration, tie-breaking).
     """
 
     def __init__(self, hp: Hyperparams, n_actions: int, delay: int, aux_delay: int,
-                 gamma: float, behavior: str, seed: int):
+                 gamma: float, q_init: float, behavior: str, seed: int):
         self.hp = hp
         self.n_actions = n_actions
         self.delay = delay
         self.aux_delay = aux_delay
         self.gamma = gamma
+        self.q_init = q_init
         self.behavior = behavior
-        self.q = QTable(n_actions, hp.q_init)
-        self.q_aux = QTable(n_actions, hp.q_init)
+        self.q = QTable(n_actions, q_init)
+        self.q_aux = QTable(n_actions, q_init)
         self.rng = np.random.default_rng([seed, 0xAD91])
         self.tracker = StepTracker(delay, aux_delay, gamma)
         self.updates = 0
@@ -135,5 +137,6 @@ class ADQLAgent:
 def build(config: TrialConfig, spaces: EnvSpaces) -> ADQLAgent:
     """Construct the agent for a validated trial config (a toy env, 0 ≤ Δτ < Δ)."""
     assert config.aux_delay is not None
-    return ADQLAgent(config.hparams, spaces.n_actions, config.delay, config.aux_delay,
-                     resolve_gamma(config.hparams, config.env), config.behavior, config.seed)
+    gamma, q_init = resolve(config.hparams, config.env)
+    return ADQLAgent(config.hparams, spaces.n_actions, config.delay, config.aux_delay, gamma,
+                     q_init, config.behavior, config.seed)

@@ -29,7 +29,10 @@ class Hyperparams:
         epsilon: probability of a uniform random action while training (0.1).
         gamma: discount; None takes the toy's own (``toy.gamma``: 1.0 deterministic, 0.95
             stochastic and trade-off).
-        q_init: value of unvisited table entries.
+        q_init: value of unvisited table entries; None: the toy's optimistic bound
+            (``toy.max_return(gamma)``: 1/(1-γ) for the stochastic and trade-off toys, 1 for
+            the deterministic one). Optimism makes the greedy policy try every action of a
+            state; from 0 it sticks with the first one that paid (measured in docs/tabular.md).
         learning_starts: env steps before the first update (0: learn from the first step).
         buffer_size: replay rows kept; the learners read only the newest transition, so this
             only needs to hold one delay window.
@@ -39,7 +42,7 @@ class Hyperparams:
     lr_decay: float = 0.0
     epsilon: float = 0.1
     gamma: float | None = None
-    q_init: float = 0.0
+    q_init: float | None = None
     learning_starts: int = 0
     buffer_size: int = 1024
 
@@ -57,8 +60,14 @@ class Hyperparams:
             raise ConfigError(f"epsilon={self.epsilon!r} must be in [0, 1]")
         if self.gamma is not None and (not _is_number(self.gamma) or not 0.0 <= self.gamma <= 1.0):
             raise ConfigError(f"gamma={self.gamma!r} must be in [0, 1] or None (the toy's)")
-        if not _is_number(self.q_init) or not math.isfinite(self.q_init):
-            raise ConfigError(f"q_init={self.q_init!r} must be a finite number")
+        if isinstance(self.q_init, str):  # `--set q_init=...` arrives as text (default None)
+            try:
+                object.__setattr__(self, "q_init", float(self.q_init))
+            except ValueError as err:
+                raise ConfigError(f"q_init={self.q_init!r} must be a finite number") from err
+        if self.q_init is not None and (not _is_number(self.q_init)
+                                        or not math.isfinite(self.q_init)):
+            raise ConfigError(f"q_init={self.q_init!r} must be a finite number or None")
         if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, int) \
                 or self.learning_starts < 0:
             raise ConfigError(f"learning_starts={self.learning_starts!r} must be an integer >= 0")
@@ -71,13 +80,14 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def resolve_gamma(hp: Hyperparams, env_id: str) -> float:
-    """The discount a learner uses: ``hp.gamma`` or the toy's own."""
-    if hp.gamma is not None:
-        return float(hp.gamma)
+def resolve(hp: Hyperparams, env_id: str) -> tuple[float, float]:
+    """The discount and initial table value a learner uses: ``hp``'s or the toy's own."""
     from adrl.tabular.toys import make_toy
 
-    return make_toy(env_id).gamma
+    toy = make_toy(env_id)
+    gamma = toy.gamma if hp.gamma is None else float(hp.gamma)
+    q_init = toy.max_return(gamma) if hp.q_init is None else float(hp.q_init)
+    return gamma, q_init
 
 
 class QTable:

@@ -94,6 +94,11 @@ class _Toy(gym.Env[int, int]):
         """The exact model of this toy (see :class:`TabularMDP`)."""
         raise NotImplementedError
 
+    def max_return(self, gamma: float) -> float:
+        """An upper bound of any discounted return (optimistic initial Q of the learners)."""
+        r_max = float(np.abs(self.tabular().R).max())
+        return r_max / (1.0 - gamma) if gamma < 1.0 else r_max * self.horizon
+
 
 def _check_horizon(horizon: int) -> None:
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
@@ -135,6 +140,9 @@ class DeterministicToy(_Toy):
         s2 = self._next(s, a)
         final = s2 != s and (s2 - 1) // 2 + 1 == self.horizon
         return (1.0 if final and a == 0 else 0.0), s2
+
+    def max_return(self, gamma: float) -> float:
+        return 1.0  # a single reward of 1, at the last step
 
     def tabular(self) -> TabularMDP:
         n_s = self.n_states

@@ -14,13 +14,13 @@ from adrl.tabular.qtable import (
     StepTracker,
     argmax_random,
     epsilon_greedy,
-    resolve_gamma,
+    resolve,
 )
 
 
 def test_hyperparams_defaults_and_validation():
     hp = Hyperparams()
-    assert (hp.lr, hp.epsilon, hp.gamma, hp.lr_decay) == (0.2, 0.1, None, 0.0)
+    assert (hp.lr, hp.epsilon, hp.gamma, hp.lr_decay, hp.q_init) == (0.2, 0.1, None, 0.0, None)
     assert Hyperparams(gamma="0.9").gamma == 0.9  # the CLI's --set passes text
     for bad, field in [({"lr": 0.0}, "lr="), ({"epsilon": 1.5}, "epsilon="),
                        ({"gamma": 2.0}, "gamma="), ({"lr_decay": -1.0}, "lr_decay="),
@@ -29,10 +29,11 @@ def test_hyperparams_defaults_and_validation():
             Hyperparams(**bad)
 
 
-def test_gamma_defaults_to_the_toys():
-    assert resolve_gamma(Hyperparams(), "toy-deterministic") == 1.0
-    assert resolve_gamma(Hyperparams(), "toy-tradeoff") == 0.95
-    assert resolve_gamma(Hyperparams(gamma=0.5), "toy-tradeoff") == 0.5
+def test_gamma_and_q_init_default_to_the_toys():
+    assert resolve(Hyperparams(), "toy-deterministic") == (1.0, 1.0)
+    assert resolve(Hyperparams(), "toy-tradeoff") == (0.95, pytest.approx(20.0))
+    assert resolve(Hyperparams(gamma=0.5, q_init=-1.0), "toy-tradeoff") == (0.5, -1.0)
+    assert Hyperparams(q_init="3").q_init == 3.0
 
 
 def test_td_update_constant_and_decaying_step():

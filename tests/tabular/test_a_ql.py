@@ -1,0 +1,48 @@
+"""Tabular A-QL: the TD target by hand and convergence to the optimal delayed value."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adrl.config import TrialConfig
+from adrl.tabular import solver as so
+from adrl.tabular.a_ql import AQLAgent
+from adrl.tabular.qtable import Hyperparams, Transition
+from adrl.tabular.toys import StochasticToy
+from adrl.trial import Trial
+
+
+def test_td_target_by_hand():
+    ag = AQLAgent(Hyperparams(lr=0.5), n_actions=2, delay=1, gamma=0.9, q_init=0.0, seed=0)
+    ag.q.rows[b"x'"] = np.array([2.0, 4.0])
+    ag.learn(Transition(b"x", None, 1, 1.0, 0.9, b"x'", None))
+    assert ag.q.rows[b"x"].tolist() == [0.0, pytest.approx(0.5 * (1.0 + 0.9 * 4.0))]
+    ag.learn(Transition(b"y", None, 0, 1.0, 0.0, b"x'", None))  # terminated: no bootstrap
+    assert ag.q.rows[b"y"][0] == 0.5
+
+
+def test_explores_with_epsilon_and_acts_greedily_in_evaluation():
+    ag = AQLAgent(Hyperparams(epsilon=0.5), n_actions=2, delay=1, gamma=0.9, q_init=0.0,
+                  seed=0)
+    x = np.zeros(4, np.float32)
+    ag.q.rows[x.tobytes()] = np.array([0.0, 1.0])
+    acts = [ag.act(x, None, explore=True) for _ in range(4000)]
+    assert abs(np.mean(np.array(acts) == 0) - 0.25) < 0.03
+    assert all(ag.act(x, None, explore=False) == 1 for _ in range(10))
+
+
+def test_learns_the_optimal_delayed_policy_on_the_stochastic_toy():
+    delay = 3
+    mdp = StochasticToy().tabular()
+    best = so.start_value(mdp, [q.max(-1) for q in so.optimal_q(mdp, delay, gamma=1.0,
+                                                                   horizon=100)])
+    cfg = TrialConfig(algo="a-ql", env="toy-stochastic", delay=delay, seed=1,
+                      total_steps=5000, eval_interval=5000, eval_episodes=1)
+    trial = Trial(cfg)
+    trial.run()
+    q = trial.agent.q
+    pol = so.policy_from_lookup(mdp, delay, lambda x: (
+        int(np.argmax(q.rows[x.tobytes()])) if x.tobytes() in q.rows else None))
+    got = so.start_value(mdp, so.policy_value(mdp, delay, pol, gamma=1.0, horizon=100))
+    assert got >= 0.99 * best

@@ -1,0 +1,112 @@
+"""Tabular AD-QL: TD targets by hand, the behaviour rule, a smoke run, and convergence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adrl.cli import main as cli_main
+from adrl.config import TrialConfig
+from adrl.tabular import solver as so
+from adrl.tabular.ad_ql import ADQLAgent
+from adrl.tabular.qtable import Hyperparams, Transition
+from adrl.tabular.toys import StochasticToy
+from adrl.trial import Trial, run_trial
+
+
+def _agent(**hp):
+    return ADQLAgent(Hyperparams(**hp), n_actions=4, delay=2, aux_delay=1, gamma=0.5,
+                     q_init=0.0, behavior="paper", seed=0)
+
+
+def test_td_targets_by_hand():
+    ag = _agent(lr=0.5)
+    ag.q.rows[b"x'"] = np.array([1.0, 3.0, 2.0, 0.0])  # Δ-policy picks a' = 1 in x'
+    ag.q_aux.rows[b"t'"] = np.array([5.0, 4.0, 9.0, 1.0])
+    ag.q_aux.counts[b"t'"] = np.zeros(4, np.int64)
+    ag.learn(Transition(b"x", b"t", 2, 1.0, 0.5, b"x'", b"t'"))
+    # Q target: r + γ Q^τ(x^τ', argmax Q(x')) = 1 + 0.5·4 = 3; Q^τ target: 1 + 0.5·9 = 5.5
+    assert ag.q.rows[b"x"].tolist() == [0.0, 0.0, 1.5, 0.0]
+    assert ag.q_aux.rows[b"t"].tolist() == [0.0, 0.0, 2.75, 0.0]
+    # terminated (cont = 0): both targets are the reward alone
+    ag.learn(Transition(b"x", b"t", 2, 1.0, 0.0, b"x'", b"t'"))
+    assert ag.q.rows[b"x"][2] == pytest.approx(1.25)
+    assert ag.q_aux.rows[b"t"][2] == pytest.approx(1.875)
+
+
+def test_q_target_reads_the_aux_table_before_it_moves():
+    """x^τ' == x^τ (e.g. a slow action): the target uses Q^τ as it was before this update."""
+    ag = _agent(lr=1.0)
+    ag.q_aux.rows[b"t"] = np.array([2.0, 0.0, 0.0, 0.0])
+    ag.q_aux.counts[b"t"] = np.zeros(4, np.int64)
+    ag.learn(Transition(b"x", b"t", 0, 0.0, 1.0, b"x", b"t"))
+    assert ag.q.rows[b"x"][0] == 2.0 and ag.q_aux.rows[b"t"][0] == 2.0
+
+
+def test_behaviour_rule_keeps_the_action_q_aux_values_lower():
+    ag = _agent(epsilon=0.0)
+    x, t = np.zeros(3, np.float32), np.ones(3, np.float32)
+    ag.q.rows[x.tobytes()] = np.array([0.0, 0.0, 5.0, 0.0])  # Δ-greedy: 2
+    ag.q_aux.rows[t.tobytes()] = np.array([0.0, 7.0, 3.0, 0.0])  # aux-greedy: 1
+    assert ag.act(x, t, explore=True) == 2  # Q^τ(2) = 3 < Q^τ(1) = 7
+    # Since the aux-greedy action maximises Q^τ, the rule returns the Δ-greedy action
+    # for any tables (the paper's argmin) ...
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        ag.q.rows[x.tobytes()] = rng.normal(size=4)
+        ag.q_aux.rows[t.tobytes()] = rng.normal(size=4)
+        assert ag.act(x, t, explore=True) == int(np.argmax(ag.q.rows[x.tobytes()]))
+    # ... and evaluation ignores x^τ.
+    assert ag.act(x, None, explore=False) == int(np.argmax(ag.q.rows[x.tobytes()]))
+
+
+def test_smoke_and_reproducible():
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=3,
+                      total_steps=1500, eval_interval=500, eval_episodes=2)
+    a, b = run_trial(cfg), run_trial(cfg)
+    assert [r.return_mean for r in a] == [r.return_mean for r in b]
+    assert a[-1].metrics["updates"] == 1500  # every transition learned from, exactly once
+    assert a[-1].metrics["q_aux_states"] <= 2 * 4**3 + 2 * (4**2 + 4 + 1)
+
+
+def test_checkpoint_resume_restores_the_tables(tmp_path):
+    cfg = TrialConfig(algo="ad-ql", env="toy-stochastic", delay=3, aux_delay=1, seed=0,
+                      total_steps=400, eval_interval=200, eval_episodes=1)
+    trial = Trial(cfg)
+    trial.run(lambda rec, tr: tr.save(tmp_path / "ck") if rec.step == 200 else None)
+    back = Trial.restore(cfg, tmp_path / "ck")
+    assert back.step == 200 and len(back.agent.q) > 0
+    back.run()
+    assert back.step == 400
+
+
+@pytest.mark.parametrize("algo", ["ad-ql", "a-ql"])
+def test_cli_end_to_end(tmp_path, algo):
+    args = ["train", "--algo", algo, "--env", "toy-tradeoff", "--delay", "5", "--steps", "1500",
+            "--eval-interval", "500", "--eval-episodes", "2", "--out", str(tmp_path),
+            "--quiet", "--set", "gamma=0.9"]
+    if algo == "ad-ql":
+        args += ["--aux-delay", "3"]
+    assert cli_main(args) == 0
+    lines = (tmp_path / "evals.csv").read_text().splitlines()
+    assert len(lines) == 4 and (tmp_path / "checkpoint" / "trial.pt").exists()
+
+
+def test_learns_the_stochastic_fixed_point():
+    """AD-QL(Δτ) on toy-stochastic Δ=4: the learned greedy policy's exact 100-step return is
+    within 1% of the fixed point's (90.1 = 1 + 0.9·99, the same for every Δτ)."""
+    delay = 4
+    mdp = StochasticToy().tabular()
+    target = so.start_value(mdp, so.policy_value(mdp, delay, so.ad_policy(mdp, delay, 0),
+                                                 gamma=1.0, horizon=100))
+    assert target == pytest.approx(90.1)
+    for aux in (0, 2):
+        cfg = TrialConfig(algo="ad-ql", env="toy-stochastic", delay=delay, aux_delay=aux,
+                          seed=0, total_steps=6000, eval_interval=6000, eval_episodes=1)
+        trial = Trial(cfg)
+        trial.run()
+        q = trial.agent.q
+        pol = so.policy_from_lookup(mdp, delay, lambda x, q=q: (
+            int(np.argmax(q.rows[x.tobytes()])) if x.tobytes() in q.rows else None))
+        got = so.start_value(mdp, so.policy_value(mdp, delay, pol, gamma=1.0, horizon=100))
+        assert got >= 0.99 * target, (aux, got)
