@@ -1,0 +1,39 @@
+"""A report built from a real (tiny) sweep: adrl sweep on the toy spec, then adrl report."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from adrl.report import build_report
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_report_from_a_real_smoke_sweep(tmp_path: Path) -> None:
+    sweep = tmp_path / "toy-smoke"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [str(Path(sys.executable).with_name("adrl")), "sweep",
+           "--spec", str(REPO / "sweeps" / "toy.yaml"), "--profile", "smoke",
+           "--aux-delays", "0,3", "--seeds", "2", "--workers", "2", "--no-probe",
+           "--no-report", "--out", str(sweep)]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=400, env=env, cwd=REPO)
+    assert run.returncode == 0, run.stderr[-2000:]
+    report = build_report(sweep, n_boot=300)
+    best = report.tables["best_aux_delay"].csv
+    assert len(best) == 1 and int(best.loc[0, "aux_delay_best"]) in (0, 3)
+    assert int(best.loc[0, "n_seeds"]) == 2
+    per = report.tables["per_aux_delay"].csv
+    assert sorted(per["aux_delay"]) == [0, 3]
+    table = pd.read_parquet(sweep / "results.parquet")
+    # The table's own final returns, averaged by hand, match the report's (raw-scale) scores.
+    last = table.sort_values("step").groupby("trial_id").tail(1)
+    by_aux = last.groupby("aux_delay")["return_mean"].mean()
+    for _, r in per.iterrows():
+        assert r["scale"] == "raw" and abs(r["score_mean"] - by_aux[r["aux_delay"]]) < 1e-9
+    assert report.html is not None and "toy" in report.html.read_text()
+    assert len(report.plots) == 4
