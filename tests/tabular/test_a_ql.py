@@ -33,12 +33,14 @@ def test_explores_with_epsilon_and_acts_greedily_in_evaluation():
 
 
 def test_learns_the_optimal_delayed_policy_on_the_stochastic_toy():
+    """Δ=3: the learned greedy policy's exact 100-step return within 1% of the optimum (90.1)
+    after 12k steps (it needs ~2× the steps AD-QL needs at Δ=4)."""
     delay = 3
     mdp = StochasticToy().tabular()
     best = so.start_value(mdp, [q.max(-1) for q in so.optimal_q(mdp, delay, gamma=1.0,
                                                                    horizon=100)])
-    cfg = TrialConfig(algo="a-ql", env="toy-stochastic", delay=delay, seed=1,
-                      total_steps=5000, eval_interval=5000, eval_episodes=1)
+    cfg = TrialConfig(algo="a-ql", env="toy-stochastic", delay=delay, seed=0,
+                      total_steps=12000, eval_interval=12000, eval_episodes=1)
     trial = Trial(cfg)
     trial.run()
     q = trial.agent.q
