@@ -329,7 +329,7 @@ def _aux_delays(value: Any, delay: int, uses_aux: bool) -> tuple[int | None, ...
     return tuple(cands)
 
 
-def _budget(data: Mapping[str, Any]) -> tuple[Budget, int]:
+def _budget(data: Mapping[str, Any]) -> tuple[Budget, Any]:
     profile = data.get("profile", "quick")
     if profile not in PROFILES:
         raise ConfigError(f"spec key 'profile': {profile!r} is unknown; choose {PROFILES}")
@@ -346,7 +346,8 @@ def _budget(data: Mapping[str, Any]) -> tuple[Budget, int]:
             raise ConfigError(f"spec key 'profiles.{name}.{bad[0]}' is unknown; "
                               f"allowed {list(_PROFILE_KEYS)}")
     merged = {**DEFAULT_PROFILES[profile], **(table.get(profile) or {})}
-    vals = {k: _int(f"profiles.{profile}.{k}", merged[k], 1) for k in _PROFILE_KEYS}
+    vals = {k: _int(f"profiles.{profile}.{k}", merged[k], 1) for k in _PROFILE_KEYS
+            if k != "seeds"}
     hparams = merged.get("hparams") or {}
     if not isinstance(hparams, Mapping):
         raise ConfigError(f"spec key 'profiles.{profile}.hparams' must be a mapping")
@@ -355,7 +356,7 @@ def _budget(data: Mapping[str, Any]) -> tuple[Budget, int]:
     if budget.eval_interval > budget.total_steps:
         raise ConfigError(f"spec key 'profiles.{profile}.eval_interval'={budget.eval_interval} "
                           f"must be <= total_steps={budget.total_steps}")
-    return budget, vals["seeds"]
+    return budget, merged["seeds"]
 
 
 def _seeds(value: Any) -> tuple[int, ...]:

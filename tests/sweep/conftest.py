@@ -1,0 +1,50 @@
+"""One local Ray session (2 CPUs) shared by every sweep test that needs Ray."""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """A 2-CPU local Ray; its temp dir is short (Unix socket paths must stay < 108 chars)."""
+    import ray
+
+    temp = tempfile.mkdtemp(prefix="adrl-rt-")
+    ray.init(num_cpus=2, _temp_dir=temp, include_dashboard=False, log_to_driver=False,
+             logging_level=logging.ERROR)
+    yield ray
+    ray.shutdown()
+    from adrl.sweep.store import reap_stale_ray
+
+    reap_stale_ray(Path(temp))
+
+
+def study_trials(sweep_dir: Path, key: str):
+    """The Optuna trials of one group's study, by Tune trial id."""
+    import optuna
+
+    from adrl.sweep.store import open_storage
+
+    study = optuna.load_study(study_name=key, storage=open_storage(sweep_dir))
+    return {t.user_attrs["tune_trial_id"]: t for t in study.trials}
+
+
+def check_storage_agrees_with_table(sweep_dir: Path, table: pd.DataFrame, key: str) -> None:
+    """Optuna states / intermediate values == the table's trial states / seed-mean returns."""
+    trials = study_trials(sweep_dir, key)
+    assert set(trials) == set(table["tune_trial_id"])
+    for tid, rows in table.groupby("tune_trial_id"):
+        t = trials[tid]
+        state = rows["trial_state"].iloc[0]
+        assert (rows["trial_state"] == state).all()
+        assert t.state.name == {"COMPLETE": "COMPLETE", "PRUNED": "PRUNED",
+                                "FAILED": "FAIL"}[state], tid
+        means = rows.groupby("step")["return_mean"].mean()
+        assert t.intermediate_values == pytest.approx(means.to_dict()), tid
+        assert t.params["aux_delay"] == int(rows["aux_delay"].iloc[0])

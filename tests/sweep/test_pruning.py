@@ -1,0 +1,112 @@
+"""The Optuna-pruner adapter, driven with plain Optuna ask/tell and hand-checkable values."""
+
+from __future__ import annotations
+
+import optuna
+import pytest
+from optuna.distributions import CategoricalDistribution
+from optuna.trial import TrialState
+from ray.tune.schedulers import TrialScheduler
+
+from adrl.errors import ConfigError
+from adrl.sweep.pruning import (
+    OptunaPruningScheduler,
+    StudySearch,
+    TuneGridSampler,
+    make_pruner,
+    report_once,
+)
+from adrl.sweep.spec import Budget
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+BUDGET = Budget("smoke", total_steps=300, eval_interval=100, eval_episodes=1)
+CONT, STOP = TrialScheduler.CONTINUE, TrialScheduler.STOP
+
+
+def _completed(study: optuna.Study, aux: int, curve: dict[int, float]) -> None:
+    t = study.ask()
+    t.set_user_attr("aux_delay", aux)
+    for step, v in curve.items():
+        t.report(v, step)
+    study.tell(t, curve[max(curve)])
+
+
+def _study() -> optuna.Study:
+    return optuna.create_study(direction="maximize")
+
+
+def test_median_pruner_stops_a_candidate_below_the_median_at_the_same_step():
+    study = _study()
+    _completed(study, 0, {100: 10.0, 200: 20.0, 300: 30.0})
+    _completed(study, 1, {100: 6.0, 200: 12.0, 300: 18.0})
+    sched = OptunaPruningScheduler(None, make_pruner("median", {}, BUDGET), 300)  # type: ignore
+    good = study.ask()
+    bad = study.ask()
+    # Median of the completed trials at step 100 is (10 + 6) / 2 = 8.
+    assert sched.decide(study, good._trial_id, {"aux_delay": 2}, 9.0, 100, key="g") == CONT
+    assert sched.decide(study, bad._trial_id, {"aux_delay": 3}, 7.0, 100, key="b") == STOP
+    assert sched.pruned == {"b": 100}
+    assert study._storage.get_trial(bad._trial_id).intermediate_values == {100: 7.0}
+    assert study._storage.get_trial(bad._trial_id).user_attrs["pruned_at_step"] == 100
+    # At step 200 the median is 16; 15 is below it.
+    assert sched.decide(study, good._trial_id, {"aux_delay": 2}, 15.0, 200) == STOP
+
+
+def test_reference_aux_delay_zero_and_the_final_step_are_never_pruned():
+    study = _study()
+    _completed(study, 1, {100: 10.0, 200: 20.0, 300: 30.0})
+    sched = OptunaPruningScheduler(None, make_pruner("threshold", {"lower": 1e9}, BUDGET), 300)  # type: ignore
+    ref, other = study.ask(), study.ask()
+    for step in (100, 200, 300):
+        assert sched.decide(study, ref._trial_id, {"aux_delay": 0}, -5.0, step) == CONT
+    # The intermediate values of the protected trial are still recorded for the report.
+    assert study._storage.get_trial(ref._trial_id).intermediate_values == {
+        100: -5.0, 200: -5.0, 300: -5.0}
+    assert sched.decide(study, other._trial_id, {"aux_delay": 2}, -5.0, 300) == CONT
+    assert sched.decide(study, other._trial_id, {"aux_delay": 2}, -5.0, 200) == STOP
+
+
+def test_successive_halving_counts_env_steps():
+    study = _study()
+    # min_resource = eval_interval = 100 steps, reduction factor 2: rung 0 at step 100 keeps
+    # the top half of the trials that reached it.
+    pruner = make_pruner("successive-halving", {}, BUDGET)
+    sched = OptunaPruningScheduler(None, pruner, 300)  # type: ignore
+    a, b = study.ask(), study.ask()
+    assert sched.decide(study, a._trial_id, {"aux_delay": 1}, 5.0, 100) == CONT
+    assert sched.decide(study, b._trial_id, {"aux_delay": 2}, 1.0, 100) == STOP
+
+
+def test_report_once_keeps_the_first_value_of_a_step():
+    study = _study()
+    t = study.ask()
+    assert report_once(study, t._trial_id, 1.0, 100)
+    assert not report_once(study, t._trial_id, 2.0, 100)  # a resumed trial re-reports
+    assert not report_once(study, t._trial_id, float("nan"), 200)
+    assert study._storage.get_trial(t._trial_id).intermediate_values == {100: 1.0}
+
+
+def test_study_search_tells_complete_pruned_and_failed():
+    search = StudySearch(space={"aux_delay": CategoricalDistribution([0, 1, 2])},
+                         metric="score", mode="max", sampler=TuneGridSampler(
+                             {"aux_delay": [0, 1, 2]}, seed=0), total_steps=300)
+    configs = {tid: search.suggest(tid) for tid in ("a", "b", "c")}
+    assert sorted(c["aux_delay"] for c in configs.values()) == [0, 1, 2]  # grid exhausted once
+    search.on_trial_result("a", {"score": 3.0, "step": 100})
+    search.on_trial_complete("a", {"score": 4.0, "step": 300})
+    search.on_trial_result("b", {"score": 1.0, "step": 100})
+    search.on_trial_complete("b", {"score": 1.0, "step": 100})  # stopped early: pruned
+    search.on_trial_complete("c", None, error=True)
+    by_tid = {t.user_attrs["tune_trial_id"]: t for t in search.study.trials}
+    assert by_tid["a"].state == TrialState.COMPLETE and by_tid["a"].value == 4.0
+    assert by_tid["a"].intermediate_values == {100: 3.0, 300: 4.0}
+    assert by_tid["b"].state == TrialState.PRUNED and by_tid["b"].intermediate_values == {100: 1.0}
+    assert by_tid["c"].state == TrialState.FAIL
+
+
+def test_make_pruner_rejects_bad_arguments():
+    assert make_pruner("asha", {"grace_period": 10}, BUDGET) is None
+    with pytest.raises(ConfigError, match="pruner"):
+        make_pruner("hyperband", {"bogus": 1}, BUDGET)
+    with pytest.raises(ConfigError, match="pruner"):
+        make_pruner("asha", {"bogus": 1}, BUDGET)

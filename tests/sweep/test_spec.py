@@ -1,0 +1,115 @@
+"""Sweep specs: YAML → validated groups; every bad spec fails naming its key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from adrl.errors import ConfigError
+from adrl.sweep.spec import load_spec, parse_aux_delays, parse_spec
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _base(**changes):
+    raw = {"name": "t", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5],
+           "profile": "smoke"}
+    raw.update(changes)
+    return raw
+
+
+def test_defaults_give_aux_delays_up_to_min_5_and_delay_minus_1():
+    spec = parse_spec(_base(delays=[3, 10]))
+    assert [g.aux_delays for g in spec.groups] == [(0, 1, 2), (0, 1, 2, 3, 4, 5)]
+    assert [g.key for g in spec.groups] == ["toy-tradeoff_d3_p0_ad-ql",
+                                            "toy-tradeoff_d10_p0_ad-ql"]
+    assert spec.sampler == "grid" and spec.num_samples == 3  # grid: one trial per candidate
+    assert spec.seeds == (0, 1)  # smoke default: 2 seeds
+    assert spec.pruner == "median"
+
+
+def test_aux_delay_forms_and_groups_are_env_delay_noise_products():
+    spec = parse_spec(_base(envs=["toy-tradeoff", "toy-stochastic"], noises=[0.0, 0.1],
+                            aux_delays="1..3"))
+    assert len(spec.groups) == 4
+    assert {g.aux_delays for g in spec.groups} == {(1, 2, 3)}
+    assert parse_spec(_base(aux_delays=[4, 0, 2])).groups[0].aux_delays == (0, 2, 4)
+    assert parse_spec(_base(aux_delays={"start": 0, "stop": 5, "step": 2})).groups[0] \
+        .aux_delays == (0, 2, 4)
+    assert parse_aux_delays("0,2") == [0, 2]
+    assert parse_aux_delays("0..4") == "0..4"
+
+
+def test_profile_budget_and_its_hparams_win_over_the_fixed_ones():
+    spec = parse_spec(_base(hparams={"learning_starts": 5, "epsilon": 0.2},
+                            profiles={"smoke": {"total_steps": 300, "eval_interval": 100,
+                                                "seeds": [3, 7],
+                                                "hparams": {"learning_starts": 1}}}))
+    assert spec.budget.total_steps == 300 and spec.budget.eval_interval == 100
+    assert spec.seeds == (3, 7)
+    assert dict(spec.hparams) == {"learning_starts": 1, "epsilon": 0.2}
+    cfg = spec.trial_config(spec.groups[0], 2, 7)
+    assert (cfg.aux_delay, cfg.seed, cfg.total_steps, cfg.hparams.learning_starts) == (2, 7, 300, 1)
+
+
+def test_search_switches_the_sampler_to_tpe():
+    spec = parse_spec(_base(search={"lr": {"type": "loguniform", "low": 0.01, "high": 0.5}},
+                            num_samples=7))
+    assert spec.sampler == "tpe" and spec.num_samples == 7
+    assert spec.search[0].name == "lr"
+
+
+@pytest.mark.parametrize("changes, key", [
+    ({"envs": ["NoSuchEnv-v9"]}, "NoSuchEnv-v9"),
+    ({"aux_delays": [0, 5]}, "'aux_delays': Δτ=5 must be < delay=5"),
+    ({"aux_delays": "0..5"}, "'aux_delays'"),
+    ({"envs": []}, "'envs' is empty"),
+    ({"pruner": {"type": "oracle"}}, "'pruner.type'"),
+    ({"pruner": {"type": "median", "n_warmup": 3}}, "'pruner'"),
+    ({"sampler": "cmaes"}, "'sampler.type'"),
+    ({"profile": "huge"}, "'profile'"),
+    ({"profiles": {"smoke": {"total_step": 10}}}, "'profiles.smoke.total_step'"),
+    ({"seeds": 0}, "'seeds'"),
+    ({"algo": "ppo"}, "'algo'"),
+    ({"hparams": {"no_such": 1}}, "no_such"),
+    ({"search": {"lr": {"type": "loguniform", "low": 0, "high": 1}}}, "'search.lr.low'"),
+    ({"typo_key": 1}, "'typo_key' is unknown"),
+    ({"delays": [0]}, "'delays'"),
+])
+def test_bad_specs_name_the_key(changes, key):
+    with pytest.raises(ConfigError) as err:
+        parse_spec(_base(**changes))
+    assert key in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("missing", ["algo", "envs", "delays"])
+def test_missing_required_key(missing):
+    raw = _base()
+    del raw[missing]
+    with pytest.raises(ConfigError, match=f"'{missing}' is missing"):
+        parse_spec(raw)
+
+
+def test_identity_ignores_name_but_not_the_design():
+    a = parse_spec(_base())
+    assert parse_spec(_base(name="other")).identity() == a.identity()
+    assert parse_spec(_base(aux_delays=[0, 1])).identity() != a.identity()
+    assert parse_spec(_base(seeds=3)).identity() != a.identity()
+
+
+@pytest.mark.parametrize("name", ["toy", "acrobot"])
+def test_shipped_specs_load_in_every_profile(name):
+    for profile in ("smoke", "quick", "paper"):
+        spec = load_spec(REPO / "sweeps" / f"{name}.yaml", {"profile": profile})
+        assert spec.groups and spec.budget.profile == profile
+
+
+def test_missing_file_and_bad_yaml(tmp_path):
+    with pytest.raises(ConfigError, match="no such sweep spec"):
+        load_spec(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("algo: [unclosed\n")
+    with pytest.raises(ConfigError, match="invalid YAML"):
+        load_spec(bad)

@@ -1,0 +1,106 @@
+"""The lockstep trainable, run in-process with ``tune.report`` captured (no Ray session)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import ray.tune
+
+from adrl.errors import DivergenceError
+from adrl.sweep.spec import parse_spec
+from adrl.sweep.trainable import _metrics, candidate_params, eval_steps, train_candidate
+from adrl.trial import EvalRecord, run_trial
+
+
+def _spec(**changes):
+    raw = {"name": "t", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3],
+           "profile": "smoke", "profiles": {"smoke": {"total_steps": 250, "eval_interval": 100,
+                                                      "eval_episodes": 1, "seeds": [4, 9]}}}
+    raw.update(changes)
+    return parse_spec(raw)
+
+
+class _Capture:
+    def __init__(self, keep: Path, checkpoint=None):
+        self.reports: list[dict] = []
+        self.keep = keep
+        self.checkpoint = checkpoint
+
+    def report(self, metrics, checkpoint=None):
+        self.reports.append(dict(metrics))
+        if checkpoint is not None:
+            dst = self.keep / f"step{metrics['step']}"
+            shutil.copytree(checkpoint.path, dst)
+
+    def get_checkpoint(self):
+        return self.checkpoint
+
+
+def test_eval_steps_and_candidate_params():
+    assert eval_steps(250, 100) == [100, 200, 250]
+    assert eval_steps(200, 100) == [100, 200]
+    assert candidate_params({"aux_delay": 2, "lr": 0.1}) == (2, {"lr": 0.1})
+
+
+def test_metrics_are_seed_means():
+    recs = [EvalRecord(100, r, 0.0, 1, 1.0, 10.0) for r in (2.0, 6.0)]
+    m = _metrics(100, recs, (4, 9))
+    assert m["score"] == 4.0 and m["score_std"] == 2.0 and m["env_steps"] == 200
+    assert [s["seed"] for s in json.loads(m["seeds"])] == [4, 9]
+
+
+def test_seeds_report_together_and_match_solo_runs(tmp_path, monkeypatch):
+    spec = _spec()
+    cap = _Capture(tmp_path)
+    monkeypatch.setattr(ray.tune, "report", cap.report)
+    monkeypatch.setattr(ray.tune, "get_checkpoint", cap.get_checkpoint)
+    train_candidate({"aux_delay": 1}, spec=spec, group=spec.groups[0])
+    assert [r["step"] for r in cap.reports] == [100, 200, 250]
+    # Lockstep changes nothing about a seed's own run: same returns as running it alone.
+    for seed in spec.seeds:
+        solo = run_trial(spec.trial_config(spec.groups[0], 1, seed))
+        got = [next(s for s in json.loads(r["seeds"]) if s["seed"] == seed)["return_mean"]
+               for r in cap.reports]
+        assert got == [r.return_mean for r in solo]
+    ckpt = tmp_path / "step200"
+    assert json.loads((ckpt / "meta.json").read_text()) == {"step": 200}
+    assert (ckpt / "seed4" / "trial.pt").exists() and (ckpt / "seed9" / "trial.pt").exists()
+
+
+def test_resume_from_a_checkpoint_reports_only_the_remaining_steps(tmp_path, monkeypatch):
+    spec = _spec()
+    first = _Capture(tmp_path / "a")
+    (tmp_path / "a").mkdir()
+    monkeypatch.setattr(ray.tune, "report", first.report)
+    monkeypatch.setattr(ray.tune, "get_checkpoint", first.get_checkpoint)
+    train_candidate({"aux_delay": 2}, spec=spec, group=spec.groups[0])
+    second = _Capture(tmp_path / "b", ray.tune.Checkpoint.from_directory(
+        str(tmp_path / "a" / "step100")))
+    (tmp_path / "b").mkdir()
+    monkeypatch.setattr(ray.tune, "report", second.report)
+    monkeypatch.setattr(ray.tune, "get_checkpoint", second.get_checkpoint)
+    train_candidate({"aux_delay": 2}, spec=spec, group=spec.groups[0])
+    assert [r["step"] for r in second.reports] == [200, 250]
+
+
+def test_a_seed_that_raises_fails_the_trial(tmp_path, monkeypatch):
+    spec = _spec()
+    cap = _Capture(tmp_path)
+    monkeypatch.setattr(ray.tune, "report", cap.report)
+    monkeypatch.setattr(ray.tune, "get_checkpoint", cap.get_checkpoint)
+    import adrl.trial
+
+    real = adrl.trial.run_trial
+
+    def flaky(config, on_eval=None, **kw):
+        if config.seed == 9:
+            raise DivergenceError("ad-ql diverged at step 1: non-finite ['td']")
+        return real(config, on_eval, **kw)
+
+    monkeypatch.setattr(adrl.trial, "run_trial", flaky)
+    with pytest.raises(DivergenceError, match="diverged"):
+        train_candidate({"aux_delay": 0}, spec=spec, group=spec.groups[0])
+    assert cap.reports == []  # no half-seeded score ever reaches the pruner
