@@ -101,8 +101,12 @@ def analyze_sweep(
         (results table, analysis, reference per group key).
 
     Raises:
-        ReportError: see ``load.load_sweep``.
+        ReportError: see ``load.load_sweep``; also a bad ``n_boot`` or ``confidence``.
     """
+    if n_boot < 1:
+        raise ReportError(f"n_boot={n_boot} must be >= 1")
+    if not 0.0 < confidence < 1.0:
+        raise ReportError(f"confidence={confidence} must be in (0, 1)")
     data = load_sweep(sweep_dir)
     trials, trial_problems = trial_summary(data.table)
     paper = paper_references()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import json
 import os
+import select
 import shutil
 import subprocess
 import tempfile
@@ -58,7 +59,9 @@ class _Pipe:
 
     def read(self, deadline: float) -> dict[str, Any]:
         while b"\0" not in self.buf:
-            if time.monotonic() > deadline:
+            left = deadline - time.monotonic()
+            # select, so a browser that hangs without closing the pipe cannot hang the test.
+            if left <= 0 or not select.select([self.r], [], [], left)[0]:
                 raise TimeoutError("chromium did not answer in time")
             chunk = os.read(self.r, 1 << 16)
             if not chunk:

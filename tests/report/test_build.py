@@ -92,3 +92,5 @@ def test_cli_report_ok_and_bad_input(make_sweep: Callable[..., Path], tmp_path: 
     assert "not a sweep directory" in capsys.readouterr().err
     assert main(["report"]) == 2
     assert "give SWEEP_DIR" in capsys.readouterr().err
+    assert main(["report", str(sweep), "--n-boot", "0"]) == 2
+    assert "n_boot=0 must be >= 1" in capsys.readouterr().err
