@@ -33,6 +33,7 @@ from adrl.report.load import (
     SELECTIONS,
     GroupKey,
     Reference,
+    ReportError,
     find_reference,
     group_key,
     load_sweep,
