@@ -23,9 +23,10 @@ class Hyperparams:
 
     Attributes:
         lr: step size α of the TD updates (the paper's toys: 0.2).
-        lr_decay: ω ≥ 0: the n-th update of an entry (x, a) uses α·n^(-ω). 0 keeps α constant
-            (the paper); ω ∈ (0.5, 1] satisfies Robbins–Monro, so the tables converge to the
-            fixed point instead of hovering around it with noise of order √α.
+        lr_decay: c ≥ 0: the n-th update of an entry (x, a) uses lr / (1 + c·(n−1)). 0 keeps
+            α constant (the paper), so the tables hover around the fixed point with noise of
+            order √α; c > 0 is a harmonic (Robbins–Monro) schedule, and lr=1, c=1−γ is the
+            "rescaled linear" step size known to suit Q-learning with γ near 1.
         epsilon: probability of a uniform random action while training (0.1).
         gamma: discount; None takes the toy's own (``toy.gamma``: 1.0 deterministic, 0.95
             stochastic and trade-off).
@@ -115,14 +116,17 @@ class QTable:
 
     def td_update(self, key: bytes, action: int, target: float, lr: float, lr_decay: float
                   ) -> float:
-        """Q(x, a) += α_n (target − Q(x, a)) with α_n = lr·n^(-lr_decay); returns the TD error."""
+        """Q(x, a) += α_n (target − Q(x, a)), α_n = lr / (1 + lr_decay·(n−1)); returns the TD error.
+
+        n counts this entry's updates, this one included.
+        """
         row = self.rows.get(key)
         if row is None:
             row = self.rows[key] = np.full(self.n_actions, self.q_init)
             self.counts[key] = np.zeros(self.n_actions, np.int64)
         count = self.counts[key]
         count[action] += 1
-        step = lr if lr_decay == 0.0 else lr * float(count[action]) ** -lr_decay
+        step = lr / (1.0 + lr_decay * float(count[action] - 1))
         td = target - float(row[action])
         row[action] += step * td
         return td

@@ -44,7 +44,7 @@ def test_td_update_constant_and_decaying_step():
     assert q.rows[b"x"][0] == 2.5
     d = QTable(1)
     d.td_update(b"y", 0, 4.0, 1.0, 1.0)  # α_1 = 1: jumps to the target
-    d.td_update(b"y", 0, 0.0, 1.0, 1.0)  # α_2 = 1/2: the running mean
+    d.td_update(b"y", 0, 0.0, 1.0, 1.0)  # α_2 = 1/2: lr=1, c=1 is the running mean
     d.td_update(b"y", 0, 2.0, 1.0, 1.0)  # α_3 = 1/3
     assert d.rows[b"y"][0] == pytest.approx(2.0)
     assert d.counts[b"y"][0] == 3
