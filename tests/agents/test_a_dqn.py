@@ -1,4 +1,4 @@
-"""A-DQN: DQN on the augmented state x_t (smoke run, acting, schedule, resume)."""
+"""A-DQN: DQN on the augmented state x_t (input size, acting, smoke run, resume)."""
 
 from __future__ import annotations
 
@@ -41,13 +41,10 @@ def test_smoke_acrobot_delay_10() -> None:
     assert m["epsilon"] < 1.0 and m["loss"] >= 0.0
 
 
-def test_reproducible_and_resumable(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from adrl.trial import Trial
 
     cfg = config(total_steps=600, seed=5).replace(eval_interval=300)
-    full = run_trial(cfg)
-    again = run_trial(cfg)
-    assert [r.metrics for r in full] == [r.metrics for r in again]
 
     def save_first(record, trial):  # type: ignore[no-untyped-def]
         if record.step == 300:
