@@ -109,9 +109,11 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     try:
         run_sweep(spec, sweep_dir, workers=args.workers, address=args.address,
                   probe=not args.no_probe, verbose=args.verbose)
-    except (SweepInterrupted, KeyboardInterrupt) as err:
-        print(f"[sweep] {err or 'interrupted'}; re-run the same command to resume",
-              file=sys.stderr)
+    except SweepInterrupted as err:
+        print(f"[sweep] {err}", file=sys.stderr)
+        return 130, None
+    except KeyboardInterrupt:
+        print("[sweep] interrupted; re-run the same command to resume", file=sys.stderr)
         return 130, None
     return 0, sweep_dir
 

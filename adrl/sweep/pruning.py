@@ -96,10 +96,21 @@ def report_once(study: optuna.Study, trial_id: int, value: float, step: int) -> 
 
 
 class TuneGridSampler(optuna.samplers.GridSampler):
-    """GridSampler without its ``study.stop()`` (only legal inside ``study.optimize``).
+    """GridSampler that runs the reference first and never calls ``study.stop()``.
 
-    Tune's ``num_samples`` (= the grid size) already bounds the number of trials.
+    * Grid points with ``first`` (default Δτ=0) come first, the rest in the seeded shuffled
+      order: the reference is always needed in full, and an early complete reference gives
+      the pruner something to compare the other candidates against.
+    * ``study.stop()`` is only legal inside ``study.optimize``; Tune's ``num_samples``
+      (= the grid size) already bounds the number of trials.
     """
+
+    def __init__(self, search_space: Mapping[str, Any], seed: int | None = None,
+                 first: tuple[str, Any] = ("aux_delay", 0)):
+        super().__init__(search_space, seed=seed)
+        if first[0] in self._param_names:
+            i = self._param_names.index(first[0])
+            self._all_grids.sort(key=lambda grid: grid[i] != first[1])  # stable
 
     def after_trial(self, study: optuna.Study, trial: Any, state: TrialState,
                     values: Any) -> None:

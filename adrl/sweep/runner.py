@@ -98,8 +98,9 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
                 print(f"[sweep] {group.key}: already finished, kept", file=stream)
                 continue
             _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
+            finished = monitor.reconcile(group)
             monitor.flush()
-            if monitor.interrupted:
+            if finished < spec.num_samples:  # Tune returned early: Ctrl-C
                 raise SweepInterrupted(
                     f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
                     "command to resume")
@@ -268,7 +269,6 @@ class SweepMonitor:
         self.rows: dict[tuple[str, int, int], dict[str, Any]] = {}
         self.states: dict[str, str] = {}
         self.group: Group | None = None
-        self.interrupted = False
         self._last_write = self._last_print = 0.0
         self._t0 = time.perf_counter()
         self._steps0: int | None = None
@@ -283,7 +283,6 @@ class SweepMonitor:
     # ---------------------------------------------------------------- Tune events
     def start_group(self, group: Group) -> None:
         self.group = group
-        self.interrupted = False
 
     def on_result(self, trial: Any, result: dict[str, Any]) -> None:
         if "seeds" not in result or self.group is None:
@@ -312,26 +311,43 @@ class SweepMonitor:
         self.tick()
 
     def on_end(self, trial: Any, failed: bool) -> None:
-        last = trial.last_result or {}
-        if failed:
-            state = "FAILED"
-        elif int(last.get(STEP, 0)) < self.spec.budget.total_steps:
-            state = "PRUNED"
-        else:
-            state = "COMPLETE"
+        """A trial stopped: its state is whatever the Optuna study recorded (the truth)."""
+        state = self._optuna_states().get(trial.trial_id)
+        if state is None:
+            state = "FAILED" if failed else "RUNNING"
         self._set_state(trial.trial_id, state)
         self.flush()
 
-    def on_experiment_end(self, trials: list[Any]) -> None:
-        """Reconcile states with Tune's (it knows trials finished before a driver crash)."""
-        for t in trials:
-            if t.status == "TERMINATED":
-                self.on_end(t, failed=False)
-            elif t.status == "ERROR":
-                self.on_end(t, failed=True)
-            else:
-                self.interrupted = True
-        self.flush()
+    def reconcile(self, group: Group) -> int:
+        """Set every trial's table state from the group's Optuna study.
+
+        Returns:
+            How many of the group's trials have finished (COMPLETE, PRUNED or FAILED).
+        """
+        self.group = group
+        states = self._optuna_states()
+        for tid, state in states.items():
+            self._set_state(tid, state)
+        return sum(state != "RUNNING" for state in states.values())
+
+    def _optuna_states(self) -> dict[str, str]:
+        """Tune trial id → table state, from the current group's study in the journal."""
+        import optuna
+
+        if self.group is None:
+            return {}
+        try:
+            study = optuna.load_study(study_name=self.group.key,
+                                      storage=store.open_storage(self.sweep_dir))
+        except KeyError:  # the study does not exist yet
+            return {}
+        names = {"COMPLETE": "COMPLETE", "PRUNED": "PRUNED", "FAIL": "FAILED"}
+        out = {}
+        for t in study.get_trials(deepcopy=False):
+            tid = t.user_attrs.get("tune_trial_id")
+            if tid is not None and not t.user_attrs.get("orphaned"):
+                out[str(tid)] = names.get(t.state.name, "RUNNING")
+        return out
 
     # ---------------------------------------------------------------- output
     def _set_state(self, tid: str, state: str) -> None:
@@ -442,7 +458,3 @@ class MonitorProxy(Callback):
         if m is not None:
             m.on_end(trial, failed=True)
 
-    def on_experiment_end(self, trials: list, **info: Any) -> None:
-        m = self._monitor()
-        if m is not None:
-            m.on_experiment_end(trials)

@@ -19,6 +19,7 @@ import json
 import shutil
 import tempfile
 import threading
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,7 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
 
     from adrl.trial import run_trial
 
+    t0, cpu0 = time.perf_counter(), time.process_time()
     aux, extra = candidate_params(config)
     configs = [spec.trial_config(group, aux, seed, extra) for seed in spec.seeds]
     work = Path(tempfile.mkdtemp(prefix="adrl-trial-"))
@@ -118,6 +120,10 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
             records = list(lock.records)
             assert all(r.step == step for r in records), [r.step for r in records]
             metrics = _metrics(step, records, spec.seeds)
+            # Wall and CPU seconds of this trainable process so far (benchmarks: overhead,
+            # utilisation); a resumed trial counts from its restart.
+            metrics["trial_wall_s"] = time.perf_counter() - t0
+            metrics["trial_cpu_s"] = time.process_time() - cpu0
             if _wants_checkpoint(step, todo, spec.checkpoint_every):
                 (stage / "meta.json").write_text(json.dumps({"step": step}))
                 snapshot = work / f"ckpt{step}"

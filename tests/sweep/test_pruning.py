@@ -89,8 +89,9 @@ def test_report_once_keeps_the_first_value_of_a_step():
 def test_study_search_tells_complete_pruned_and_failed():
     search = StudySearch(space={"aux_delay": CategoricalDistribution([0, 1, 2])},
                          metric="score", mode="max", sampler=TuneGridSampler(
-                             {"aux_delay": [0, 1, 2]}, seed=0), total_steps=300)
+                             {"aux_delay": [2, 1, 0]}, seed=0), total_steps=300)
     configs = {tid: search.suggest(tid) for tid in ("a", "b", "c")}
+    assert configs["a"] == {"aux_delay": 0}  # the reference runs first
     assert sorted(c["aux_delay"] for c in configs.values()) == [0, 1, 2]  # grid exhausted once
     search.on_trial_result("a", {"score": 3.0, "step": 100})
     search.on_trial_complete("a", {"score": 4.0, "step": 300})
