@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: install demo test test-slow lint bench report dashboard clean
+.PHONY: install demo test test-slow lint bench report dashboard sweep clean
 
 $(BIN)/adrl: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -43,6 +43,15 @@ dashboard: install ## optuna-dashboard on SWEEP's Optuna journal (localhost:$(PO
 	journal=$$($(BIN)/python -m adrl.report.dashboard $(SWEEP)) && \
 	    $(BIN)/optuna-dashboard --host 127.0.0.1 --port $(PORT) \
 	    --storage-class JournalFileStorage "$$journal"
+
+PROFILE ?= quick
+sweep: install ## find Δτ_best: make sweep ENV=Acrobot-v1 DELAY=10 [NOISE= ALGO= AUX_DELAYS= SEEDS= PROFILE=quick WORKERS= SPEC=]
+	@test -n "$(ENV)$(SPEC)" || { echo "usage: make sweep ENV=<env id> DELAY=<Δ> [NOISE=p] [ALGO=a] [AUX_DELAYS=0..5] [SEEDS=n] [PROFILE=smoke|quick|paper] [WORKERS=n] [SPEC=sweeps/x.yaml]"; exit 2; }
+	$(BIN)/adrl sweep --profile $(PROFILE) \
+	    $(if $(SPEC),--spec $(SPEC)) $(if $(ENV),--env $(ENV)) $(if $(DELAY),--delay $(DELAY)) \
+	    $(if $(NOISE),--noise $(NOISE)) $(if $(ALGO),--algo $(ALGO)) \
+	    $(if $(AUX_DELAYS),--aux-delays $(AUX_DELAYS)) $(if $(SEEDS),--seeds $(SEEDS)) \
+	    $(if $(WORKERS),--workers $(WORKERS))
 
 clean:
 	rm -rf $(VENV) runs .mypy_cache .ruff_cache

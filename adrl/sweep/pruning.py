@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import optuna
 from optuna.trial import TrialState
@@ -38,7 +38,8 @@ METRIC = "score"
 STEP = "step"
 
 
-def make_pruner(name: str, args: Mapping[str, Any], budget: Any) -> optuna.pruners.BasePruner | None:
+def make_pruner(name: str, args: Mapping[str, Any],
+                budget: Any) -> optuna.pruners.BasePruner | None:
     """The Optuna pruner a spec asks for (None for ``asha``, which is Ray's own scheduler).
 
     Resource-based pruners count *env steps*: defaults are ``min_resource = eval_interval``
@@ -142,33 +143,33 @@ class StudySearch(OptunaSearch):
 
     @property
     def study(self) -> optuna.Study:
-        return self._ot_study
+        return cast(optuna.Study, self._ot_study)
 
     def on_trial_result(self, trial_id: str, result: dict) -> None:
         ot = self._ot_trials.get(trial_id)
         if ot is None or trial_id in self._completed_trials:
             return
         if METRIC in result and STEP in result:
-            report_once(self._ot_study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
+            report_once(self.study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
 
     def on_trial_complete(self, trial_id: str, result: dict | None = None,
                           error: bool = False) -> None:
         ot = self._ot_trials.get(trial_id)
         if ot is None or trial_id in self._completed_trials:
             return
-        storage = self._ot_study._storage
+        storage = self.study._storage
         if storage.get_trial(ot._trial_id).state.is_finished():
             self._completed_trials.add(trial_id)
             return
         if error or not result or METRIC not in result:
             state, value = TrialState.FAIL, None
         else:
-            report_once(self._ot_study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
+            report_once(self.study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
             if int(result[STEP]) < self.total_steps:
                 state, value = TrialState.PRUNED, None  # Optuna keeps the last intermediate
             else:
                 state, value = TrialState.COMPLETE, float(result[METRIC])
-        self._ot_study.tell(ot, value, state=state)
+        self.study.tell(ot, value, state=state)
         self._completed_trials.add(trial_id)
 
 

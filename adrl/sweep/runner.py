@@ -54,6 +54,8 @@ class SweepOutcome:
         best: per group key, the Δτ of the best completed candidate (seed-mean final score).
         plan: the plan printed before launching.
         wall_s: seconds the sweep ran in this invocation.
+        trial_stats: per Tune trial id of this invocation: ``wall_s`` and ``cpu_s`` of its
+            trainable process, ``env_steps`` (all seeds) at its last report.
     """
 
     sweep_dir: Path
@@ -61,6 +63,7 @@ class SweepOutcome:
     best: dict[str, Any]
     plan: Plan
     wall_s: float
+    trial_stats: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
 
 
 def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = None,
@@ -113,7 +116,8 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
         print(f"[sweep] {key}: best Δτ = {value}", file=stream)
     print(f"[sweep] results: {results_path(sweep_dir)}; Optuna: "
           f"{store.journal_path(sweep_dir)}", file=stream, flush=True)
-    return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0)
+    return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0,
+                        dict(monitor.trial_stats))
 
 
 @contextlib.contextmanager
@@ -266,8 +270,9 @@ class SweepMonitor:
         self.every_s = every_s
         self.version = package_versions().get("adrl") or ""
         self.commit = git_commit() or ""
-        self.rows: dict[tuple[str, int, int], dict[str, Any]] = {}
+        self.rows: dict[tuple[str, int, int], dict[Any, Any]] = {}
         self.states: dict[str, str] = {}
+        self.trial_stats: dict[str, dict[str, float]] = {}
         self.group: Group | None = None
         self._last_write = self._last_print = 0.0
         self._t0 = time.perf_counter()
@@ -306,7 +311,9 @@ class SweepMonitor:
                 "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
                 "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
             }
-        self.states[tid] = "RUNNING"
+        self.trial_stats[tid] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
+                                 "cpu_s": float(result.get("trial_cpu_s", math.nan)),
+                                 "env_steps": float(result.get("env_steps", 0))}
         self._set_state(tid, "RUNNING")
         self.tick()
 
@@ -412,22 +419,21 @@ def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str,
     if table.empty:
         return out
     for key, g in table.groupby(["env", "delay", "noise", "algo"], sort=False):
-        name = f"{key[0]}_d{key[1]}_p{key[2]:g}_{key[3]}"
-        done = g[g["trial_state"] == "COMPLETE"]
-        done = done[done["step"] == done["total_steps"]]
+        env, delay, noise, algo = key
+        name = f"{env}_d{delay}_p{noise:g}_{algo}"
+        done = g[(g["trial_state"] == "COMPLETE") & (g["step"] == g["total_steps"])]
         pool = done if not done.empty else (g if provisional else done)
         if pool.empty:
             continue
         last = pool[pool["step"] == pool.groupby("tune_trial_id")["step"].transform("max")]
         scores = last.groupby("tune_trial_id").agg(aux=("aux_delay", "first"),
                                                     score=("return_mean", "mean"))
-        top = scores["score"].idxmax()
-        aux = scores.loc[top, "aux"]
+        scores = scores[scores["score"].notna()]
+        if scores.empty:
+            continue
+        aux = scores.sort_values("score", ascending=False, kind="stable")["aux"].iloc[0]
         out[name] = None if pd.isna(aux) else int(aux)
-        if math.isnan(float(scores.loc[top, "score"])):
-            out[name] = None
     return out
-
 
 class MonitorProxy(Callback):
     """Tune callback forwarding to the live :class:`SweepMonitor` of a sweep directory.

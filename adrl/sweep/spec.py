@@ -380,7 +380,8 @@ def _search(raw: Any) -> tuple[SearchParam, ...]:
             raise ConfigError(f"spec key '{where}' must be a mapping with 'type'")
         kind = dist["type"]
         if kind not in SEARCH_TYPES:
-            raise ConfigError(f"spec key '{where}.type': {kind!r} is unknown; choose {SEARCH_TYPES}")
+            raise ConfigError(
+                f"spec key '{where}.type': {kind!r} is unknown; choose {SEARCH_TYPES}")
         if kind == "choice":
             values = dist.get("values")
             if not isinstance(values, list) or not values:

@@ -32,7 +32,10 @@ def study_trials(sweep_dir: Path, key: str):
     from adrl.sweep.store import open_storage
 
     study = optuna.load_study(study_name=key, storage=open_storage(sweep_dir))
-    return {t.user_attrs["tune_trial_id"]: t for t in study.trials}
+    # A trial asked for just before a kill -9, which Tune never recorded, is closed as an
+    # orphan (FAIL, user attr "orphaned") when the group finishes; it has no table rows.
+    return {t.user_attrs["tune_trial_id"]: t for t in study.trials
+            if not t.user_attrs.get("orphaned")}
 
 
 def check_storage_agrees_with_table(sweep_dir: Path, table: pd.DataFrame, key: str) -> None:
