@@ -13,5 +13,5 @@ profiles:
   quick: {total_steps: 100000, eval_interval: 10000, eval_episodes: 10, seeds: 3}
   paper: {total_steps: 1000000, eval_interval: 50000, eval_episodes: 20, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: median, n_startup_trials: 1, n_warmup_steps: 0}
+pruner: {type: median, n_startup_trials: 1, warmup: 0.5}   # judge after half the budget
 retries: 2

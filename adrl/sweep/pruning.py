@@ -23,6 +23,7 @@ Soundness rules (see docs/sweep.md):
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from typing import Any, cast
@@ -50,6 +51,20 @@ def make_pruner(name: str, args: Mapping[str, Any],
     """
     p = optuna.pruners
     kwargs = dict(args)
+    # `warmup`: the fraction of the budget during which nobody is pruned. Small Δτ learns
+    # faster but may end worse, so judging too early would favour it.
+    warmup = kwargs.pop("warmup", None)
+    if warmup is not None:
+        if isinstance(warmup, bool) or not isinstance(warmup, (int, float)) \
+                or not 0.0 <= warmup < 1.0:
+            raise ConfigError(f"spec key 'pruner.warmup'={warmup!r} must be a fraction in [0, 1)")
+        steps = int(warmup * budget.total_steps)
+        if name in ("median", "percentile"):
+            kwargs.setdefault("n_warmup_steps", steps)
+        elif name in ("successive-halving", "hyperband"):
+            kwargs.setdefault("min_resource", max(budget.eval_interval, steps))
+        elif name == "asha":
+            kwargs.setdefault("grace_period", max(budget.eval_interval, steps))
     try:
         if name == "none":
             return p.NopPruner()
@@ -193,6 +208,7 @@ class OptunaPruningScheduler(FIFOScheduler):
         self.total_steps = total_steps
         self.protect = protect
         self.pruned: dict[str, int] = {}  # tune trial id → step at which it was pruned
+        self.pending: dict[str, list[int]] = {}  # steps waiting for the reference to report
 
     def on_trial_result(self, tune_controller: Any, trial: Any, result: dict) -> str:
         ot = self.searcher.optuna_trial(trial.trial_id)
@@ -207,19 +223,47 @@ class OptunaPruningScheduler(FIFOScheduler):
         """Record ``value`` at ``step`` for the Optuna trial, then CONTINUE or STOP.
 
         Split from :meth:`on_trial_result` so it can be driven with plain Optuna ask/tell.
+
+        * The protected reference is shown to the pruner too (rung-based pruners such as
+          successive halving only count trials they have seen) but is never stopped.
+        * A candidate is judged at step s only once the reference has reported s (or has
+          finished): a candidate that races ahead of the reference would otherwise be judged
+          against nobody — and successive halving promotes whoever reaches a rung first.
+          Deferred steps are judged, in order, at the candidate's next report.
         """
+        key = key or str(optuna_trial_id)
         report_once(study, optuna_trial_id, value, step)
-        key_name, protected_value = self.protect
-        if config.get(key_name) == protected_value or step >= self.total_steps:
-            return TrialScheduler.CONTINUE
         frozen = study._storage.get_trial(optuna_trial_id)
         if frozen.state.is_finished():
             return TrialScheduler.CONTINUE
-        if self.pruner.prune(study, frozen):
-            study._storage.set_trial_user_attr(optuna_trial_id, "pruned_at_step", step)
-            self.pruned[key or str(optuna_trial_id)] = step
-            return TrialScheduler.STOP
+        key_name, protected_value = self.protect
+        if config.get(key_name) == protected_value:
+            self.pruner.prune(study, frozen)  # verdict ignored: the reference always runs
+            return TrialScheduler.CONTINUE
+        steps = [*self.pending.pop(key, []), step]
+        for i, s in enumerate(steps):
+            if s >= self.total_steps:
+                break  # a finished candidate is never pruned
+            if not self._reference_reached(study, s):
+                self.pending[key] = steps[i:]
+                break
+            view = copy.copy(frozen)
+            view.intermediate_values = {k: v for k, v in frozen.intermediate_values.items()
+                                        if k <= s}
+            if self.pruner.prune(study, view):
+                study._storage.set_trial_user_attr(optuna_trial_id, "pruned_at_step", s)
+                self.pruned[key] = s
+                return TrialScheduler.STOP
         return TrialScheduler.CONTINUE
+
+    def _reference_reached(self, study: optuna.Study, step: int) -> bool:
+        """Whether every unfinished reference trial of the study has a value at ``step``."""
+        key_name, protected_value = self.protect
+        for t in study._storage.get_all_trials(study._study_id, deepcopy=False):
+            if t.params.get(key_name) == protected_value and not t.state.is_finished() \
+                    and step not in t.intermediate_values:
+                return False
+        return True
 
     def debug_string(self) -> str:
         return f"Optuna pruning with {type(self.pruner).__name__}"

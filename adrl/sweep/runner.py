@@ -219,10 +219,11 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
         if spec.pruner == "asha":
             from ray.tune.schedulers import ASHAScheduler
 
+            warm = int(float(spec.pruner_args.get("warmup", 0.0)) * spec.budget.total_steps)
             scheduler = ASHAScheduler(
                 time_attr=STEP, metric=METRIC, mode="max", max_t=spec.budget.total_steps,
-                grace_period=int(spec.pruner_args.get("grace_period",
-                                                      spec.budget.eval_interval)),
+                grace_period=int(spec.pruner_args.get(
+                    "grace_period", max(spec.budget.eval_interval, warm))),
                 reduction_factor=float(spec.pruner_args.get("reduction_factor", 2)))
         elif pruner is None or spec.pruner == "none":
             scheduler = None

@@ -77,6 +77,24 @@ def test_successive_halving_counts_env_steps():
     assert sched.decide(study, b._trial_id, {"aux_delay": 2}, 1.0, 100) == STOP
 
 
+def test_a_candidate_racing_ahead_of_the_reference_is_judged_once_it_has_reported():
+    study = _study()
+    dist = {"aux_delay": CategoricalDistribution([0, 1, 2])}
+    study.enqueue_trial({"aux_delay": 0})
+    ref = study.ask(dist)
+    study.enqueue_trial({"aux_delay": 2})
+    other = study.ask(dist)
+    sched = OptunaPruningScheduler(None, make_pruner("successive-halving", {}, BUDGET), 300)  # type: ignore
+    # The candidate reaches rung 0 (step 100) first: alone there, halving would promote it.
+    assert sched.decide(study, other._trial_id, {"aux_delay": 2}, 1.0, 100, key="o") == CONT
+    assert sched.pending == {"o": [100]}
+    # The reference reports 5.0 at step 100 (recorded by the pruner, never stopped) ...
+    assert sched.decide(study, ref._trial_id, {"aux_delay": 0}, 5.0, 100, key="r") == CONT
+    # ... so at its next report the candidate is judged at step 100: 1.0 < 5.0, not top half.
+    assert sched.decide(study, other._trial_id, {"aux_delay": 2}, 1.5, 200, key="o") == STOP
+    assert sched.pruned == {"o": 100} and sched.pending == {}
+
+
 def test_report_once_keeps_the_first_value_of_a_step():
     study = _study()
     t = study.ask()
@@ -103,6 +121,14 @@ def test_study_search_tells_complete_pruned_and_failed():
     assert by_tid["a"].intermediate_values == {100: 3.0, 300: 4.0}
     assert by_tid["b"].state == TrialState.PRUNED and by_tid["b"].intermediate_values == {100: 1.0}
     assert by_tid["c"].state == TrialState.FAIL
+
+
+def test_warmup_is_a_fraction_of_the_budget():
+    assert make_pruner("median", {"warmup": 0.5}, BUDGET)._n_warmup_steps == 150
+    assert make_pruner("successive-halving", {"warmup": 0.5}, BUDGET)._min_resource == 150
+    assert make_pruner("successive-halving", {"warmup": 0.1}, BUDGET)._min_resource == 100
+    with pytest.raises(ConfigError, match=r"pruner\.warmup"):
+        make_pruner("median", {"warmup": 1.5}, BUDGET)
 
 
 def test_make_pruner_rejects_bad_arguments():

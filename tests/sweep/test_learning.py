@@ -1,0 +1,36 @@
+"""Slow: on toy-tradeoff (q=0.1, Δ=5) a converged sweep picks a Δτ the exact solver rates optimal.
+
+The solver rates the "paper" fixed points of Δτ ∈ {3, 4} optimal and Δτ=0 12% worse (see
+tests/tabular/test_solver.py); the sweep (sweeps/toy.yaml, profile quick: 100k steps × 3
+seeds, median pruner judging after half the budget) must land on one of the optimal ones.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import pytest
+
+from adrl.sweep.runner import run_sweep
+from adrl.sweep.spec import load_spec
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_toy_tradeoff_sweep_picks_a_solver_optimal_aux_delay(tmp_path):
+    from adrl.tabular import solver as so
+    from adrl.tabular.toys import TradeoffToy
+
+    mdp = TradeoffToy(q=0.1).tabular()
+    best_value = so.uniform_value(so.policy_value(mdp, 5, so.greedy(so.optimal_q(mdp, 5))))
+    ratio = {k: so.uniform_value(so.policy_value(mdp, 5, so.ad_policy(mdp, 5, k))) / best_value
+             for k in range(5)}
+    optimal = {k for k, r in ratio.items() if r > 1 - 1e-9}
+    assert optimal == {3, 4} and ratio[0] < 0.9
+
+    spec = load_spec(REPO / "sweeps" / "toy.yaml", {"profile": "quick"})
+    out = run_sweep(spec, tmp_path / "toy", workers=2, probe=False, stream=io.StringIO())
+    chosen = out.best[spec.groups[0].key]
+    assert chosen in optimal, (chosen, out.table.groupby("aux_delay")["return_mean"].max())
