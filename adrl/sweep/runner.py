@@ -233,7 +233,9 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
             trainable,
             tune_config=tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
                                         num_samples=spec.num_samples,
-                                        max_concurrent_trials=workers),
+                                        max_concurrent_trials=workers,
+                                        # a fresh actor per trial re-imports torch & co.
+                                        reuse_actors=True),
             run_config=tune.RunConfig(
                 name=group.key, storage_path=str(root),
                 failure_config=tune.FailureConfig(max_failures=spec.retries),
@@ -274,6 +276,7 @@ class SweepMonitor:
         self.rows: dict[tuple[str, int, int], dict[Any, Any]] = {}
         self.states: dict[str, str] = {}
         self.trial_stats: dict[str, dict[str, float]] = {}
+        self._hparams: dict[str, str] = {}
         self.group: Group | None = None
         self._last_write = self._last_print = 0.0
         self._t0 = time.perf_counter()
@@ -298,10 +301,11 @@ class SweepMonitor:
         for key in [k for k in self.rows if k[0] == tid and k[2] > step]:
             del self.rows[key]
         aux = trial.config.get("aux_delay")
-        extra = {k: v for k, v in trial.config.items() if k != "aux_delay"}
-        hp = json.dumps(dataclasses.asdict(
-            self.spec.trial_config(self.group, aux, self.spec.seeds[0], extra).hparams),
-            sort_keys=True)
+        if tid not in self._hparams:  # resolving a TrialConfig builds env spaces: once per trial
+            extra = {k: v for k, v in trial.config.items() if k != "aux_delay"}
+            self._hparams[tid] = json.dumps(dataclasses.asdict(self.spec.trial_config(
+                self.group, aux, self.spec.seeds[0], extra).hparams), sort_keys=True)
+        hp = self._hparams[tid]
         for rec in json.loads(result["seeds"]):
             self.rows[(tid, int(rec["seed"]), step)] = {
                 "sweep": self.spec.name, "env": self.group.env, "delay": self.group.delay,
