@@ -115,30 +115,44 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
                    for i in range(len(configs))]
         for t in threads:
             t.start()
-        for step in todo:
-            lock.wait(lock.arrive)  # every seed has evaluated `step` (and saved if due)
-            records = list(lock.records)
-            assert all(r.step == step for r in records), [r.step for r in records]
-            metrics = _metrics(step, records, spec.seeds)
-            # Wall and CPU seconds of this trainable process so far (benchmarks: overhead,
-            # utilisation); a resumed trial counts from its restart.
-            metrics["trial_wall_s"] = time.perf_counter() - t0
-            metrics["trial_cpu_s"] = time.process_time() - cpu0
-            if _wants_checkpoint(step, todo, spec.checkpoint_every):
-                (stage / "meta.json").write_text(json.dumps({"step": step}))
-                snapshot = work / f"ckpt{step}"
-                shutil.copytree(stage, snapshot)
-                tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(snapshot)))
-                shutil.rmtree(snapshot, ignore_errors=True)
-            else:
-                tune.report(metrics)
-            lock.wait(lock.leave)
+        try:
+            _report_loop(todo, lock, stage, work, spec, t0, cpu0)
+        except BaseException as err:
+            # Stopped (pruned: Tune ends the session inside tune.report) or failed: release
+            # the seed threads so none keeps training in a reused actor.
+            lock.fail(err)
+            raise
         for t in threads:
             t.join()
         if lock.error is not None:
             raise lock.error
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _report_loop(todo: list[int], lock: _Lockstep, stage: Path, work: Path, spec: SweepSpec,
+                 t0: float, cpu0: float) -> None:
+    """At every evaluation step: wait for all seeds, report the seed mean (+ checkpoint)."""
+    from ray import tune
+
+    for step in todo:
+        lock.wait(lock.arrive)  # every seed has evaluated `step` (and saved if due)
+        records = list(lock.records)
+        assert all(r.step == step for r in records), [r.step for r in records]
+        metrics = _metrics(step, records, spec.seeds)
+        # Wall and CPU seconds of this trainable so far (benchmarks: overhead, utilisation);
+        # a resumed trial counts from its restart.
+        metrics["trial_wall_s"] = time.perf_counter() - t0
+        metrics["trial_cpu_s"] = time.process_time() - cpu0
+        if _wants_checkpoint(step, todo, spec.checkpoint_every):
+            (stage / "meta.json").write_text(json.dumps({"step": step}))
+            snapshot = work / f"ckpt{step}"
+            shutil.copytree(stage, snapshot)
+            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(snapshot)))
+            shutil.rmtree(snapshot, ignore_errors=True)
+        else:
+            tune.report(metrics)
+        lock.wait(lock.leave)
 
 
 def _wants_checkpoint(step: int, todo: list[int], every: int) -> bool:
