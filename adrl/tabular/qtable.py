@@ -22,11 +22,15 @@ class Hyperparams:
     """Hyper-parameters of tabular A-QL and AD-QL.
 
     Attributes:
-        lr: step size α of the TD updates (the paper's toys: 0.2).
+        lr: step size of an entry's first update (the paper's toys: 0.2, constant; see
+            ``lr_decay`` and docs/tabular.md for why the defaults differ).
         lr_decay: c ≥ 0: the n-th update of an entry (x, a) uses lr / (1 + c·(n−1)). 0 keeps
             α constant (the paper), so the tables hover around the fixed point with noise of
             order √α; c > 0 is a harmonic (Robbins–Monro) schedule, and lr=1, c=1−γ is the
-            "rescaled linear" step size known to suit Q-learning with γ near 1.
+            "rescaled linear" step size known to suit Q-learning with γ near 1. Defaults
+            lr=1, c=0.05 (= 1−γ of the toys): measured on toy-tradeoff Δ=5, AD-QL(3) reaches
+            the fixed point's ranking in ~100k steps, while the paper's constant 0.2 is still
+            far from it after 200k. ``--set lr=0.2 --set lr_decay=0`` gives the paper's.
         epsilon: probability of a uniform random action while training (0.1).
         gamma: discount; None takes the toy's own (``toy.gamma``: 1.0 deterministic, 0.95
             stochastic and trade-off).
@@ -39,8 +43,8 @@ class Hyperparams:
             only needs to hold one delay window.
     """
 
-    lr: float = 0.2
-    lr_decay: float = 0.0
+    lr: float = 1.0
+    lr_decay: float = 0.05
     epsilon: float = 0.1
     gamma: float | None = None
     q_init: float | None = None

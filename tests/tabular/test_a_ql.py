@@ -14,7 +14,8 @@ from adrl.trial import Trial
 
 
 def test_td_target_by_hand():
-    ag = AQLAgent(Hyperparams(lr=0.5), n_actions=2, delay=1, gamma=0.9, q_init=0.0, seed=0)
+    ag = AQLAgent(Hyperparams(lr=0.5, lr_decay=0.0), n_actions=2, delay=1, gamma=0.9,
+                  q_init=0.0, seed=0)
     ag.q.rows[b"x'"] = np.array([2.0, 4.0])
     ag.learn(Transition(b"x", None, 1, 1.0, 0.9, b"x'", None))
     assert ag.q.rows[b"x"].tolist() == [0.0, pytest.approx(0.5 * (1.0 + 0.9 * 4.0))]

@@ -20,7 +20,7 @@ def _agent(**hp):
 
 
 def test_td_targets_by_hand():
-    ag = _agent(lr=0.5)
+    ag = _agent(lr=0.5, lr_decay=0.0)
     ag.q.rows[b"x'"] = np.array([1.0, 3.0, 2.0, 0.0])  # Δ-policy picks a' = 1 in x'
     ag.q_aux.rows[b"t'"] = np.array([5.0, 4.0, 9.0, 1.0])
     ag.q_aux.counts[b"t'"] = np.zeros(4, np.int64)
@@ -110,3 +110,24 @@ def test_learns_the_stochastic_fixed_point():
             int(np.argmax(q.rows[x.tobytes()])) if x.tobytes() in q.rows else None))
         got = so.start_value(mdp, so.policy_value(mdp, delay, pol, gamma=1.0, horizon=100))
         assert got >= 0.99 * target, (aux, got)
+
+
+def _exact_return(mdp, delay, q):
+    pol = so.policy_from_lookup(mdp, delay, lambda x: (
+        int(np.argmax(q.rows[x.tobytes()])) if x.tobytes() in q.rows else None))
+    return so.start_value(mdp, so.policy_value(mdp, delay, pol, gamma=1.0, horizon=100))
+
+
+@pytest.mark.slow
+def test_stochastic_delay10_learners_approach_the_solver():
+    """Paper's setting Δ=10 (toy-stochastic): exact 100-step return of the greedy policies
+    vs the solver's 90.1, seed 0. Measured: AD-QL(0) 89.7 and AD-QL(5) 85.9 after 40k steps,
+    A-QL 79.5 after 80k (84.1 at 64k)."""
+    delay, mdp = 10, StochasticToy().tabular()
+    for algo, aux, steps, frac in (("ad-ql", 0, 40_000, 0.98), ("ad-ql", 5, 40_000, 0.90),
+                                   ("a-ql", None, 80_000, 0.85)):
+        cfg = TrialConfig(algo=algo, env="toy-stochastic", delay=delay, aux_delay=aux, seed=0,
+                          total_steps=steps, eval_interval=steps, eval_episodes=1)
+        trial = Trial(cfg)
+        trial.run()
+        assert _exact_return(mdp, delay, trial.agent.q) >= frac * 90.1, (algo, aux)

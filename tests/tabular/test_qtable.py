@@ -20,7 +20,7 @@ from adrl.tabular.qtable import (
 
 def test_hyperparams_defaults_and_validation():
     hp = Hyperparams()
-    assert (hp.lr, hp.epsilon, hp.gamma, hp.lr_decay, hp.q_init) == (0.2, 0.1, None, 0.0, None)
+    assert (hp.lr, hp.epsilon, hp.gamma, hp.lr_decay, hp.q_init) == (1.0, 0.1, None, 0.05, None)
     assert Hyperparams(gamma="0.9").gamma == 0.9  # the CLI's --set passes text
     for bad, field in [({"lr": 0.0}, "lr="), ({"epsilon": 1.5}, "epsilon="),
                        ({"gamma": 2.0}, "gamma="), ({"lr_decay": -1.0}, "lr_decay="),
