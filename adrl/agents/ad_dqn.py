@@ -123,16 +123,20 @@ class ADDQNAgent:
             lr = lr_at(step, self.total_steps, hp)
             set_lr(self.q, lr)
             set_lr(self.q_aux, lr)
-            b = to_batch(replay.sample(hp.batch_size, delay=self.delay, aux_delay=self.aux_delay,
-                                       gamma=hp.gamma, rng=self.rng))
-            assert b.aux_obs is not None and b.next_aux_obs is not None
             if self.rng.random() < AUX_UPDATE_PROB:
-                # Auxiliary task: plain DQN on the short-delay view.
-                y = max_target(self.q_aux.target, b.reward, b.bootstrap, b.next_aux_obs)
-                loss, q_mean = fit(self.q_aux, b.aux_obs, b.action, y)
+                # Auxiliary task: plain DQN on the short-delay view. Its batch is built at
+                # delay Δτ only (obs = x^τ_t, next_obs = x^τ_{t+1}): the Δ views are not needed.
+                b = to_batch(replay.sample(hp.batch_size, delay=self.aux_delay, gamma=hp.gamma,
+                                           rng=self.rng))
+                y = max_target(self.q_aux.target, b.reward, b.bootstrap, b.next_obs)
+                loss, q_mean = fit(self.q_aux, b.obs, b.action, y)
                 self.stats.add(aux_loss=loss, aux_q_mean=q_mean)
             else:
                 # Delayed task: Q̂ picks the next action, Q̂^τ values it.
+                b = to_batch(replay.sample(hp.batch_size, delay=self.delay,
+                                           aux_delay=self.aux_delay, gamma=hp.gamma,
+                                           rng=self.rng))
+                assert b.next_aux_obs is not None
                 y = aux_bootstrap_target(self.q.target, self.q_aux.target, b.reward,
                                          b.bootstrap, b.next_obs, b.next_aux_obs)
                 loss, q_mean = fit(self.q, b.obs, b.action, y)
