@@ -40,10 +40,18 @@ def grid(pruner: str) -> dict:
     }
 
 
-def env_steps(out: SweepOutcome) -> int:
-    """Training env steps actually spent: each (trial, seed)'s last evaluated step."""
+def env_steps(out: SweepOutcome, in_flight: int = 0) -> int:
+    """Training env steps spent: each (trial, seed)'s last reported step.
+
+    A pruned trial may train up to one more evaluation interval before Tune ends it (results
+    are reported asynchronously); ``in_flight`` adds that interval to every pruned trial,
+    which gives an upper bound.
+    """
     t = out.table
-    return int(t.groupby(["tune_trial_id", "seed"])["step"].max().sum())
+    last = t.groupby(["tune_trial_id", "seed"]).agg(step=("step", "max"),
+                                                     state=("trial_state", "first"))
+    extra = (last["state"] == "PRUNED") * in_flight
+    return int((last["step"] + extra).clip(upper=STEPS).sum())
 
 
 def figures(out: SweepOutcome) -> dict[str, float]:
@@ -71,11 +79,13 @@ def main() -> bool:
     full, pruned = results["none"], results[PRUNER]
     key = next(iter(full.best))
     same = full.best[key] == pruned.best.get(key)
-    ratio = env_steps(pruned) / env_steps(full)
+    interval = STEPS // 8
+    ratio = env_steps(pruned, in_flight=interval) / env_steps(full)
     print(f"{'':>20}  {'full grid':>12} {'pruned':>12}")
     print(f"{'Δτ_best':>20}  {full.best[key]!s:>12} {pruned.best.get(key)!s:>12}")
-    print(f"{'env steps':>20}  {env_steps(full):>12,} {env_steps(pruned):>12,}"
-          f"   ratio {ratio:.2f} (target <= 0.50)")
+    print(f"{'env steps reported':>20}  {env_steps(full):>12,} {env_steps(pruned):>12,}")
+    print(f"{'+ interval in flight':>20}  {env_steps(full):>12,} "
+          f"{env_steps(pruned, in_flight=interval):>12,}   ratio {ratio:.2f} (target <= 0.50)")
     finals = (full.table[full.table["step"] == STEPS].groupby("aux_delay")["return_mean"]
               .mean().round(1).to_dict())
     print(f"{'final return / Δτ':>20}  {finals}")

@@ -381,9 +381,10 @@ class SweepMonitor:
         self._last_write = time.perf_counter()
 
     def tick(self) -> None:
+        # Written at every result, before Tune registers the result's checkpoint: a driver
+        # killed at any moment leaves a table holding every step a resume will not redo.
+        self.flush()
         now = time.perf_counter()
-        if now - self._last_write >= 5.0:
-            self.flush()
         if now - self._last_print >= self.every_s:
             self._last_print = now
             print(self.progress_line(), file=self.stream, flush=True)

@@ -112,7 +112,7 @@ def test_two_node_cluster_by_address_survives_losing_the_worker_node(tmp_path):
                        "profiles": {"smoke": {"total_steps": 2000, "eval_interval": 250,
                                               "eval_episodes": 1, "seeds": 2}}})
     cluster = Cluster(initialize_head=True, head_node_args={
-        "num_cpus": 1, "include_dashboard": False, "_temp_dir": "/tmp/adrl-cl"})
+        "num_cpus": 1, "include_dashboard": False})
     worker = cluster.add_node(num_cpus=1)
     removed = threading.Event()
     out = tmp_path / "sweep"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 
 import pytest
 
@@ -66,3 +67,20 @@ def test_acrobot_smoke_sweep_prunes_all_but_the_reference(ray_local, tmp_path):
     assert last == {0: 1200, 3: 400, 5: 400}  # pruned at their first report
     assert (table["return_mean"] <= 0).all() and (table["noise"] == 0.1).all()
     check_storage_agrees_with_table(tmp_path / "a", table, spec.groups[0].key)
+
+
+def test_tpe_search_over_an_extra_hyper_parameter(ray_local, tmp_path):
+    spec = parse_spec({
+        "name": "tpe", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3],
+        "aux_delays": [0, 2], "profile": "smoke", "num_samples": 3, "pruner": "none",
+        "search": {"epsilon": {"type": "uniform", "low": 0.05, "high": 0.3}},
+        "profiles": {"smoke": {"total_steps": 300, "eval_interval": 150, "eval_episodes": 1,
+                               "seeds": 1}},
+    })
+    assert spec.sampler == "tpe"
+    run_sweep(spec, tmp_path / "t", workers=2, probe=False, stream=io.StringIO())
+    table = read_table(tmp_path / "t")
+    assert table["tune_trial_id"].nunique() == 3 and set(table["trial_state"]) == {"COMPLETE"}
+    eps = {json.loads(h)["epsilon"] for h in table["hparams"]}
+    assert len(eps) == 3 and all(0.05 <= e <= 0.3 for e in eps)
+    check_storage_agrees_with_table(tmp_path / "t", table, spec.groups[0].key)
