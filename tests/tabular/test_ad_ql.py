@@ -10,7 +10,7 @@ from adrl.config import TrialConfig
 from adrl.tabular import solver as so
 from adrl.tabular.ad_ql import ADQLAgent
 from adrl.tabular.qtable import Hyperparams, Transition
-from adrl.tabular.toys import StochasticToy
+from adrl.tabular.toys import StochasticToy, TradeoffToy
 from adrl.trial import Trial, run_trial
 
 
@@ -121,13 +121,29 @@ def _exact_return(mdp, delay, q):
 @pytest.mark.slow
 def test_stochastic_delay10_learners_approach_the_solver():
     """Paper's setting Δ=10 (toy-stochastic): exact 100-step return of the greedy policies
-    vs the solver's 90.1, seed 0. Measured: AD-QL(0) 89.7 and AD-QL(5) 85.9 after 40k steps,
-    A-QL 79.5 after 80k (84.1 at 64k)."""
+    vs the solver's 90.1, seed 0. Measured: AD-QL(0) and AD-QL(5) at 90.1 from 16k steps,
+    A-QL 82.4 / 87.5 / 89.3 after 16k / 48k / 64k."""
     delay, mdp = 10, StochasticToy().tabular()
-    for algo, aux, steps, frac in (("ad-ql", 0, 40_000, 0.98), ("ad-ql", 5, 40_000, 0.90),
-                                   ("a-ql", None, 80_000, 0.85)):
+    for algo, aux, steps in (("ad-ql", 0, 40_000), ("ad-ql", 5, 40_000), ("a-ql", None, 80_000)):
         cfg = TrialConfig(algo=algo, env="toy-stochastic", delay=delay, aux_delay=aux, seed=0,
                           total_steps=steps, eval_interval=steps, eval_episodes=1)
         trial = Trial(cfg)
         trial.run()
-        assert _exact_return(mdp, delay, trial.agent.q) >= frac * 90.1, (algo, aux)
+        assert _exact_return(mdp, delay, trial.agent.q) >= 0.98 * 90.1, (algo, aux)
+
+
+@pytest.mark.slow
+def test_tradeoff_learners_reach_the_fixed_point_ranking():
+    """toy-tradeoff Δ=5 (fixed points' 100-step returns: Δτ 0–2: 67.2, Δτ 3–4: 80.0), seed 0,
+    200k steps: the exact returns of AD-QL(3) and AD-QL(4)'s greedy policies beat those of
+    Δτ = 0, 1, 2. Measured (seeds 0–2) the ranking holds from 150k steps on."""
+    delay = 5
+    mdp = TradeoffToy().tabular()
+    got = {}
+    for aux in range(delay):
+        cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=delay, aux_delay=aux, seed=0,
+                          total_steps=200_000, eval_interval=200_000, eval_episodes=1)
+        trial = Trial(cfg)
+        trial.run()
+        got[aux] = _exact_return(mdp, delay, trial.agent.q)
+    assert min(got[3], got[4]) > max(got[0], got[1], got[2]), got
