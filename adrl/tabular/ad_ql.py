@@ -14,9 +14,10 @@ updates one of the two at random, both are updated every step: a table row costs
 
 Behaviour (``behavior="paper"``, training only): ε-greedy around the paper's rule: take the
 greedy actions of Q(x_t) and Q^τ(x^τ_t) and keep the one Q^τ values lower (the Δ-policy's action
-on ties). Note that Q^τ never values its own greedy action lower, so this is the Δ-policy's
-greedy action except on ties. ``behavior="delayed"`` acts on Q(x_t) alone. Evaluation acts
-greedily on Q(x_t) (``explore=False``); x^τ is not available to a truly delayed agent.
+on ties). Q^τ never values its own greedy action lower, so the rule always returns the
+Δ-policy's greedy action: "paper" and "delayed" (act on Q(x_t) alone) behave the same here, as
+they do for AD-DQN's argmin. Evaluation acts greedily on Q(x_t) (``explore=False``); x^τ is not
+available to a truly delayed agent.
 """
 
 from __future__ import annotations
