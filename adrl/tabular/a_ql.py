@@ -51,6 +51,10 @@ class AQLAgent:
         self.q_init = q_init
         self.q = QTable(n_actions, q_init)
         self.rng = np.random.default_rng([seed, 0xA91])
+        # Evaluation breaks ties at random too (a fixed first-index choice would hand
+        # toy-deterministic's rewarded action A to every unvisited state), from its own
+        # stream so evaluations do not perturb training.
+        self.eval_rng = np.random.default_rng([seed, 0xA91, 0xE7A1])
         self.tracker = StepTracker(delay, None, gamma)
         self.updates = 0
         self._td_sum = 0.0
@@ -58,7 +62,7 @@ class AQLAgent:
 
     def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> int:
         if not explore:
-            return int(np.argmax(self.q.get(x)))
+            return argmax_random(self.q.get(x), self.eval_rng)
         greedy = argmax_random(self.q.get(x), self.rng)
         action = epsilon_greedy(greedy, self.n_actions, self.hp.epsilon, self.rng)
         self.tracker.observe(x, None, action)
@@ -90,11 +94,13 @@ class AQLAgent:
 
     def state_dict(self) -> dict[str, Any]:
         return {"q": self.q.state_dict(), "rng": self.rng.bit_generator.state,
+                "eval_rng": self.eval_rng.bit_generator.state,
                 "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.q.load_state_dict(state["q"])
         self.rng.bit_generator.state = state["rng"]
+        self.eval_rng.bit_generator.state = state["eval_rng"]
         self.updates = int(state["updates"])
         self.tracker.reset()  # a resumed trial starts a new episode
 

@@ -67,6 +67,10 @@ class ADQLAgent:
         self.q = QTable(n_actions, q_init)
         self.q_aux = QTable(n_actions, q_init)
         self.rng = np.random.default_rng([seed, 0xAD91])
+        # Evaluation breaks ties at random too (a fixed first-index choice would hand
+        # toy-deterministic's rewarded action A to every unvisited state), from its own
+        # stream so evaluations do not perturb training.
+        self.eval_rng = np.random.default_rng([seed, 0xAD91, 0xE7A1])
         self.tracker = StepTracker(delay, aux_delay, gamma)
         self.updates = 0
         self._td_sum = 0.0
@@ -75,7 +79,7 @@ class ADQLAgent:
 
     def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> int:
         if not explore:
-            return int(np.argmax(self.q.get(x)))
+            return argmax_random(self.q.get(x), self.eval_rng)
         a_delayed = argmax_random(self.q.get(x), self.rng)
         action = a_delayed
         if self.behavior == "paper" and x_aux is not None:
@@ -125,12 +129,14 @@ class ADQLAgent:
 
     def state_dict(self) -> dict[str, Any]:
         return {"q": self.q.state_dict(), "q_aux": self.q_aux.state_dict(),
-                "rng": self.rng.bit_generator.state, "updates": self.updates}
+                "rng": self.rng.bit_generator.state,
+                "eval_rng": self.eval_rng.bit_generator.state, "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.q.load_state_dict(state["q"])
         self.q_aux.load_state_dict(state["q_aux"])
         self.rng.bit_generator.state = state["rng"]
+        self.eval_rng.bit_generator.state = state["eval_rng"]
         self.updates = int(state["updates"])
         self.tracker.reset()  # a resumed trial starts a new episode
 
