@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sac_testing import FakeReplay, fix_sample, hand_batch, make_constant, tiny_config, widths_seen
 
 from adrl.agents import sac
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
+from tests.agents.sac_testing import (
+    FakeReplay,
+    fix_sample,
+    hand_batch,
+    make_constant,
+    tiny_config,
+    widths_seen,
+)
 
 S, A = 3, 1  # Pendulum-v1
 
