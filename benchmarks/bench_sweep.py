@@ -9,8 +9,8 @@ answer is computed first, then the same grid with the Optuna pruner. Targets:
 Figures (not targets): Ray's per-trial overhead — sweep wall × workers minus the trials' own
 wall time, per trial (actor start-up, scheduling, checkpoint upload, idle workers at the end)
 — and CPU utilisation of the workers: the trainables' process CPU seconds over
-workers × sweep wall. ``BENCH_SWEEP_STEPS`` / ``BENCH_SWEEP_PRUNER`` change the budget and
-the pruner (default successive-halving: it compares running candidates with each other, so
+workers × sweep wall. ``BENCH_SWEEP_STEPS`` / ``BENCH_SWEEP_PRUNER`` / ``BENCH_SWEEP_WARMUP``
+change the budget, the pruner and its warm-up fraction (default successive-halving: it compares running candidates with each other, so
 it can stop them before any has finished).
 """
 
@@ -28,6 +28,7 @@ from adrl.sweep.spec import parse_spec
 WORKERS = 2
 STEPS = int(os.environ.get("BENCH_SWEEP_STEPS", "20000"))
 PRUNER = os.environ.get("BENCH_SWEEP_PRUNER", "successive-halving")
+WARMUP = float(os.environ.get("BENCH_SWEEP_WARMUP", "0"))
 
 
 def grid(pruner: str) -> dict:
@@ -36,7 +37,8 @@ def grid(pruner: str) -> dict:
         "profile": "quick",
         "profiles": {"quick": {"total_steps": STEPS, "eval_interval": STEPS // 8,
                                "eval_episodes": 5, "seeds": 3}},
-        "pruner": {"type": pruner},
+        "pruner": {"type": pruner,
+                   **({"warmup": WARMUP} if WARMUP and pruner != "none" else {})},
     }
 
 
