@@ -10,8 +10,8 @@ Figures (not targets): Ray's per-trial overhead — sweep wall × workers minus 
 wall time, per trial (actor start-up, scheduling, checkpoint upload, idle workers at the end)
 — and CPU utilisation of the workers: the trainables' process CPU seconds over
 workers × sweep wall. ``BENCH_SWEEP_STEPS`` / ``BENCH_SWEEP_PRUNER`` / ``BENCH_SWEEP_WARMUP``
-change the budget, the pruner and its warm-up fraction (default successive-halving: it compares running candidates with each other, so
-it can stop them before any has finished).
+change the budget, the pruner and its warm-up fraction (default successive-halving: it
+compares running candidates with each other, so it can stop them before any has finished).
 """
 
 from __future__ import annotations
