@@ -1,8 +1,11 @@
 """Slow tier: the paper's Figure 3a claim on deterministic Acrobot, Δ=10, at 100k steps.
 
 AD-DQN(Δτ=0) must beat A-DQN on the mean (over 3 seeds) final evaluation return. The run is
-shorter than the paper's 500k steps, so ε decays over 40k steps (the reference code's 40% of
-the run) instead of 200k; everything else is the default (docs/dqn.md).
+a fifth of the paper's 500k steps, so two budget-tied defaults change: ε decays over 40k steps
+(the reference code's 40% of the run) instead of 200k, and the learning rate stays constant
+(the reference code anneals it over 500k steps, so in its first 100k it stays ≥ 80% of the
+start; annealing to 0 within 100k quarters it by step 75k). Everything else is the default
+(docs/dqn.md).
 Run: ``pytest -m slow tests/agents/test_dqn_learning.py -s`` (prints the figures).
 """
 
@@ -18,7 +21,7 @@ from adrl.trial import run_trial
 
 SEEDS = (0, 1, 2)
 STEPS = 100_000
-HPARAMS = {"eps_decay_steps": 40_000}
+HPARAMS = {"eps_decay_steps": 40_000, "lr_anneal": False}
 
 
 def final_returns(algo: str, aux_delay: int | None) -> list[float]:
