@@ -241,9 +241,9 @@ class OptunaPruningScheduler(FIFOScheduler):
             self.pruner.prune(study, frozen)  # verdict ignored: the reference always runs
             return TrialScheduler.CONTINUE
         steps = [*self.pending.pop(key, []), step]
+        if step >= self.total_steps:
+            return TrialScheduler.CONTINUE  # a finished candidate is never pruned
         for i, s in enumerate(steps):
-            if s >= self.total_steps:
-                break  # a finished candidate is never pruned
             if not self._reference_reached(study, s):
                 self.pending[key] = steps[i:]
                 break

@@ -11,7 +11,7 @@ from adrl.errors import ConfigError
 from adrl.results import read_table
 from adrl.sweep.runner import best_aux_delays, run_sweep
 from adrl.sweep.spec import parse_spec
-from tests.sweep.conftest import check_storage_agrees_with_table
+from tests.sweep.conftest import check_storage_agrees_with_table, study_trials
 
 TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5],
        "profile": "smoke",
@@ -64,7 +64,12 @@ def test_acrobot_smoke_sweep_prunes_all_but_the_reference(ray_local, tmp_path):
     states = table.groupby("aux_delay")["trial_state"].first().to_dict()
     assert states == {0: "COMPLETE", 3: "PRUNED", 5: "PRUNED"}
     last = table.groupby("aux_delay")["step"].max().to_dict()
-    assert last == {0: 1200, 3: 400, 5: 400}  # pruned at their first report
+    # Judged at their first step (400); a candidate that got there before the reference is
+    # judged at its next report, so it may show one more evaluation.
+    assert last[0] == 1200 and last[3] in (400, 800) and last[5] in (400, 800)
+    trials = study_trials(tmp_path / "a", spec.groups[0].key)
+    assert sorted(t.user_attrs.get("pruned_at_step", -1) for t in trials.values()) == [-1, 400,
+                                                                                        400]
     assert (table["return_mean"] <= 0).all() and (table["noise"] == 0.1).all()
     check_storage_agrees_with_table(tmp_path / "a", table, spec.groups[0].key)
 
