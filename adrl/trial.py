@@ -115,6 +115,7 @@ class Trial:
         env, agent, replay, aux = self.env, self.agent, self.replay, self.aux_delay
         t0 = time.perf_counter()
         last_eval_time, last_eval_step = t0, self.step
+        replay.cut_episode()  # a fresh episode starts; no view may bridge into it
         x, info = env.reset(seed=derived_seed(cfg.seed, self.episode))
         state = info["state"]
         while self.step < cfg.total_steps:
@@ -218,7 +219,6 @@ class Trial:
         trial = cls(config)
         with np.load(directory / "replay.npz") as arrays:
             trial.replay.load_state_dict(dict(arrays))
-        trial.replay.cut_episode()
         trial.agent.load_state_dict(blob["agent"])
         trial.step = int(blob["step"])
         trial.episode = int(blob["episode"]) + 1  # the cut episode is not continued
