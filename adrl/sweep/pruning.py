@@ -96,16 +96,20 @@ def make_pruner(name: str, args: Mapping[str, Any],
     raise ConfigError(f"spec key 'pruner.type': {name!r} is unknown")
 
 
-def report_once(study: optuna.Study, trial_id: int, value: float, step: int) -> bool:
-    """Store an intermediate value unless that step already has one (resumed trials re-report).
+def report_value(study: optuna.Study, trial_id: int, value: float, step: int) -> bool:
+    """Store the intermediate value of ``step`` (replacing an earlier one).
+
+    A trial resumed from a checkpoint re-reports the steps after that checkpoint with new
+    values (its episodes were cut); the latest value is the one the results table keeps, so
+    Optuna keeps it too.
 
     Returns:
-        Whether the value was written.
+        Whether the value was written (not for finished trials or non-finite values).
     """
     storage = study._storage
     frozen = storage.get_trial(trial_id)
-    if (frozen.state.is_finished() or step in frozen.intermediate_values
-            or not math.isfinite(value)):
+    if frozen.state.is_finished() or not math.isfinite(value) \
+            or frozen.intermediate_values.get(step) == float(value):
         return False
     storage.set_trial_intermediate_value(trial_id, step, float(value))
     return True
@@ -165,7 +169,7 @@ class StudySearch(OptunaSearch):
         if ot is None or trial_id in self._completed_trials:
             return
         if METRIC in result and STEP in result:
-            report_once(self.study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
+            report_value(self.study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
 
     def on_trial_complete(self, trial_id: str, result: dict | None = None,
                           error: bool = False) -> None:
@@ -179,7 +183,7 @@ class StudySearch(OptunaSearch):
         if error or not result or METRIC not in result:
             state, value = TrialState.FAIL, None
         else:
-            report_once(self.study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
+            report_value(self.study, ot._trial_id, float(result[METRIC]), int(result[STEP]))
             if int(result[STEP]) < self.total_steps:
                 state, value = TrialState.PRUNED, None  # Optuna keeps the last intermediate
             else:
@@ -232,7 +236,7 @@ class OptunaPruningScheduler(FIFOScheduler):
           Deferred steps are judged, in order, at the candidate's next report.
         """
         key = key or str(optuna_trial_id)
-        report_once(study, optuna_trial_id, value, step)
+        report_value(study, optuna_trial_id, value, step)
         frozen = study._storage.get_trial(optuna_trial_id)
         if frozen.state.is_finished():
             return TrialScheduler.CONTINUE

@@ -14,7 +14,7 @@ from adrl.sweep.pruning import (
     StudySearch,
     TuneGridSampler,
     make_pruner,
-    report_once,
+    report_value,
 )
 from adrl.sweep.spec import Budget
 
@@ -95,13 +95,14 @@ def test_a_candidate_racing_ahead_of_the_reference_is_judged_once_it_has_reporte
     assert sched.pruned == {"o": 100} and sched.pending == {}
 
 
-def test_report_once_keeps_the_first_value_of_a_step():
+def test_report_value_keeps_the_latest_value_of_a_step():
     study = _study()
     t = study.ask()
-    assert report_once(study, t._trial_id, 1.0, 100)
-    assert not report_once(study, t._trial_id, 2.0, 100)  # a resumed trial re-reports
-    assert not report_once(study, t._trial_id, float("nan"), 200)
-    assert study._storage.get_trial(t._trial_id).intermediate_values == {100: 1.0}
+    assert report_value(study, t._trial_id, 1.0, 100)
+    assert not report_value(study, t._trial_id, 1.0, 100)
+    assert report_value(study, t._trial_id, 2.0, 100)  # re-reported after a resume
+    assert not report_value(study, t._trial_id, float("nan"), 200)
+    assert study._storage.get_trial(t._trial_id).intermediate_values == {100: 2.0}
 
 
 def test_study_search_tells_complete_pruned_and_failed():
