@@ -24,7 +24,9 @@ evaluation of a trial (long format):
     git_commit    string    provenance (may be empty)
 
 A (env, delay, noise, algo) tuple is a *group*: Δτ candidates are only compared within one.
-Writes are atomic (temp file + rename), so a crash never leaves a corrupt table.
+Writes are atomic (temp file + rename), so a crash never leaves a corrupt table. The same
+sweep directory holds the Optuna journal (``JOURNAL_FILE``), whose PRUNED/COMPLETE states the
+table's ``trial_state`` mirrors; both wings locate files through this module only.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ from pathlib import Path
 import pandas as pd
 
 RESULTS_FILE = "results.parquet"
+# The sweep's Optuna JournalStorage (one study per group); optuna-dashboard reads it.
+JOURNAL_FILE = "optuna.journal"
 TRIAL_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAILED")
 GROUP_KEYS = ("env", "delay", "noise", "algo")
 
@@ -67,6 +71,11 @@ class ResultsError(ValueError):
 def results_path(sweep_dir: str | Path) -> Path:
     """Where a sweep directory keeps its results table."""
     return Path(sweep_dir) / RESULTS_FILE
+
+
+def journal_path(sweep_dir: str | Path) -> Path:
+    """Where a sweep directory keeps its Optuna journal."""
+    return Path(sweep_dir) / JOURNAL_FILE
 
 
 def empty_table() -> pd.DataFrame:

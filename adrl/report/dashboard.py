@@ -1,6 +1,7 @@
 """Where a sweep keeps its Optuna storage, and how to open optuna-dashboard on it (localhost).
 
-This is the one place that knows the journal's file name; ``make dashboard SWEEP=…`` asks it::
+The journal's file name is defined once, in :mod:`adrl.results`; ``make dashboard SWEEP=…`` asks
+this module for the path::
 
     python -m adrl.report.dashboard SWEEP_DIR     # prints the journal path (exit 2 if missing)
 """
@@ -11,8 +12,9 @@ import sys
 from pathlib import Path
 
 from adrl.report.load import ReportError
+from adrl.results import JOURNAL_FILE
+from adrl.results import journal_path as _journal_file
 
-JOURNAL_FILE = "optuna.journal"
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 
@@ -26,7 +28,7 @@ def journal_path(sweep_dir: str | Path) -> Path:
     sweep = Path(sweep_dir)
     if not sweep.is_dir():
         raise ReportError(f"{sweep} is not a directory; give the sweep directory")
-    path = sweep / JOURNAL_FILE
+    path = _journal_file(sweep)
     if not path.is_file():
         raise ReportError(f"{sweep} holds no Optuna journal {JOURNAL_FILE} "
                           "(not a sweep directory, or the sweep has not started)")

@@ -21,17 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from adrl.errors import ConfigError
+from adrl.results import journal_path
 from adrl.sweep.spec import SweepSpec
 
 SPEC_FILE = "sweep.json"
-JOURNAL_FILE = "optuna.journal"
 DONE_MARK = ".adrl-done"
 # Ray appends ~70 characters of session/socket names; Unix socket paths must stay < 108.
 _MAX_TEMP_LEN = 36
-
-
-def journal_path(sweep_dir: Path) -> Path:
-    return sweep_dir / JOURNAL_FILE
 
 
 def tune_root(sweep_dir: Path) -> Path:
