@@ -15,9 +15,9 @@ $(BIN)/adrl: pyproject.toml
 
 install: $(BIN)/adrl ## create .venv and install adrl with its dev tools
 
-demo: install ## train a tiny delayed agent (random baseline on Pendulum, Δ=5) into runs/demo
-	$(BIN)/adrl train --algo random --env Pendulum-v1 --delay 5 --steps 2000 \
-	    --eval-interval 500 --eval-episodes 2 --seed 0 --out runs/demo
+demo: install ## train one tiny delayed agent (tabular AD-QL on the trade-off toy, Δ=5, Δτ=3; seconds)
+	$(BIN)/adrl train --algo ad-ql --env toy-tradeoff --delay 5 --aux-delay 3 --steps 20000 \
+	    --eval-interval 5000 --eval-episodes 5 --seed 0 --out runs/demo
 
 test: install ## the default test suite (unit + smoke; CI runs this)
 	$(BIN)/python -m pytest -q
@@ -32,7 +32,7 @@ lint: install ## ruff + mypy on adrl/
 bench: install ## speed and memory benchmarks (figures printed, targets checked)
 	$(BIN)/python benchmarks/run.py
 
-report: install ## write SWEEP/report (tables, plots, index.html): make report SWEEP=sweeps/NAME
+report: install ## write SWEEP/report (tables, plots, index.html): make report SWEEP=runs/sweeps/NAME
 	@test -n "$(SWEEP)" || { echo "usage: make report SWEEP=<sweep dir>"; exit 2; }
 	$(BIN)/adrl report $(SWEEP)
 
@@ -45,9 +45,10 @@ dashboard: install ## optuna-dashboard on SWEEP's Optuna journal (localhost:$(PO
 	    --storage-class JournalFileStorage "$$journal"
 
 PROFILE ?= quick
-sweep: install ## find Δτ_best: make sweep ENV=Acrobot-v1 DELAY=10 [NOISE= ALGO= AUX_DELAYS= SEEDS= PROFILE=quick WORKERS= SPEC=]
-	@test -n "$(ENV)$(SPEC)" || { echo "usage: make sweep ENV=<env id> DELAY=<Δ> [NOISE=p] [ALGO=a] [AUX_DELAYS=0..5] [SEEDS=n] [PROFILE=smoke|quick|paper] [WORKERS=n] [SPEC=sweeps/x.yaml]"; exit 2; }
-	$(BIN)/adrl sweep --profile $(PROFILE) \
+# With neither ENV nor SPEC, `make sweep` runs the small default: sweeps/toy.yaml (AD-QL on
+# toy-tradeoff, Δ=5, Δτ ∈ 0..4), whose exact answer (Δτ ≥ 3) the tabular solver knows.
+sweep: install ## find Δτ_best: make sweep [ENV=Ant-v4 DELAY=50] [NOISE= ALGO= AUX_DELAYS= SEEDS= PROFILE=quick WORKERS= SPEC=]
+	$(BIN)/adrl sweep --profile $(PROFILE) $(if $(ENV)$(SPEC),,--spec toy) \
 	    $(if $(SPEC),--spec $(SPEC)) $(if $(ENV),--env $(ENV)) $(if $(DELAY),--delay $(DELAY)) \
 	    $(if $(NOISE),--noise $(NOISE)) $(if $(ALGO),--algo $(ALGO)) \
 	    $(if $(AUX_DELAYS),--aux-delays $(AUX_DELAYS)) $(if $(SEEDS),--seeds $(SEEDS)) \
