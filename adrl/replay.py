@@ -82,8 +82,6 @@ class TrajectoryReplay:
         self.ep_step = np.zeros(capacity, np.int32)
         self.total = 0  # logical index of the next row to write
         self._ep_t = 0  # ep_step of the next row
-        # One-hot table for Discrete action slots of views.
-        self._eye = np.eye(max(spaces.n_actions, 1), dtype=np.float32)
 
     # ----------------------------------------------------------------------------- writing
     def _write(self, state: np.ndarray, action: Any, reward: float, term: bool, trunc: bool,
@@ -147,21 +145,25 @@ class TrajectoryReplay:
         Returns:
             (B, S + k·A) float32: concat(s_{t-k}, a_{t-k}, ..., a_{t-1}) with the padding rule.
         """
+        b = len(rows)
+        s_dim, a_dim = self.spaces.state_dim, self.spaces.action_dim
         phys = rows % self.capacity
         back = np.minimum(delay, self.ep_step[phys])  # (B,) steps back to the state slot
-        state = self.states[(rows - back) % self.capacity]  # (B, S)
+        out = np.empty((b, s_dim + delay * a_dim), np.float32)
+        out[:, :s_dim] = self.states[(rows - back) % self.capacity]  # (B, S)
         if delay == 0:
-            return state
+            return out
         offsets = np.arange(-delay, 0)  # (k,) a_{t-k} .. a_{t-1}
         act_rows = (rows[:, None] + offsets[None, :]) % self.capacity  # (B, k)
-        before_start = offsets[None, :] < -back[:, None]  # (B, k) slots "before the episode"
-        acts: np.ndarray = (
-            self._eye[self.actions[act_rows]]  # (B, k, n) one-hot
-            if self.spaces.discrete
-            else self.actions[act_rows]  # (B, k, A)
-        )
-        acts[before_start] = 0.0
-        return np.concatenate([state, acts.reshape(len(rows), -1)], axis=1)
+        in_episode = offsets[None, :] >= -back[:, None]  # (B, k); False: "before the episode"
+        acts = out[:, s_dim:].reshape(b, delay, a_dim)  # a view into out
+        if self.spaces.discrete:
+            acts.fill(0.0)
+            i, j = np.nonzero(in_episode)
+            acts[i, j, self.actions[act_rows[i, j]]] = 1.0  # one-hot, written in place
+        else:
+            np.multiply(self.actions[act_rows], in_episode[:, :, None], out=acts)
+        return out
 
     def _lookahead(self, rows: np.ndarray, n_step: int) -> tuple[np.ndarray, np.ndarray]:
         """For candidate rows: whether each is a sampleable transition, and its length m.
