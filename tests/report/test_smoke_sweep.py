@@ -30,10 +30,19 @@ def test_report_from_a_real_smoke_sweep(tmp_path: Path) -> None:
     per = report.tables["per_aux_delay"].csv
     assert sorted(per["aux_delay"]) == [0, 3]
     table = pd.read_parquet(sweep / "results.parquet")
-    # The table's own final returns, averaged by hand, match the report's (raw-scale) scores.
+    # The table's own final returns, averaged by hand, match the report's (raw-scale) scores;
+    # a candidate the sweep's pruner stopped is counted as pruned (at its last step), unscored.
     last = table.sort_values("step").groupby("trial_id").tail(1)
     by_aux = last.groupby("aux_delay")["return_mean"].mean()
     for _, r in per.iterrows():
-        assert r["scale"] == "raw" and abs(r["score_mean"] - by_aux[r["aux_delay"]]) < 1e-9
+        states = set(last.loc[last["aux_delay"] == r["aux_delay"], "trial_state"])
+        if states == {"PRUNED"}:
+            assert r["aux_delay"] != 0  # the reference is never pruned
+            assert r["n_pruned"] == 2 and pd.isna(r["score_mean"])
+            steps = sorted(last.loc[last["aux_delay"] == r["aux_delay"], "step"].astype(int))
+            assert r["pruned_at"] == " ".join(map(str, steps))
+        else:
+            assert states == {"COMPLETE"}
+            assert r["scale"] == "raw" and abs(r["score_mean"] - by_aux[r["aux_delay"]]) < 1e-9
     assert report.html is not None and "toy" in report.html.read_text()
     assert len(report.plots) == 4
