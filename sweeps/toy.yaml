@@ -10,7 +10,9 @@ aux_delays: auto
 profile: quick
 profiles:
   smoke: {total_steps: 2000, eval_interval: 500, eval_episodes: 2, seeds: 2}
-  quick: {total_steps: 100000, eval_interval: 10000, eval_episodes: 10, seeds: 3}
+  # quick: 200k steps, where Δτ ≥ 3 leads on every seed (docs/tabular.md; 100k found Δτ=3
+  # only because Δτ=4 still lagged).
+  quick: {total_steps: 200000, eval_interval: 10000, eval_episodes: 10, seeds: 3}
   paper: {total_steps: 1000000, eval_interval: 50000, eval_episodes: 20, seeds: 10}
 sampler: {type: auto, seed: 0}
 pruner: {type: median, n_startup_trials: 1, warmup: 0.5}   # judge after half the budget

@@ -1,7 +1,7 @@
 """Slow: on toy-tradeoff (q=0.1, Δ=5) a converged sweep picks a Δτ the exact solver rates optimal.
 
 The solver rates the "paper" fixed points of Δτ ∈ {3, 4} optimal and Δτ=0 12% worse (see
-tests/tabular/test_solver.py); the sweep (sweeps/toy.yaml, profile quick: 100k steps × 3
+tests/tabular/test_solver.py); the sweep (sweeps/toy.yaml, profile quick: 200k steps × 3
 seeds, median pruner judging after half the budget) must land on one of the optimal ones.
 """
 
