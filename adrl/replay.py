@@ -65,8 +65,8 @@ class TrajectoryReplay:
     """
 
     def __init__(self, capacity: int, spaces: EnvSpaces, max_delay: int):
-        if capacity < 2:
-            raise ValueError(f"capacity={capacity} must be >= 2")
+        if capacity < 2 or capacity <= max_delay:
+            raise ValueError(f"capacity={capacity} must be >= 2 and > max_delay={max_delay}")
         self.capacity = int(capacity)
         self.spaces = spaces
         self.max_delay = int(max_delay)
@@ -175,7 +175,8 @@ class TrajectoryReplay:
         offsets = np.arange(n_step + 1)  # (n+1,)
         seq = rows[:, None] + offsets[None, :]  # (B, n+1) logical rows t .. t+n
         seq_phys = seq % self.capacity
-        done = (self.terminated | self.truncated)[seq_phys[:, :n_step]]  # (B, n)
+        first = seq_phys[:, :n_step]
+        done = self.terminated[first] | self.truncated[first]  # (B, n); gather first, then OR
         any_done = done.any(axis=1)
         m = np.where(any_done, done.argmax(axis=1) + 1, n_step)  # (B,)
         needed = offsets[None, :] <= m[:, None]  # rows t .. t+m are read
@@ -185,7 +186,7 @@ class TrajectoryReplay:
         window_in_ring = rows - np.minimum(self.max_delay, self.ep_step[phys]) >= self.oldest
         valid = (
             ~self.is_end[phys]
-            & (rows >= self.oldest)
+            & (rows >= self.oldest)  # callers may pass any logical rows (latest(), tests)
             & window_in_ring
             & (same_episode | ~needed).all(axis=1)
         )
@@ -204,7 +205,9 @@ class TrajectoryReplay:
         m_out: list[np.ndarray] = []
         have = 0
         for _ in range(100):
-            cand = rng.integers(self.oldest, self.total, size=max(2 * batch_size, 16))
+            # Few rows are unsampleable (end rows, the newest n, the oldest windows): a small
+            # surplus of candidates almost always fills the batch in one round.
+            cand = rng.integers(self.oldest, self.total, size=batch_size + batch_size // 4 + 8)
             valid, m = self._lookahead(cand, n_step)
             rows_out.append(cand[valid])
             m_out.append(m[valid])
@@ -253,6 +256,8 @@ class TrajectoryReplay:
         """
         if delay > self.max_delay or (aux_delay is not None and aux_delay > self.max_delay):
             raise ValueError(f"view delay above max_delay={self.max_delay}")
+        if not 1 <= n_step < self.capacity:
+            raise ValueError(f"n_step={n_step} must be in [1, capacity={self.capacity})")
         rows, m = self.sample_rows(batch_size, n_step, rng)
         return self.batch(rows, m, delay=delay, aux_delay=aux_delay, gamma=gamma)
 
