@@ -79,19 +79,20 @@ ALGOS: dict[str, AlgoSpec] = {
     for spec in (
         AlgoSpec("random", "adrl.agents.random_agent", _BOTH,
                  summary="uniform random actions (the normaliser's lower reference)"),
-        # Continuous control (issue: AD-SAC and its baselines).
+        # Continuous control. The delay-free references reuse the augmented-state module: the
+        # runner forces Δ = 0 for them (AlgoSpec.delay_free), so there is nothing else to code.
         AlgoSpec("ad-sac", "adrl.agents.ad_sac", _CONT, uses_aux_delay=True,
                  summary="auxiliary-delayed SAC (the paper's AD-SAC)"),
         AlgoSpec("a-sac", "adrl.agents.a_sac", _CONT, summary="SAC on the augmented state"),
         AlgoSpec("bpql", "adrl.agents.bpql", _CONT,
                  summary="actor on x_t, critic on the undelayed state"),
-        AlgoSpec("sac", "adrl.agents.sac", _CONT, delay_free=True,
+        AlgoSpec("sac", "adrl.agents.a_sac", _CONT, delay_free=True,
                  summary="delay-free SAC (the normaliser's upper reference)"),
         # Discrete control (issue: AD-DQN and its baselines).
         AlgoSpec("ad-dqn", "adrl.agents.ad_dqn", _DISC, uses_aux_delay=True,
                  summary="auxiliary-delayed DQN (the paper's AD-DQN)"),
         AlgoSpec("a-dqn", "adrl.agents.a_dqn", _DISC, summary="DQN on the augmented state"),
-        AlgoSpec("dqn", "adrl.agents.dqn", _DISC, delay_free=True, summary="delay-free DQN"),
+        AlgoSpec("dqn", "adrl.agents.a_dqn", _DISC, delay_free=True, summary="delay-free DQN"),
         # Tabular ground truth on the toy MDPs.
         AlgoSpec("ad-ql", "adrl.tabular.ad_ql", _DISC, uses_aux_delay=True, tabular=True,
                  summary="tabular auxiliary-delayed Q-learning"),

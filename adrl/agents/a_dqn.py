@@ -1,4 +1,7 @@
-"""``--algo a-dqn``: DQN on the augmented state x_t = (s_{t-Δ}, a_{t-Δ}, ..., a_{t-1}).
+"""``--algo a-dqn`` and ``--algo dqn``: DQN on x_t = (s_{t-Δ}, a_{t-Δ}, ..., a_{t-1}).
+
+``dqn`` is the same module with Δ forced to 0 by the runner (the registry marks it delay-free),
+so it acts on the true current state s_t: the upper reference of normalised scores.
 
 The paper's discrete baseline (A-DQN). One Q-network Q_ψ on x_t with a hard-copied target:
 

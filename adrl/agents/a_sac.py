@@ -1,4 +1,8 @@
-"""``--algo a-sac``: plain SAC on the augmented state x_t (the augmentation-based baseline).
+"""``--algo a-sac`` and ``--algo sac``: SAC on the augmented state x_t.
+
+``a-sac`` is the augmentation-based baseline. ``sac`` is the same module with Δ forced to 0 by
+the runner (the registry marks it delay-free, ``config.effective_delay`` = 0), so x_t = s_t and
+it is plain SAC — the upper reference of normalised scores.
 
 Networks: actor π(·|x_t), critics Q_1, Q_2 on (x_t, a) with Polyak targets, temperature α.
 x_t = concat(s_{t−Δ}, a_{t−Δ}, …, a_{t−1}) makes the delayed task an MDP again, at the price

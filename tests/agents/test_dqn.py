@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from adrl.agents import dqn
+from adrl.agents import a_dqn as dqn  # `--algo dqn` is a-dqn with Δ forced to 0
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import run_trial

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adrl.agents import sac
+from adrl.agents import a_sac as sac  # `--algo sac` is a-sac with Δ forced to 0
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
