@@ -42,9 +42,11 @@ from adrl.agents.sac_parts import (
     TwinCritic,
     actor_loss,
     adam_step,
+    agent_state,
     batch_tensors,
     critic_loss,
     frozen,
+    load_agent_state,
     n_step_target,
     seeded_init,
     temperature_loss,
@@ -176,24 +178,10 @@ class ADSAC:
         return dict(self._metrics)
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "modules": {name: getattr(self, name).state_dict() for name in _MODULES},
-            "optimizers": {name: getattr(self, name).state_dict() for name in _OPTIMIZERS},
-            "rng": self.rng.bit_generator.state,
-            "gen": self.gen.get_state(),
-            "step": self.step,
-            "metrics": dict(self._metrics),
-        }
+        return agent_state(self, _MODULES, _OPTIMIZERS)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        for name in _MODULES:
-            getattr(self, name).load_state_dict(state["modules"][name])
-        for name in _OPTIMIZERS:
-            getattr(self, name).load_state_dict(state["optimizers"][name])
-        self.rng.bit_generator.state = state["rng"]
-        self.gen.set_state(state["gen"])
-        self.step = int(state["step"])
-        self._metrics = dict(state["metrics"])
+        load_agent_state(self, state, _MODULES, _OPTIMIZERS)
 
 
 _MODULES = ("actor", "aux_actor", "critic", "critic_target", "alpha", "aux_alpha")

@@ -312,3 +312,30 @@ def batch_tensors(*arrays: np.ndarray | None) -> list[torch.Tensor]:
         assert a is not None
         out.append(torch.as_tensor(a, dtype=torch.float32))
     return out
+
+
+def agent_state(agent: Any, modules: tuple[str, ...], optimizers: tuple[str, ...]
+                ) -> dict[str, Any]:
+    """Everything a SAC-family agent needs to resume: its named modules and optimisers, both
+    random streams (``rng``: numpy, ``gen``: torch), its step counter and last metrics."""
+    return {
+        "modules": {name: getattr(agent, name).state_dict() for name in modules},
+        "optimizers": {name: getattr(agent, name).state_dict() for name in optimizers},
+        "rng": agent.rng.bit_generator.state,
+        "gen": agent.gen.get_state(),
+        "step": agent.step,
+        "metrics": dict(agent._metrics),
+    }
+
+
+def load_agent_state(agent: Any, state: dict[str, Any], modules: tuple[str, ...],
+                     optimizers: tuple[str, ...]) -> None:
+    """Inverse of :func:`agent_state`, in place."""
+    for name in modules:
+        getattr(agent, name).load_state_dict(state["modules"][name])
+    for name in optimizers:
+        getattr(agent, name).load_state_dict(state["optimizers"][name])
+    agent.rng.bit_generator.state = state["rng"]
+    agent.gen.set_state(state["gen"])
+    agent.step = int(state["step"])
+    agent._metrics = dict(state["metrics"])
