@@ -161,7 +161,13 @@ def replay(table: pd.DataFrame, pruner: dict[str, Any]) -> tuple[int, float]:
 
 
 def main() -> bool:
-    root = Path(tempfile.mkdtemp(prefix="adrl-bench-sweep-"))
+    with tempfile.TemporaryDirectory(prefix="adrl-bench-sweep-",
+                                     ignore_cleanup_errors=True) as tmp:
+        return measure(Path(tmp))
+
+
+def measure(root: Path) -> bool:
+    """Full grid, then the pruned sweep, under ``root``; prints the figures."""
     print(f"toy-tradeoff Δ=5, AD-QL, Δτ 0..4 × 3 seeds, {STEPS:,} steps, eval every "
           f"{INTERVAL:,}; pruner {json.dumps(PRUNER)}", flush=True)
     results = {}
