@@ -10,7 +10,9 @@ computed first, then the same grid with the Optuna pruner. Targets:
 
 With Δτ=0 never pruned and the winner run to the end, 2 of the 5 candidates cost the full
 budget: the floor is 0.40 and the three losers share the remaining 0.10 (each stopped by
-≈ budget / 7). The run prints that floor next to the measured ratio.
+≈ budget / 6, in flight included). The run prints that floor next to the measured ratio,
+and what 8 other pruner settings would have done on the full grid's curves
+(:func:`replay`, seconds).
 
 Figures (not targets): Ray's per-trial overhead — sweep wall × workers minus the trials' own
 wall time, per trial (actor start-up, scheduling, checkpoint upload, idle workers at the end)
@@ -97,10 +99,10 @@ REPLAYED: list[dict[str, Any]] = [
     {"type": "median", "warmup": 0.25}, {"type": "median", "warmup": 0.5},
     {"type": "percentile", "percentile": 75.0, "warmup": 0.25},
     {"type": "percentile", "percentile": 75.0, "warmup": 0.4},
-    {"type": "successive-halving", "min_resource": 25000, "reduction_factor": 2},
-    {"type": "successive-halving", "min_resource": 25000, "reduction_factor": 3},
-    {"type": "successive-halving", "min_resource": 50000, "reduction_factor": 3},
-    {"type": "hyperband", "min_resource": 25000, "reduction_factor": 3},
+    {"type": "successive-halving", "min_resource": STEPS // 8, "reduction_factor": 2},
+    {"type": "successive-halving", "min_resource": STEPS // 8, "reduction_factor": 3},
+    {"type": "successive-halving", "min_resource": STEPS // 4, "reduction_factor": 3},
+    {"type": "hyperband", "min_resource": STEPS // 8, "reduction_factor": 3},
 ]
 
 
