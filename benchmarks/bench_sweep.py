@@ -106,14 +106,15 @@ REPLAYED: list[dict[str, Any]] = [
 ]
 
 
-def replay(table: pd.DataFrame, pruner: dict[str, Any]) -> tuple[int, float]:
+def replay(table: pd.DataFrame, pruner: dict[str, Any], study_name: str) -> tuple[int, float]:
     """What ``pruner`` would have done on the full grid's measured curves.
 
     The seed-mean curves are fed through the sweep's own :class:`OptunaPruningScheduler`
     in the order of a 2-worker sweep at equal speed (candidates in the grid sampler's order,
     the Δτ=0 reference first and first on ties), each pruned candidate charged one interval
     in flight. It isolates the pruning rule from Ray's timing and costs seconds, so a
-    single full grid can rate many pruners; the real pruned sweep checks it.
+    single full grid can rate many pruners; the real pruned sweep checks it. ``study_name``
+    should be the group key, as in the sweep: Hyperband assigns brackets by hashing it.
 
     Returns:
         (Δτ_best among the completed candidates, env steps / full grid's).
@@ -125,8 +126,8 @@ def replay(table: pd.DataFrame, pruner: dict[str, Any]) -> tuple[int, float]:
     sched = OptunaPruningScheduler(None, make_pruner(  # type: ignore[arg-type]
         pruner["type"], args, Budget("quick", total_steps=STEPS, eval_interval=INTERVAL,
                                            eval_episodes=1)), STEPS)
-    study = optuna.create_study(direction="maximize", sampler=TuneGridSampler(
-        {"aux_delay": cands}, seed=0))
+    study = optuna.create_study(direction="maximize", study_name=study_name,
+                                sampler=TuneGridSampler({"aux_delay": cands}, seed=0))
     dist = {"aux_delay": CategoricalDistribution(cands)}
     trials: dict[int, Any] = {}
     cost: dict[int, int] = {}
@@ -204,7 +205,7 @@ def measure(root: Path) -> bool:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     print(f"replayed on the full grid's curves (Δτ_best {full.best[key]}):")
     for pr in REPLAYED:
-        best, r = replay(full.table, pr)
+        best, r = replay(full.table, pr, key)
         print(f"{json.dumps(pr):>70}: Δτ_best {best}, steps ratio {r:.2f}")
     ok = same and ratio <= 0.5
     print(f"targets {'met' if ok else 'MISSED'}: same Δτ_best={same}, steps ratio {ratio:.2f}")
