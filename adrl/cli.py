@@ -209,14 +209,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    import importlib.util
-
     from adrl.sweep.command import run
 
     code, sweep_dir = run(args)
     # The sweep and report wings never import each other; the CLI chains them.
-    if code == 0 and sweep_dir is not None and not args.no_report \
-            and importlib.util.find_spec("adrl.report") is not None:
+    if code == 0 and sweep_dir is not None and not args.no_report:
         rc = main(["report", str(sweep_dir)])
         if rc != 0:
             print(f"adrl sweep: the report failed (exit {rc}); results are in {sweep_dir}",
