@@ -1,26 +1,33 @@
 """Sweep efficiency (issue: the sweep service): pruning vs the full grid, Ray overhead, CPU use.
 
-On a toy-MDP grid (AD-QL on toy-tradeoff, Δ=5, Δτ ∈ 0..4, 3 seeds, 200k steps: the budget at
-which the tabular learners rank Δτ ≥ 3 first, docs/tabular.md) the full, unpruned answer is
-computed first, then the same grid with the Optuna pruner. Targets:
+One study design (a ``sweeps/*.yaml`` spec at its ``quick`` profile, 2 workers) is swept twice:
+first the full, unpruned grid, then the same grid with the spec's Optuna pruner. Targets:
 
   * the pruned sweep picks the same Δτ_best as the full grid;
-  * it spends at most half the full grid's env steps (pruned trials charged one extra
-    evaluation interval for the training in flight when they are stopped).
+  * it spends at most half the full grid's env steps (each pruned trial is charged one extra
+    evaluation interval for the training in flight when it was stopped: an upper bound).
 
-With Δτ=0 never pruned and the winner run to the end, 2 of the 5 candidates cost the full
-budget: the floor is 0.40 and the three losers share the remaining 0.10 (each stopped by
-≈ budget / 6, in flight included). The run prints that floor next to the measured ratio,
-and what 8 other pruner settings would have done on the full grid's curves
-(:func:`replay`, seconds).
+With Δτ=0 never pruned and the winner run to the end, 2 of the N candidates cost the full
+budget (1 of N when Δτ=0 wins): that floor is printed next to the measured ratio. The full
+grid's answer is also checked for a statistical tie (95 % bootstrap intervals of the
+seeds' final returns overlapping the winner's, the report's rule): a tied set means the full
+grid's own answer depends on the seeds, and the line says which candidates it contains.
+
+The run then replays other pruner settings on the full grid's measured curves through the
+sweep's own scheduler (:func:`replay`, seconds each), so one full grid rates many pruners.
 
 Figures (not targets): Ray's per-trial overhead — sweep wall × workers minus the trials' own
 wall time, per trial (actor start-up, scheduling, checkpoint upload, idle workers at the end)
 — and CPU utilisation of the workers: the trainables' process CPU seconds over
-workers × sweep wall. The budget, evaluation schedule (every budget / 20 steps, 10 episodes)
-and pruner are those of ``sweeps/toy.yaml``'s ``quick`` profile; ``BENCH_SWEEP_STEPS`` changes
-the budget, ``BENCH_SWEEP_PRUNER`` the pruner: a name or a JSON object of the spec's
-``pruner`` key, e.g. ``'{"type": "percentile", "percentile": 75, "warmup": 0.4}'``.
+workers × sweep wall.
+
+Environment variables:
+  BENCH_SWEEP_SPEC    the design (default ``acrobot-deterministic``); ``toy`` for toy-tradeoff.
+  BENCH_SWEEP_PRUNER  a pruner name or a JSON object of the spec's ``pruner`` key, e.g.
+                      ``'{"type": "peer", "patience": 2, "warmup": 0.2}'`` (default: the spec's).
+  BENCH_SWEEP_STEPS   budget per run (the evaluation interval scales with it).
+  BENCH_SWEEP_SEEDS   seeds, comma-separated (default: the profile's).
+  BENCH_SWEEP_OUT     keep the sweep directories here; an existing full grid is reused.
 """
 
 from __future__ import annotations
@@ -35,56 +42,86 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import optuna
 import pandas as pd
 import yaml
 from optuna.distributions import CategoricalDistribution
 from ray.tune.schedulers import TrialScheduler
 
+from adrl.report import stats
+from adrl.results import read_table, results_path
+from adrl.sweep.command import find_spec_file
 from adrl.sweep.pruning import OptunaPruningScheduler, TuneGridSampler, make_pruner
-from adrl.sweep.runner import SweepOutcome, run_sweep
-from adrl.sweep.spec import Budget, parse_spec
+from adrl.sweep.runner import SweepOutcome, best_aux_delays, run_sweep
+from adrl.sweep.spec import Budget, SweepSpec, parse_spec
 
 WORKERS = 2
-STEPS = int(os.environ.get("BENCH_SWEEP_STEPS", "200000"))
-INTERVAL = STEPS // 20
-CANDIDATES = 5
-# By default the shipped toy design's pruner (sweeps/toy.yaml).
-PRUNER_DEFAULT = yaml.safe_load(
-    (Path(__file__).resolve().parents[1] / "sweeps" / "toy.yaml").read_text())["pruner"]
+SPEC = os.environ.get("BENCH_SWEEP_SPEC", "acrobot-deterministic")
 _P = os.environ.get("BENCH_SWEEP_PRUNER", "").strip()
-PRUNER: dict[str, Any] = (json.loads(_P) if _P.startswith("{") else {"type": _P}) if _P else \
-    PRUNER_DEFAULT
+STEPS = os.environ.get("BENCH_SWEEP_STEPS", "").strip()
+SEEDS = os.environ.get("BENCH_SWEEP_SEEDS", "").strip()
+OUT = os.environ.get("BENCH_SWEEP_OUT", "").strip()
 
 
-def grid(pruner: dict[str, Any]) -> dict:
-    return {
-        "name": f"bench-{pruner['type']}", "algo": "ad-ql", "envs": ["toy-tradeoff"],
-        "delays": [5], "profile": "quick",
-        "profiles": {"quick": {"total_steps": STEPS, "eval_interval": INTERVAL,
-                               "eval_episodes": 10, "seeds": 3}},
-        "pruner": pruner,
-    }
+def design(pruner: dict[str, Any] | None, name: str) -> SweepSpec:
+    """The benchmark's spec: ``SPEC`` at its quick profile, with ``pruner`` (None: the spec's)."""
+    raw = yaml.safe_load(find_spec_file(SPEC, None).read_text())
+    raw["profile"] = "quick"
+    quick = dict((raw.get("profiles") or {}).get("quick") or {})
+    if STEPS:
+        steps = int(STEPS)
+        ratio = steps / int(quick.get("total_steps", steps))
+        quick["total_steps"] = steps
+        if "eval_interval" in quick:
+            quick["eval_interval"] = max(1, round(int(quick["eval_interval"]) * ratio))
+        raw.setdefault("profiles", {})["quick"] = quick
+    if SEEDS:
+        raw["seeds"] = [int(s) for s in SEEDS.split(",")]
+    raw["name"] = name
+    if pruner is not None:
+        raw["pruner"] = pruner
+    return parse_spec(raw)
 
 
-def env_steps(out: SweepOutcome, in_flight: int = 0) -> int:
+def spec_pruner() -> dict[str, Any]:
+    if _P:
+        return json.loads(_P) if _P.startswith("{") else {"type": _P}
+    p = yaml.safe_load(find_spec_file(SPEC, None).read_text()).get("pruner", {"type": "median"})
+    return {"type": p} if isinstance(p, str) else dict(p)
+
+
+def env_steps(table: pd.DataFrame, interval: int, total: int, in_flight: bool = False) -> int:
     """Training env steps spent: each (trial, seed)'s last reported step.
 
     A pruned trial may train up to one more evaluation interval before Tune ends it (results
     are reported asynchronously); ``in_flight`` adds that interval to every pruned trial,
     which gives an upper bound.
     """
-    t = out.table
-    last = t.groupby(["tune_trial_id", "seed"]).agg(step=("step", "max"),
-                                                     state=("trial_state", "first"))
-    extra = (last["state"] == "PRUNED") * in_flight
-    return int((last["step"] + extra).clip(upper=STEPS).sum())
+    last = table.groupby(["tune_trial_id", "seed"]).agg(step=("step", "max"),
+                                                         state=("trial_state", "first"))
+    extra = (last["state"] == "PRUNED") * (interval if in_flight else 0)
+    return int((last["step"] + extra).clip(upper=total).sum())
+
+
+def tied_with_best(table: pd.DataFrame, total: int, seed: int = 0) -> tuple[int, list[int]]:
+    """The full grid's Δτ_best and every candidate its answer cannot be told apart from.
+
+    Candidates are scored by their seeds' final returns; a candidate is tied with the winner
+    when their 95 % bootstrap intervals (of the IQM, as in the report) overlap.
+    """
+    final = table[(table["step"] == total) & (table["trial_state"] == "COMPLETE")]
+    per = {int(d): g["return_mean"].to_numpy(float) for d, g in final.groupby("aux_delay")}
+    best = int(next(iter(best_aux_delays(table).values())))
+    rng = np.random.default_rng(seed)
+    ci = {d: stats.stratified_bootstrap_ci([v], rng) for d, v in per.items()}
+    return best, sorted(d for d in per if stats.intervals_overlap(ci[best], ci[d]))
 
 
 def figures(out: SweepOutcome) -> dict[str, float]:
-    stats = out.trial_stats.values()
-    busy = sum(s["wall_s"] for s in stats)
-    cpu = sum(s["cpu_s"] for s in stats)
+    trial_stats = out.trial_stats.values()
+    busy = sum(s["wall_s"] for s in trial_stats)
+    cpu = sum(s["cpu_s"] for s in trial_stats)
     n = max(len(out.trial_stats), 1)
     return {
         "wall_s": out.wall_s,
@@ -94,19 +131,26 @@ def figures(out: SweepOutcome) -> dict[str, float]:
     }
 
 
-# Pruners replayed offline on the full grid's curves (see `replay`).
-REPLAYED: list[dict[str, Any]] = [
-    {"type": "median", "warmup": 0.25}, {"type": "median", "warmup": 0.5},
-    {"type": "percentile", "percentile": 75.0, "warmup": 0.25},
-    {"type": "percentile", "percentile": 75.0, "warmup": 0.4},
-    {"type": "successive-halving", "min_resource": STEPS // 8, "reduction_factor": 2},
-    {"type": "successive-halving", "min_resource": STEPS // 8, "reduction_factor": 3},
-    {"type": "successive-halving", "min_resource": STEPS // 4, "reduction_factor": 3},
-    {"type": "hyperband", "min_resource": STEPS // 8, "reduction_factor": 3},
-]
+def replayed(budget: Budget) -> list[dict[str, Any]]:
+    """Pruner settings :func:`replay` rates on the full grid's curves."""
+    out: list[dict[str, Any]] = []
+    for warmup in (0.1, 0.2, 0.3, 0.5):
+        out.append({"type": "median", "warmup": warmup})
+        for patience in (1, 2, 3):
+            out.append({"type": "peer", "warmup": warmup, "patience": patience})
+    out += [
+        {"type": "percentile", "percentile": 75.0, "warmup": 0.25},
+        {"type": "successive-halving", "min_resource": budget.total_steps // 8,
+         "reduction_factor": 2},
+        {"type": "successive-halving", "min_resource": budget.total_steps // 4,
+         "reduction_factor": 3},
+        {"type": "hyperband", "min_resource": budget.total_steps // 8, "reduction_factor": 3},
+    ]
+    return out
 
 
-def replay(table: pd.DataFrame, pruner: dict[str, Any], study_name: str) -> tuple[int, float]:
+def replay(table: pd.DataFrame, pruner: dict[str, Any], budget: Budget,
+           study_name: str) -> tuple[int, float]:
     """What ``pruner`` would have done on the full grid's measured curves.
 
     The seed-mean curves are fed through the sweep's own :class:`OptunaPruningScheduler`
@@ -119,13 +163,14 @@ def replay(table: pd.DataFrame, pruner: dict[str, Any], study_name: str) -> tupl
     Returns:
         (Δτ_best among the completed candidates, env steps / full grid's).
     """
+    total, interval = budget.total_steps, budget.eval_interval
     curves = table.groupby(["aux_delay", "step"])["return_mean"].mean()
     value = {(int(d), int(s)): float(v) for (d, s), v in curves.items()}
     cands = sorted({d for d, _ in value})
+    steps = sorted({s for _, s in value})
     args = {k: v for k, v in pruner.items() if k != "type"}
     sched = OptunaPruningScheduler(None, make_pruner(  # type: ignore[arg-type]
-        pruner["type"], args, Budget("quick", total_steps=STEPS, eval_interval=INTERVAL,
-                                           eval_episodes=1)), STEPS)
+        pruner["type"], args, budget), total)
     study = optuna.create_study(direction="maximize", study_name=study_name,
                                 sampler=TuneGridSampler({"aux_delay": cands}, seed=0))
     dist = {"aux_delay": CategoricalDistribution(cands)}
@@ -140,7 +185,7 @@ def replay(table: pd.DataFrame, pruner: dict[str, Any], study_name: str) -> tupl
         trial = study.ask(dist)
         d = int(trial.params["aux_delay"])
         trials[d] = trial
-        for s in range(INTERVAL, STEPS + 1, INTERVAL):
+        for s in steps:
             heapq.heappush(events, (t0 + s, d != 0, next(order), d, s))
 
     for _ in range(WORKERS):
@@ -151,62 +196,91 @@ def replay(table: pd.DataFrame, pruner: dict[str, Any], study_name: str) -> tupl
             continue
         v = value[(d, s)]
         verdict = sched.decide(study, trials[d]._trial_id, {"aux_delay": d}, v, s, key=str(d))
-        if s >= STEPS:
+        if s >= total:
             study.tell(trials[d], v)
-            cost[d] = STEPS
+            cost[d] = total
             start(t)
         elif verdict == TrialScheduler.STOP:
             study.tell(trials[d], state=optuna.trial.TrialState.PRUNED)
-            cost[d] = min(s + INTERVAL, STEPS)
-            start(t + INTERVAL)
-    done = {d: value[(d, STEPS)] for d, c in cost.items() if c == STEPS}
-    return max(done, key=lambda d: done[d]), sum(cost.values()) / (STEPS * len(cands))
+            cost[d] = min(s + interval, total)
+            start(t + interval)
+    done = {d: value[(d, total)] for d, c in cost.items() if c == total}
+    return max(done, key=lambda d: done[d]), sum(cost.values()) / (total * len(cands))
 
 
 def main() -> bool:
+    if OUT:
+        return measure(Path(OUT))
     with tempfile.TemporaryDirectory(prefix="adrl-bench-sweep-",
                                      ignore_cleanup_errors=True) as tmp:
         return measure(Path(tmp))
 
 
+def _sweep(spec: SweepSpec, path: Path) -> tuple[pd.DataFrame, SweepOutcome | None]:
+    """Run ``spec`` into ``path``; a finished sweep already there is read, not rerun."""
+    if (path / "sweep.json").exists() and results_path(path).exists():
+        table = read_table(results_path(path))
+        n = table.groupby("tune_trial_id")["trial_state"].first()
+        if len(n) == sum(len(g.aux_delays) for g in spec.groups) and \
+                n.isin(["COMPLETE", "PRUNED", "FAILED"]).all():
+            print(f"{spec.name:>22}: reusing the finished sweep in {path}", flush=True)
+            return table, None
+    t0 = time.perf_counter()
+    out = run_sweep(spec, path, workers=WORKERS, probe=False, stream=io.StringIO())
+    print(f"{spec.name:>22}: {time.perf_counter() - t0:6.1f} s", flush=True)
+    return out.table, out
+
+
 def measure(root: Path) -> bool:
     """Full grid, then the pruned sweep, under ``root``; prints the figures."""
-    print(f"toy-tradeoff Δ=5, AD-QL, Δτ 0..4 × 3 seeds, {STEPS:,} steps, eval every "
-          f"{INTERVAL:,}; pruner {json.dumps(PRUNER)}", flush=True)
-    results = {}
-    for name, pruner in (("full grid", {"type": "none"}), ("pruned", PRUNER)):
-        t0 = time.perf_counter()
-        results[name] = run_sweep(parse_spec(grid(pruner)), root / name.replace(" ", "-"),
-                                  workers=WORKERS, probe=False, stream=io.StringIO())
-        print(f"{name:>20}: {time.perf_counter() - t0:6.1f} s", flush=True)
-    full, pruned = results["full grid"], results["pruned"]
-    key = next(iter(full.best))
-    same = full.best[key] == pruned.best.get(key)
-    ratio = env_steps(pruned, in_flight=INTERVAL) / env_steps(full)
-    print(f"{'':>20}  {'full grid':>12} {'pruned':>12}")
-    print(f"{'Δτ_best':>20}  {full.best[key]!s:>12} {pruned.best.get(key)!s:>12}")
-    print(f"{'env steps reported':>20}  {env_steps(full):>12,} {env_steps(pruned):>12,}")
-    print(f"{'+ interval in flight':>20}  {env_steps(full):>12,} "
-          f"{env_steps(pruned, in_flight=INTERVAL):>12,}   ratio {ratio:.2f} (target <= 0.50; "
-          f"floor {2 / CANDIDATES:.2f} with Δτ=0 and the winner complete)")
-    for name, out in results.items():
-        finals = (out.table[out.table["step"] == STEPS].groupby("aux_delay")["return_mean"]
+    pruner = spec_pruner()
+    full_spec = design({"type": "none"}, "bench-full")
+    tag = "-".join(f"{k}{v}" for k, v in sorted(pruner.items()) if k != "type")
+    pruned_spec = design(pruner, f"bench-{pruner['type']}{'-' + tag if tag else ''}")
+    budget = full_spec.budget
+    group = full_spec.groups[0]
+    n_cands = len(group.aux_delays)
+    print(f"{SPEC}: {group.env} Δ={group.delay} p={group.noise:g} {full_spec.algo}, "
+          f"Δτ {list(group.aux_delays)} × {len(full_spec.seeds)} seeds {list(full_spec.seeds)}, "
+          f"{budget.total_steps:,} steps, eval every {budget.eval_interval:,}; "
+          f"pruner {json.dumps(pruner)}", flush=True)
+    full, full_out = _sweep(full_spec, root / "full-grid")
+    pruned, pruned_out = _sweep(pruned_spec, root / pruned_spec.name)
+    total, interval = budget.total_steps, budget.eval_interval
+    best_full, tied = tied_with_best(full, total)
+    best_pruned = next(iter(best_aux_delays(pruned).values()), None)
+    same = best_full == best_pruned
+    spent_full = env_steps(full, interval, total)
+    ratio = env_steps(pruned, interval, total, in_flight=True) / spent_full
+    floor = (1 if best_full == 0 else 2) / n_cands
+    print(f"{'':>22}  {'full grid':>12} {'pruned':>12}")
+    print(f"{'Δτ_best':>22}  {best_full!s:>12} {best_pruned!s:>12}   full grid tied with "
+          f"{[d for d in tied if d != best_full] or 'none'} (95 % intervals overlap)")
+    print(f"{'env steps reported':>22}  {spent_full:>12,} "
+          f"{env_steps(pruned, interval, total):>12,}")
+    print(f"{'+ interval in flight':>22}  {spent_full:>12,} "
+          f"{env_steps(pruned, interval, total, in_flight=True):>12,}   ratio {ratio:.2f} "
+          f"(target <= 0.50; floor {floor:.2f} with Δτ=0 and the winner complete)")
+    for name, table in (("full grid", full), ("pruned", pruned)):
+        finals = (table[table["step"] == total].groupby("aux_delay")["return_mean"]
                   .mean().round(1).to_dict())
-        print(f"{'final return / Δτ':>20}  {name}: {finals}")
-    t = pruned.table
-    stops = t.groupby("aux_delay").agg(state=("trial_state", "first"), step=("step", "max"))
-    print(f"{'pruned run':>20}  " + ", ".join(
-        f"Δτ={d}: {r.state} at {r.step // 1000}k" for d, r in stops.iterrows()))
-    for name, out in results.items():
+        print(f"{'final return / Δτ':>22}  {name}: {finals}")
+    stops = pruned.groupby("aux_delay").agg(state=("trial_state", "first"), step=("step", "max"))
+    print(f"{'pruned run':>22}  " + ", ".join(
+        f"Δτ={d}: {r.state} at {r.step / 1000:g}k" for d, r in stops.iterrows()))
+    for name, out in (("full grid", full_out), ("pruned", pruned_out)):
+        if out is None:
+            continue
         f = figures(out)
-        print(f"{name:>20}: wall {f['wall_s']:.1f} s, Ray overhead {f['overhead_per_trial_s']:.1f}"
+        print(f"{name:>22}: wall {f['wall_s']:.1f} s, Ray overhead {f['overhead_per_trial_s']:.1f}"
               f" s/trial, CPU utilisation {100 * f['cpu_util']:.0f}% of {WORKERS} workers "
               f"(trial-busy {100 * f['busy_util']:.0f}%)")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    print(f"replayed on the full grid's curves (Δτ_best {full.best[key]}):")
-    for pr in REPLAYED:
-        best, r = replay(full.table, pr, key)
-        print(f"{json.dumps(pr):>70}: Δτ_best {best}, steps ratio {r:.2f}")
+    key = next(iter(best_aux_delays(full)))
+    print(f"replayed on the full grid's curves (Δτ_best {best_full}):")
+    for pr in replayed(budget):
+        best, r = replay(full, pr, budget, key)
+        print(f"{json.dumps(pr):>72}: Δτ_best {best}, steps ratio {r:.2f}")
     ok = same and ratio <= 0.5
     print(f"targets {'met' if ok else 'MISSED'}: same Δτ_best={same}, steps ratio {ratio:.2f}")
     return ok

@@ -10,6 +10,10 @@ as COMPLETE. Two small pieces fix that:
   intermediate value into the Optuna trial and asks a real Optuna pruner (median, successive
   halving, hyperband, ...) whether to stop; STOP kills the trial's actor, so a pruned trial
   stops using CPU at the report that condemned it.
+* :class:`PeerPercentilePruner` — an Optuna pruner that compares a trial with the values its
+  *peers* reported at the same step, running trials included. Optuna's median/percentile
+  pruners only look at COMPLETE trials, so on 2 workers the candidate launched beside the
+  reference could never be judged (spec pruner type ``peer``).
 
 Soundness rules (see docs/sweep.md):
 
@@ -28,6 +32,7 @@ import math
 from collections.abc import Mapping
 from typing import Any, cast
 
+import numpy as np
 import optuna
 from optuna.trial import TrialState
 from ray.tune.schedulers import FIFOScheduler, TrialScheduler
@@ -59,7 +64,7 @@ def make_pruner(name: str, args: Mapping[str, Any],
                 or not 0.0 <= warmup < 1.0:
             raise ConfigError(f"spec key 'pruner.warmup'={warmup!r} must be a fraction in [0, 1)")
         steps = int(warmup * budget.total_steps)
-        if name in ("median", "percentile"):
+        if name in ("median", "percentile", "peer"):
             kwargs.setdefault("n_warmup_steps", steps)
         elif name in ("successive-halving", "hyperband"):
             kwargs.setdefault("min_resource", max(budget.eval_interval, steps))
@@ -75,6 +80,8 @@ def make_pruner(name: str, args: Mapping[str, Any],
             kwargs.setdefault("percentile", 25.0)
             kwargs.setdefault("n_startup_trials", 1)
             return p.PercentilePruner(**kwargs)
+        if name == "peer":
+            return PeerPercentilePruner(**kwargs)
         if name == "successive-halving":
             kwargs.setdefault("min_resource", budget.eval_interval)
             kwargs.setdefault("reduction_factor", 2)
@@ -94,6 +101,67 @@ def make_pruner(name: str, args: Mapping[str, Any],
     except (TypeError, ValueError) as err:
         raise ConfigError(f"spec key 'pruner' ({name}): {err}") from err
     raise ConfigError(f"spec key 'pruner.type': {name!r} is unknown")
+
+
+class PeerPercentilePruner(optuna.pruners.BasePruner):
+    """Prune a trial that trails its peers at the same step for ``patience`` evaluations.
+
+    At the trial's latest step s (after ``n_warmup_steps``), the peers are all *other* trials
+    of the study with a value at s: complete, running and pruned ones alike (a pruned trial
+    reached s before it was stopped). The trial is pruned when its value is worse than the
+    ``percentile`` of the peers' values at s (50 = median; for a maximised study "worse"
+    means below) at each of its last ``patience`` evaluation steps that had at least
+    ``n_min_peers`` peers. ``patience`` > 1 keeps one noisy evaluation from condemning a
+    candidate.
+
+    Optuna's :class:`~optuna.pruners.PercentilePruner` uses completed trials only; in a sweep
+    whose workers run candidates side by side that leaves the early candidates unjudged.
+
+    Args:
+        percentile: in [0, 100]; the trial must reach this percentile of its peers.
+        n_warmup_steps: no verdict before this step.
+        n_min_peers: the fewest peers a comparison needs (≥ 1).
+        patience: consecutive trailing evaluations needed (≥ 1).
+    """
+
+    def __init__(self, percentile: float = 50.0, n_warmup_steps: int = 0, n_min_peers: int = 1,
+                 patience: int = 1):
+        checks = [("percentile", percentile, 0.0 <= float(percentile) <= 100.0, "in [0, 100]"),
+                  ("n_warmup_steps", n_warmup_steps, int(n_warmup_steps) >= 0, ">= 0"),
+                  ("n_min_peers", n_min_peers, int(n_min_peers) >= 1, ">= 1"),
+                  ("patience", patience, int(patience) >= 1, ">= 1")]
+        for name, value, ok, rule in checks:
+            if isinstance(value, bool) or not ok:
+                raise ValueError(f"{name}={value!r} must be {rule}")
+        self.percentile = float(percentile)
+        self.n_warmup_steps = int(n_warmup_steps)
+        self.n_min_peers = int(n_min_peers)
+        self.patience = int(patience)
+
+    def prune(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> bool:
+        own = trial.intermediate_values
+        if not own or max(own) < self.n_warmup_steps:
+            return False
+        others = [t.intermediate_values for t in study.get_trials(deepcopy=False)
+                  if t.number != trial.number]
+        maximize = study.direction == optuna.study.StudyDirection.MAXIMIZE
+        trailing = 0
+        for step in sorted(own, reverse=True):  # the latest evaluations first
+            if step < self.n_warmup_steps:
+                break
+            peers = [v[step] for v in others if step in v and math.isfinite(v[step])]
+            if len(peers) < self.n_min_peers:
+                continue  # nobody to compare with at this step: it neither counts nor resets
+            # A maximised study prunes below the percentile; a minimised one above 100 - it.
+            q = self.percentile if maximize else 100.0 - self.percentile
+            bar = float(np.percentile(peers, q))
+            if (own[step] < bar) if maximize else (own[step] > bar):
+                trailing += 1
+                if trailing >= self.patience:
+                    return True
+            else:
+                return False
+        return False
 
 
 def report_value(study: optuna.Study, trial_id: int, value: float, step: int) -> bool:

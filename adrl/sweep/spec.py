@@ -18,8 +18,8 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
       lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
     num_samples: 12           # candidates per group when `search` is given
     sampler: {type: auto, seed: 0}           # auto | grid | tpe | random
-    pruner: {type: median, n_startup_trials: 1}   # median | percentile | successive-halving
-                                                  # | hyperband | threshold | asha | none
+    pruner: {type: peer, warmup: 0.25}       # peer | median | percentile | successive-halving
+                                             # | hyperband | threshold | asha | none
     retries: 2                # re-runs of a crashed / diverged trial before it is FAILED
 
 Every problem is reported as one :class:`~adrl.errors.ConfigError` naming the key, before any
@@ -41,7 +41,8 @@ from adrl.errors import ConfigError
 
 PROFILES = ("smoke", "quick", "paper")
 SAMPLERS = ("auto", "grid", "tpe", "random")
-PRUNERS = ("none", "median", "percentile", "successive-halving", "hyperband", "threshold", "asha")
+PRUNERS = ("none", "median", "percentile", "peer", "successive-halving", "hyperband", "threshold",
+           "asha")
 SEARCH_TYPES = ("uniform", "loguniform", "int", "choice")
 
 # Budget defaults per profile; a spec's `profiles:` section overrides any of these keys.

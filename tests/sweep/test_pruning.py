@@ -66,6 +66,53 @@ def test_reference_aux_delay_zero_and_the_final_step_are_never_pruned():
     assert sched.decide(study, other._trial_id, {"aux_delay": 2}, -5.0, 200) == STOP
 
 
+def test_peer_pruner_judges_beside_a_running_reference():
+    # Optuna's median pruner sees no COMPLETE trial here and lets everybody run; the peer
+    # pruner compares with the running reference's value at the same step.
+    study = _study()
+    dist = {"aux_delay": CategoricalDistribution([0, 1, 2])}
+    study.enqueue_trial({"aux_delay": 0})
+    ref = study.ask(dist)
+    study.enqueue_trial({"aux_delay": 1})
+    cand = study.ask(dist)
+    median = OptunaPruningScheduler(None, make_pruner("median", {}, BUDGET), 300)  # type: ignore
+    peer = OptunaPruningScheduler(None, make_pruner("peer", {}, BUDGET), 300)  # type: ignore
+    assert peer.decide(study, ref._trial_id, {"aux_delay": 0}, 10.0, 100) == CONT
+    assert median.decide(study, cand._trial_id, {"aux_delay": 1}, 4.0, 100) == CONT
+    assert peer.decide(study, cand._trial_id, {"aux_delay": 1}, 4.0, 100) == STOP
+
+
+def test_peer_pruner_percentile_patience_and_warmup():
+    study = _study()
+    # Peers at step 100: 10, 20, 30 (one complete, one pruned, one running).
+    _completed(study, 0, {100: 10.0, 200: 12.0, 300: 14.0})
+    pruned = study.ask()
+    pruned.report(20.0, 100)
+    study.tell(pruned, state=TrialState.PRUNED)
+    running = study.ask()
+    running.report(30.0, 100)
+    running.report(30.0, 200)
+    # Median of the peers at 100 is 20; at 200 the peers are 12 and 30: median 21.
+    t = study.ask()
+    t.report(19.0, 100)
+    frozen = study._storage.get_trial(t._trial_id)
+    assert make_pruner("peer", {}, BUDGET).prune(study, frozen)
+    assert not make_pruner("peer", {"percentile": 25}, BUDGET).prune(study, frozen)  # bar 15
+    assert not make_pruner("peer", {"warmup": 0.5}, BUDGET).prune(study, frozen)  # before 150
+    assert not make_pruner("peer", {"n_min_peers": 4}, BUDGET).prune(study, frozen)
+    # patience 2: trailing at 100 alone is not enough; at 100 and 200 it is.
+    patient = make_pruner("peer", {"patience": 2}, BUDGET)
+    assert not patient.prune(study, frozen)
+    t.report(22.0, 200)
+    assert not patient.prune(study, study._storage.get_trial(t._trial_id))  # 22 > 21
+    t2 = study.ask()
+    t2.report(19.0, 100)
+    t2.report(20.0, 200)
+    assert patient.prune(study, study._storage.get_trial(t2._trial_id))
+    with pytest.raises(ConfigError, match=r"pruner.*patience"):
+        make_pruner("peer", {"patience": 0}, BUDGET)
+
+
 def test_successive_halving_counts_env_steps():
     study = _study()
     # min_resource = eval_interval = 100 steps, reduction factor 2: rung 0 at step 100 keeps
