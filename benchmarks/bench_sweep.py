@@ -8,10 +8,11 @@ first the full, unpruned grid, then the same grid with the spec's Optuna pruner.
     evaluation interval for the training in flight when it was stopped: an upper bound).
 
 With Δτ=0 never pruned and the winner run to the end, 2 of the N candidates cost the full
-budget (1 of N when Δτ=0 wins): that floor is printed next to the measured ratio. The full
-grid's answer is also checked for a statistical tie (95 % bootstrap intervals of the
-seeds' final returns overlapping the winner's, the report's rule): a tied set means the full
-grid's own answer depends on the seeds, and the line says which candidates it contains.
+budget (1 of N when Δτ=0 wins): that floor is printed next to the measured ratio. Both answers
+are the report's (``adrl.report``): the highest IQM of the seeds' final returns, with every
+candidate whose 95 % bootstrap interval overlaps the winner's listed as tied. A non-empty
+tied set means the full grid's own answer depends on the seeds; the run says whether the
+pruned pick is at least inside it.
 
 The run then replays other pruner settings on the full grid's measured curves through the
 sweep's own scheduler (:func:`replay`, seconds each), so one full grid rates many pruners.
@@ -42,14 +43,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import optuna
 import pandas as pd
 import yaml
 from optuna.distributions import CategoricalDistribution
 from ray.tune.schedulers import TrialScheduler
 
-from adrl.report import stats
+from adrl.report.build import analyze_sweep
 from adrl.results import read_table, results_path
 from adrl.sweep.command import find_spec_file
 from adrl.sweep.pruning import OptunaPruningScheduler, TuneGridSampler, make_pruner
@@ -104,18 +104,19 @@ def env_steps(table: pd.DataFrame, interval: int, total: int, in_flight: bool = 
     return int((last["step"] + extra).clip(upper=total).sum())
 
 
-def tied_with_best(table: pd.DataFrame, total: int, seed: int = 0) -> tuple[int, list[int]]:
-    """The full grid's Δτ_best and every candidate its answer cannot be told apart from.
+def answer(sweep_dir: Path) -> tuple[int | None, list[int]]:
+    """A sweep's Δτ_best and the candidates its data cannot tell apart from it.
 
-    Candidates are scored by their seeds' final returns; a candidate is tied with the winner
-    when their 95 % bootstrap intervals (of the IQM, as in the report) overlap.
+    Both come from the report's analysis (``adrl.report``: highest IQM of the seeds' final
+    returns; tied = 95 % stratified-bootstrap intervals overlapping), so the benchmark judges
+    with the same rule the user reads.
     """
-    final = table[(table["step"] == total) & (table["trial_state"] == "COMPLETE")]
-    per = {int(d): g["return_mean"].to_numpy(float) for d, g in final.groupby("aux_delay")}
-    best = int(next(iter(best_aux_delays(table).values())))
-    rng = np.random.default_rng(seed)
-    ci = {d: stats.stratified_bootstrap_ci([v], rng) for d, v in per.items()}
-    return best, sorted(d for d in per if stats.intervals_overlap(ci[best], ci[d]))
+    _, analysis, _ = analyze_sweep(sweep_dir)
+    best = analysis.best_aux_delay
+    if best.empty:
+        return None, []
+    row = best.iloc[0]
+    return int(row["aux_delay_best"]), [int(d) for d in str(row["tied_with"]).split()]
 
 
 def figures(out: SweepOutcome) -> dict[str, float]:
@@ -240,22 +241,23 @@ def measure(root: Path) -> bool:
     budget = full_spec.budget
     group = full_spec.groups[0]
     n_cands = len(group.aux_delays)
-    print(f"{SPEC}: {group.env} Δ={group.delay} p={group.noise:g} {full_spec.algo}, "
+    print(f"{SPEC}: {group.env} Δ={group.delay} p={group.noise:g} {group.algo}, "
           f"Δτ {list(group.aux_delays)} × {len(full_spec.seeds)} seeds {list(full_spec.seeds)}, "
           f"{budget.total_steps:,} steps, eval every {budget.eval_interval:,}; "
           f"pruner {json.dumps(pruner)}", flush=True)
     full, full_out = _sweep(full_spec, root / "full-grid")
     pruned, pruned_out = _sweep(pruned_spec, root / pruned_spec.name)
     total, interval = budget.total_steps, budget.eval_interval
-    best_full, tied = tied_with_best(full, total)
-    best_pruned = next(iter(best_aux_delays(pruned).values()), None)
+    best_full, tied = answer(root / "full-grid")
+    best_pruned, _ = answer(root / pruned_spec.name)
     same = best_full == best_pruned
     spent_full = env_steps(full, interval, total)
     ratio = env_steps(pruned, interval, total, in_flight=True) / spent_full
     floor = (1 if best_full == 0 else 2) / n_cands
     print(f"{'':>22}  {'full grid':>12} {'pruned':>12}")
     print(f"{'Δτ_best':>22}  {best_full!s:>12} {best_pruned!s:>12}   full grid tied with "
-          f"{[d for d in tied if d != best_full] or 'none'} (95 % intervals overlap)")
+          f"{tied or 'none'} (95 % intervals overlap); pruned pick "
+          f"{'in' if best_pruned in [best_full, *tied] else 'NOT in'} the full grid's tied set")
     print(f"{'env steps reported':>22}  {spent_full:>12,} "
           f"{env_steps(pruned, interval, total):>12,}")
     print(f"{'+ interval in flight':>22}  {spent_full:>12,} "

@@ -24,5 +24,5 @@ profiles:
   # The paper: 1M steps, 10 seeds (cluster scale); the agent's own defaults otherwise.
   paper: {total_steps: 1000000, eval_interval: 10000, eval_episodes: 10, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: median, n_startup_trials: 1, warmup: 0.25}
+pruner: {type: peer, warmup: 0.25}
 retries: 2

@@ -24,5 +24,5 @@ profiles:
     seeds: 3
   paper: {total_steps: 1000000, eval_interval: 5000, eval_episodes: 10, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: median, n_startup_trials: 2, warmup: 0.25}
+pruner: {type: peer, warmup: 0.25}
 retries: 2

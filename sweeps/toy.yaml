@@ -15,5 +15,5 @@ profiles:
   quick: {total_steps: 200000, eval_interval: 10000, eval_episodes: 10, seeds: 3}
   paper: {total_steps: 1000000, eval_interval: 50000, eval_episodes: 20, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: median, n_startup_trials: 1, warmup: 0.5}   # judge after half the budget
+pruner: {type: peer, warmup: 0.5}   # judge after half the budget (docs/sweep.md)
 retries: 2

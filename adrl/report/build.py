@@ -62,8 +62,9 @@ TITLES = {
 NOTES = {
     "best_aux_delay": "Δτ_best has the highest IQM over completed seeds (exact ties → smaller Δτ). "
     "`relative` is (Ret_best − Ret_0)/(Ret_0 − Ret_rand); `P(beats Δτ=0)` is the probability "
-    "that a seed of Δτ_best scores above a seed of Δτ=0; `tie` marks an overlap of the "
-    "runner-up's interval with Δτ_best's (a tie, not a winner).",
+    "that a seed of Δτ_best scores above a seed of Δτ=0; `tied with` lists every candidate whose "
+    "interval overlaps Δτ_best's: the data cannot tell them apart (add seeds), so Δτ_best is "
+    "decisive only when it is empty.",
     "per_aux_delay": "Scores over COMPLETE trials only; pruned trials are counted with the step "
     "at which they stopped.",
     "normalized_scores": "Ret_nor = (Ret − Ret_rand)/(Ret_df − Ret_rand), mean ± std over seeds; "

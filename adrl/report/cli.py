@@ -27,6 +27,12 @@ def run_report(args: argparse.Namespace) -> int:
     for p in report.problems:
         print(f"adrl report: warning: {p}", file=sys.stderr)
     best = report.tables["best_aux_delay"]
+    for _, r in best.csv.iterrows():
+        tied = str(r["tied_with"]).replace(" ", ", ")
+        verdict = (f"tied with Δτ {tied} (intervals overlap: more seeds would separate them)"
+                   if tied else "decisive (no other candidate's interval overlaps)")
+        print(f"{r['env']} Δ={r['delay']} p={float(r['noise']):g} {r['algo']}: "
+              f"Δτ_best = {r['aux_delay_best']}, {verdict}")
     print(f"report written to {report.out_dir} ({len(best.rows)} groups with a Δτ_best, "
           f"{len(report.plots)} figures, {len(report.problems)} problems)")
     return 0

@@ -6,7 +6,8 @@ Three tables, all keyed by a group (env, Δ, p, algo) and its budget:
   (mean ± std, IQM with a stratified-bootstrap interval), seed counts, and pruning facts.
 - ``best_aux_delay``: one row per group that has a completed Δτ = 0 — Δτ_best (highest IQM;
   exact ties go to the smaller Δτ), its score, the paper's relative score, P(Δτ_best beats 0),
-  the runner-up and a ``tie`` flag when their intervals overlap.
+  the runner-up, a ``tie`` flag when their intervals overlap, and ``tied_with``: every
+  candidate whose interval overlaps Δτ_best's (space-separated Δτ; empty = decisive).
 - ``normalized_scores``: methods × envs (the paper's Table 2 view), AD algorithms at their
   Δτ_best, normalized by the references each row names.
 
@@ -174,10 +175,14 @@ PER_AUX_COLUMNS = [*GROUP, "aux_delay", "score_mean", "score_std", "iqm", "iqm_l
                    "scale", "reference", "is_best"]
 BEST_COLUMNS = [*GROUP, "aux_delay_best", "score_mean", "score_std", "iqm", "iqm_lo", "iqm_hi",
                 "relative_score", "p_beats_zero", "n_seeds", "runner_up", "runner_up_lo",
-                "runner_up_hi", "tie", "scale", "reference"]
+                "runner_up_hi", "tie", "tied_with", "scale", "reference"]
 NORMALIZED_COLUMNS = ["env", "delay", "noise", "total_steps", "algo", "aux_delay", "score_mean",
                       "score_std", "n_seeds", "ret_df", "ret_rand", "reference"]
 REFERENCE_COLUMNS = ["env", "noise", "total_steps", "ret_rand", "ret_df", "reference", "detail"]
+
+
+def _interval(cand: dict[str, object]) -> tuple[float, float]:
+    return float(cand["iqm_lo"]), float(cand["iqm_hi"])  # type: ignore[arg-type]
 
 
 def _pick_best(
@@ -203,6 +208,10 @@ def _pick_best(
     ival = (float(best["iqm_lo"]), float(best["iqm_hi"]))  # type: ignore[arg-type]
     tie = runner is not None and stats.intervals_overlap(
         ival, (float(runner["iqm_lo"]), float(runner["iqm_hi"])))  # type: ignore[arg-type]
+    # Every candidate the data cannot tell apart from Δτ_best, not only the runner-up: a
+    # Δτ_best tied with most of the grid is decided by the seeds, not by the task.
+    tied_with = [c["aux_delay"] for c in scored
+                 if c is not best and stats.intervals_overlap(ival, _interval(c))]
     s_best = scores_of[(*key, int(best["aux_delay"]))]  # type: ignore[call-overload]
     s_zero = scores_of[(*key, 0)]
     if best is zero:
@@ -226,6 +235,7 @@ def _pick_best(
         "runner_up_lo": math.nan if runner is None else runner["iqm_lo"],
         "runner_up_hi": math.nan if runner is None else runner["iqm_hi"],
         "tie": bool(tie),
+        "tied_with": " ".join(str(d) for d in tied_with),
         "scale": best["scale"], "reference": best["reference"],
     }
 
@@ -310,11 +320,12 @@ def render_best(a: Analysis) -> Rendered:
     """``best_aux_delay`` for display."""
     pct = f"{a.confidence:.0%}"
     headers = ["env", "Δ", "p", "algo", "budget", "Δτ_best", "score (mean ± std)",
-               f"IQM [{pct} CI]", "relative", "P(beats Δτ=0)", "seeds", "runner-up", "tie",
-               "scale", "reference"]
+               f"IQM [{pct} CI]", "relative", "P(beats Δτ=0)", "seeds", "runner-up",
+               "tied with", "scale", "reference"]
     tex = ["env", r"$\Delta$", "$p$", "algo", "budget", r"$\Delta^\tau_{best}$", "score",
            rf"IQM [{pct.replace('%', chr(92) + '%')} CI]", "relative",
-           r"P(beats $\Delta^\tau{=}0$)", "seeds", "runner-up", "tie", "scale", "reference"]
+           r"P(beats $\Delta^\tau{=}0$)", "seeds", "runner-up", "tied with", "scale",
+           "reference"]
     rows = []
     for _, r in a.best_aux_delay.iterrows():
         runner = DASH if r["runner_up"] is pd.NA else (
@@ -324,7 +335,8 @@ def render_best(a: Analysis) -> Rendered:
                      fmt_pm(r["score_mean"], r["score_std"]),
                      fmt_ci(r["iqm"], r["iqm_lo"], r["iqm_hi"]), fmt(r["relative_score"]),
                      fmt(r["p_beats_zero"]), str(r["n_seeds"]), runner,
-                     "tie" if r["tie"] else "", str(r["scale"]), str(r["reference"])])
+                     str(r["tied_with"]).replace(" ", ", "), str(r["scale"]),
+                     str(r["reference"])])
     return Rendered("best_aux_delay", headers, tex, rows, a.best_aux_delay)
 
 

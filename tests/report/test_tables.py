@@ -44,13 +44,14 @@ def test_planted_best_is_found_with_its_scores(golden: Analysis) -> None:
     assert r["iqm_lo"] <= 0.55 <= r["iqm_hi"]
     assert r["relative_score"] == pytest.approx(1.2)  # (5.5 − 2.5) / (2.5 − 0)
     assert r["p_beats_zero"] == 1.0
-    assert r["runner_up"] == 2 and not r["tie"]
+    assert r["runner_up"] == 2 and not r["tie"] and r["tied_with"] == ""
     assert (r["n_seeds"], r["scale"], r["reference"]) == (4, "normalized", "measured@4000")
 
 
 def test_overlapping_runner_up_is_flagged_as_a_tie(golden: Analysis) -> None:
     r = _best(golden, "toy-stochastic", 8)
     assert r["aux_delay_best"] == 3 and r["runner_up"] == 0 and r["tie"]
+    assert r["tied_with"] == "0"
     assert r["iqm"] == pytest.approx(0.40) and r["p_beats_zero"] == pytest.approx(0.625)
     assert r["relative_score"] == pytest.approx((4 - 3.5) / 3.5)
 
@@ -96,6 +97,20 @@ def test_auc_selection_prefers_the_early_learner() -> None:
     assert (final["aux_delay_best"], auc["aux_delay_best"]) == (0, 1)
     assert final["scale"] == "raw" and math.isnan(final["relative_score"])
     assert auc["score_mean"] == pytest.approx(8.0)
+
+
+def test_tied_with_lists_every_overlapping_candidate_not_only_the_runner_up() -> None:
+    # Finals (2 seeds each, IQM = mean; bootstrap intervals span the seeds' min..max):
+    # Δτ=0 [4, 6], Δτ=1 [9, 11] (best), Δτ=2 [8.5, 9.5] (runner-up, overlaps at 9..9.5),
+    # Δτ=3 [2, 12] (lower mean 7, wide: overlaps too), Δτ=4 [1, 2] (apart).
+    finals = {0: (4.0, 6.0), 1: (9.0, 11.0), 2: (8.5, 9.5), 3: (2.0, 12.0), 4: (1.0, 2.0)}
+    rows = []
+    for aux, pair in finals.items():
+        for s, f in enumerate(pair):
+            rows += trial_rows("toy", 5, 0.0, "ad-ql", aux, s, ramp(f))
+    r = _analyze(pd.DataFrame(rows)).best_aux_delay.iloc[0]
+    assert r["aux_delay_best"] == 1 and r["runner_up"] == 2 and r["tie"]
+    assert r["tied_with"] == "2 3"
 
 
 def test_exact_tie_goes_to_the_smaller_aux_delay() -> None:

@@ -1,4 +1,4 @@
-"""Smoke sweeps on local Ray with 2 workers: toy MDP (median pruner) and Acrobot (AD-DQN)."""
+"""Smoke sweeps on local Ray with 2 workers: toy MDP (peer pruner) and Acrobot (AD-DQN)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays":
        "profile": "smoke",
        "profiles": {"smoke": {"total_steps": 600, "eval_interval": 200, "eval_episodes": 1,
                               "seeds": 2}},
-       "pruner": {"type": "median", "n_startup_trials": 1}}
+       "pruner": {"type": "peer"}}
 
 
 def test_toy_smoke_sweep_storage_and_table_agree_and_rerun_resumes(ray_local, tmp_path):
@@ -31,7 +31,9 @@ def test_toy_smoke_sweep_storage_and_table_agree_and_rerun_resumes(ray_local, tm
     assert set(ref["trial_state"]) == {"COMPLETE"} and ref["step"].max() == 600
     assert sorted(ref["step"].unique()) == [200, 400, 600]
     pruned = table[table["trial_state"] == "PRUNED"]
-    assert (pruned.groupby("tune_trial_id")["step"].max() < 600).all()
+    # The peer pruner judges beside the running reference: the lowest candidates at step 400
+    # (seed means ≈ 40 against the reference's ≈ 46; training is seeded) are stopped there.
+    assert not pruned.empty and (pruned.groupby("tune_trial_id")["step"].max() < 600).all()
     # every (candidate, seed) has the same steps for both seeds: decisions were seed-aggregated
     per = table.groupby(["tune_trial_id", "seed"])["step"].apply(tuple)
     assert per.groupby(level=0).nunique().eq(1).all()
