@@ -23,7 +23,7 @@ wall time, per trial (actor start-up, scheduling, checkpoint upload, idle worker
 workers × sweep wall.
 
 Environment variables:
-  BENCH_SWEEP_SPEC    the design (default ``acrobot-deterministic``); ``toy`` for toy-tradeoff.
+  BENCH_SWEEP_SPEC    the design: a spec name or path (default ``toy``; ``acrobot`` takes ~17 min).
   BENCH_SWEEP_PRUNER  a pruner name or a JSON object of the spec's ``pruner`` key, e.g.
                       ``'{"type": "peer", "patience": 2, "warmup": 0.2}'`` (default: the spec's).
   BENCH_SWEEP_STEPS   budget per run (the evaluation interval scales with it).
@@ -43,6 +43,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import optuna
 import pandas as pd
 import yaml
@@ -57,7 +58,7 @@ from adrl.sweep.runner import SweepOutcome, best_aux_delays, run_sweep
 from adrl.sweep.spec import Budget, SweepSpec, parse_spec
 
 WORKERS = 2
-SPEC = os.environ.get("BENCH_SWEEP_SPEC", "acrobot-deterministic")
+SPEC = os.environ.get("BENCH_SWEEP_SPEC", "toy")
 _P = os.environ.get("BENCH_SWEEP_PRUNER", "").strip()
 STEPS = os.environ.get("BENCH_SWEEP_STEPS", "").strip()
 SEEDS = os.environ.get("BENCH_SWEEP_SEEDS", "").strip()
@@ -100,8 +101,9 @@ def env_steps(table: pd.DataFrame, interval: int, total: int, in_flight: bool = 
     """
     last = table.groupby(["tune_trial_id", "seed"]).agg(step=("step", "max"),
                                                          state=("trial_state", "first"))
-    extra = (last["state"] == "PRUNED") * (interval if in_flight else 0)
-    return int((last["step"] + extra).clip(upper=total).sum())
+    pruned = (last["state"] == "PRUNED").to_numpy(dtype=bool)
+    steps = last["step"].to_numpy(dtype=np.int64) + pruned * (interval if in_flight else 0)
+    return int(np.minimum(steps, total).sum())
 
 
 def answer(sweep_dir: Path) -> tuple[int | None, list[int]]:
@@ -117,6 +119,27 @@ def answer(sweep_dir: Path) -> tuple[int | None, list[int]]:
         return None, []
     row = best.iloc[0]
     return int(row["aux_delay_best"]), [int(d) for d in str(row["tied_with"]).split()]
+
+
+def oracle_ratio(table: pd.DataFrame, budget: Budget, winner: int) -> float:
+    """The least any score-based pruner could spend and still keep ``winner`` alive.
+
+    A pruner that judges candidates by their current seed means cannot stop a candidate at a
+    step where it scores at least as well as the winner without condemning the winner too.
+    So each other candidate (Δτ=0 excepted: it always runs) costs at least up to its first
+    evaluation strictly below the winner's, plus the interval in flight. Knowing the winner
+    in advance makes this a lower bound, not an achievable pruner.
+    """
+    total, interval = budget.total_steps, budget.eval_interval
+    curves = table.groupby(["aux_delay", "step"])["return_mean"].mean().unstack(0)
+    cost = 0
+    for d in curves.columns:
+        if d in (0, winner):
+            cost += total
+            continue
+        below = curves.index[curves[d] < curves[winner]]
+        cost += min(int(below[0]) + interval, total) if len(below) else total
+    return cost / (total * len(curves.columns))
 
 
 def figures(out: SweepOutcome) -> dict[str, float]:
@@ -263,6 +286,9 @@ def measure(root: Path) -> bool:
     print(f"{'+ interval in flight':>22}  {spent_full:>12,} "
           f"{env_steps(pruned, interval, total, in_flight=True):>12,}   ratio {ratio:.2f} "
           f"(target <= 0.50; floor {floor:.2f} with Δτ=0 and the winner complete)")
+    if best_full is not None:
+        print(f"{'oracle bound':>22}  {oracle_ratio(full, budget, best_full):.2f} of the full "
+              f"grid: the least a score-based pruner that keeps Δτ={best_full} alive could spend")
     for name, table in (("full grid", full), ("pruned", pruned)):
         finals = (table[table["step"] == total].groupby("aux_delay")["return_mean"]
                   .mean().round(1).to_dict())

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from adrl.agents.nets import as_tensor, soft_update
+from adrl.agents.nets import as_tensor, seeded_init, soft_update
 from adrl.agents.sac_parts import (
     SacHyperparams,
     TanhGaussianActor,
@@ -36,9 +36,10 @@ from adrl.agents.sac_parts import (
     batch_tensors,
     critic_loss,
     frozen,
+    init_seed,
     load_agent_state,
     n_step_target,
-    seeded_init,
+    noise_generator,
     temperature_loss,
     to_env_action,
     uniform_action,
@@ -68,12 +69,13 @@ class ASAC:
         self.low, self.high = spaces.action_low, spaces.action_high
         self.target_entropy = -float(spaces.action_dim)
         self.rng = np.random.default_rng([config.seed, _SEED_TAG])  # replay sampling, warm-up
-        self.gen = seeded_init(config.seed, _SEED_TAG)  # action noise
+        self.gen = noise_generator(config.seed, _SEED_TAG)  # action noise
         obs_dim = spaces.obs_dim(self.delay)
-        self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
-        self.critic = TwinCritic(obs_dim, spaces.action_dim, hp.hidden)
-        self.critic_target = copy.deepcopy(self.critic)
-        self.alpha = Temperature(hp.init_alpha)
+        with seeded_init(init_seed(config.seed, _SEED_TAG)):  # thread-safe, seeded weights
+            self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
+            self.critic = TwinCritic(obs_dim, spaces.action_dim, hp.hidden)
+            self.critic_target = copy.deepcopy(self.critic)
+            self.alpha = Temperature(hp.init_alpha)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=hp.actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=hp.critic_lr)
         self.alpha_opt = torch.optim.Adam(self.alpha.parameters(), lr=hp.alpha_lr)

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from adrl.agents.nets import as_tensor, soft_update
+from adrl.agents.nets import as_tensor, seeded_init, soft_update
 from adrl.agents.sac_parts import (
     SacHyperparams,
     TanhGaussianActor,
@@ -46,9 +46,10 @@ from adrl.agents.sac_parts import (
     batch_tensors,
     critic_loss,
     frozen,
+    init_seed,
     load_agent_state,
     n_step_target,
-    seeded_init,
+    noise_generator,
     temperature_loss,
     to_env_action,
     uniform_action,
@@ -80,14 +81,15 @@ class ADSAC:
         self.low, self.high = spaces.action_low, spaces.action_high
         self.target_entropy = -float(spaces.action_dim)
         self.rng = np.random.default_rng([config.seed, _SEED_TAG])  # replay, coin flips, warm-up
-        self.gen = seeded_init(config.seed, _SEED_TAG)  # action noise
+        self.gen = noise_generator(config.seed, _SEED_TAG)  # action noise
         obs_dim, aux_dim = spaces.obs_dim(self.delay), spaces.obs_dim(self.aux_delay)
-        self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
-        self.aux_actor = TanhGaussianActor(aux_dim, hp.hidden, self.low, self.high)
-        self.critic = TwinCritic(aux_dim, spaces.action_dim, hp.hidden)
-        self.critic_target = copy.deepcopy(self.critic)
-        self.alpha = Temperature(hp.init_alpha)
-        self.aux_alpha = Temperature(hp.init_alpha)
+        with seeded_init(init_seed(config.seed, _SEED_TAG)):  # thread-safe, seeded weights
+            self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
+            self.aux_actor = TanhGaussianActor(aux_dim, hp.hidden, self.low, self.high)
+            self.critic = TwinCritic(aux_dim, spaces.action_dim, hp.hidden)
+            self.critic_target = copy.deepcopy(self.critic)
+            self.alpha = Temperature(hp.init_alpha)
+            self.aux_alpha = Temperature(hp.init_alpha)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=hp.actor_lr)
         self.aux_actor_opt = torch.optim.Adam(self.aux_actor.parameters(), lr=hp.actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=hp.critic_lr)

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from adrl.agents.nets import as_tensor, mlp
+from adrl.agents.nets import as_tensor, mlp, seeded_init
 from adrl.errors import ConfigError
 from adrl.replay import TransitionBatch
 
@@ -147,11 +147,11 @@ class QNet(NamedTuple):
 def make_qnet(in_dim: int, n_actions: int, hp: Hyperparams, seed: int) -> QNet:
     """A freshly initialised Q-network, its target (an exact copy) and Adam.
 
-    Initialisation draws from a private torch generator state seeded by ``seed``, so trials
-    are reproducible and do not disturb (or depend on) the global torch RNG.
+    Initialisation is seeded by ``seed`` (:func:`~adrl.agents.nets.seeded_init`), so trials
+    are reproducible — also when several are built at once in threads — and do not disturb
+    the global torch RNG.
     """
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
+    with seeded_init(seed):
         net = mlp(in_dim, hp.hidden, n_actions)
         target = mlp(in_dim, hp.hidden, n_actions)
     target.load_state_dict(net.state_dict())

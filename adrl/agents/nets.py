@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -18,6 +20,24 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
         last = width
     layers.append(nn.Linear(last, out_dim))
     return nn.Sequential(*layers)
+
+
+_INIT_LOCK = threading.Lock()
+
+
+@contextmanager
+def seeded_init(seed: int) -> Iterator[None]:
+    """Networks built inside this block draw their initial weights from torch's global
+    generator seeded with ``seed``; its previous state is restored on exit.
+
+    The lock makes the block atomic across threads: the sweep runs a candidate's seeds as
+    threads of one process, all sharing torch's global generator, and two trials built at the
+    same time would otherwise interleave their draws — weights (and every result after them)
+    would depend on thread timing.
+    """
+    with _INIT_LOCK, torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        yield
 
 
 @torch.no_grad()

@@ -282,13 +282,13 @@ def adam_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
 
 
 # --------------------------------------------------------------------------------- plumbing
-def seeded_init(seed: int, tag: int) -> torch.Generator:
-    """Seed torch's global generator for network initialisation; return a private generator.
+def init_seed(seed: int, tag: int) -> int:
+    """The network-initialisation seed of an agent (use with ``nets.seeded_init``)."""
+    return int(np.random.SeedSequence([seed, tag]).generate_state(1)[0])
 
-    Network constructors draw from the global generator, so we seed it once per build; every
-    later draw (action noise) comes from the returned generator, which the agent saves.
-    """
-    torch.manual_seed(int(np.random.SeedSequence([seed, tag]).generate_state(1)[0]))
+
+def noise_generator(seed: int, tag: int) -> torch.Generator:
+    """The agent's private generator of action noise (saved with its checkpoint)."""
     generator = torch.Generator()
     generator.manual_seed(int(np.random.SeedSequence([seed, tag, 1]).generate_state(1)[0]))
     return generator
