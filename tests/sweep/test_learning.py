@@ -2,7 +2,7 @@
 
 The solver rates the "paper" fixed points of Δτ ∈ {3, 4} optimal and Δτ=0 12% worse (see
 tests/tabular/test_solver.py); the sweep (sweeps/toy.yaml, profile quick: 200k steps × 3
-seeds, median pruner judging after half the budget) must land on one of the optimal ones.
+seeds, peer pruner judging after half the budget) must land on one of the optimal ones.
 """
 
 from __future__ import annotations
