@@ -44,6 +44,13 @@ def _builder(algo: str, env: str, seed: int) -> Callable[[], object]:
     return lambda: ALGOS[algo].load().build(config, spaces)
 
 
+def _build_at_once(algo: str, env: str, seed: int, start: threading.Barrier,
+                   got: dict[int, torch.Tensor]) -> None:
+    make = _builder(algo, env, seed)
+    start.wait()  # every thread builds at the same moment
+    got[seed] = _weights(make())
+
+
 @pytest.mark.parametrize(("algo", "env"), [("ad-dqn", "Acrobot-v1"), ("a-dqn", "Acrobot-v1"),
                                            ("ad-sac", "Pendulum-v1"), ("bpql", "Pendulum-v1")])
 def test_agents_built_in_threads_get_their_seeds_weights(algo, env, tiny_switch_interval):
@@ -53,13 +60,8 @@ def test_agents_built_in_threads_get_their_seeds_weights(algo, env, tiny_switch_
     for _ in range(3):
         got: dict[int, torch.Tensor] = {}
         start = threading.Barrier(len(seeds))
-
-        def build(seed: int) -> None:
-            make = _builder(algo, env, seed)
-            start.wait()
-            got[seed] = _weights(make())
-
-        threads = [threading.Thread(target=build, args=(s,)) for s in seeds]
+        threads = [threading.Thread(target=_build_at_once, args=(algo, env, s, start, got))
+                   for s in seeds]
         for t in threads:
             t.start()
         for t in threads:
