@@ -27,6 +27,9 @@ A (env, delay, noise, algo) tuple is a *group*: Δτ candidates are only compare
 Writes are atomic (temp file + rename), so a crash never leaves a corrupt table. The same
 sweep directory holds the Optuna journal (``JOURNAL_FILE``), whose PRUNED/COMPLETE states the
 table's ``trial_state`` mirrors; both wings locate files through this module only.
+
+Both wings also rank Δτ candidates by the same rule, :func:`interquartile_mean` of the seeds'
+final returns (the report's Δτ_best; the sweep's "best Δτ" lines).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 RESULTS_FILE = "results.parquet"
@@ -126,3 +130,29 @@ def read_table(path: str | Path) -> pd.DataFrame:
     except Exception as err:  # pyarrow raises several types for corrupt files
         raise ResultsError(f"cannot read results table {path}: {err}") from err
     return conform(df)
+
+
+def interquartile_mean(scores: np.ndarray, axis: int | None = None) -> np.ndarray | float:
+    """Mean of the middle 50% of scores (IQM, Agarwal et al. 2021).
+
+    ``int(0.25·n)`` values are cut from each end after sorting (scipy's ``trim_mean(x, 0.25)``),
+    so for n < 4 nothing is cut and the IQM is the plain mean.
+
+    Args:
+        scores: any shape; with ``axis=None`` all values are pooled (e.g. runs × tasks).
+        axis: reduce along this axis only (used for bootstrap replicates, (n_boot, n)).
+
+    Returns:
+        A float for ``axis=None``; otherwise the array with ``axis`` removed.
+    """
+    x = np.asarray(scores, dtype=float)
+    if axis is None:
+        x = x.reshape(-1)
+        axis = 0
+    n = x.shape[axis]
+    if n == 0:
+        raise ValueError("interquartile_mean of an empty array")
+    cut = int(0.25 * n)
+    middle = np.take(np.sort(x, axis=axis), np.arange(cut, n - cut), axis=axis)
+    out = middle.mean(axis=axis)
+    return float(out) if np.ndim(out) == 0 else out

@@ -17,31 +17,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-
-def interquartile_mean(scores: np.ndarray, axis: int | None = None) -> np.ndarray | float:
-    """Mean of the middle 50% of scores (IQM, Agarwal et al. 2021).
-
-    ``int(0.25·n)`` values are cut from each end after sorting (scipy's ``trim_mean(x, 0.25)``),
-    so for n < 4 nothing is cut and the IQM is the plain mean.
-
-    Args:
-        scores: any shape; with ``axis=None`` all values are pooled (e.g. runs × tasks).
-        axis: reduce along this axis only (used for bootstrap replicates, (n_boot, n)).
-
-    Returns:
-        A float for ``axis=None``; otherwise the array with ``axis`` removed.
-    """
-    x = np.asarray(scores, dtype=float)
-    if axis is None:
-        x = x.reshape(-1)
-        axis = 0
-    n = x.shape[axis]
-    if n == 0:
-        raise ValueError("interquartile_mean of an empty array")
-    cut = int(0.25 * n)
-    middle = np.take(np.sort(x, axis=axis), np.arange(cut, n - cut), axis=axis)
-    out = middle.mean(axis=axis)
-    return float(out) if np.ndim(out) == 0 else out
+# The IQM ranks Δτ candidates in the sweep's summary too, so it lives on the shared floor.
+from adrl.results import interquartile_mean as interquartile_mean
 
 
 def stratified_bootstrap_ci(

@@ -31,7 +31,14 @@ from typing import Any, TextIO
 import pandas as pd
 from ray.tune import Callback
 
-from adrl.results import COLUMNS, empty_table, read_table, results_path, write_table
+from adrl.results import (
+    COLUMNS,
+    empty_table,
+    interquartile_mean,
+    read_table,
+    results_path,
+    write_table,
+)
 from adrl.sweep import store
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.pruning import METRIC, STEP
@@ -51,7 +58,8 @@ class SweepOutcome:
     Attributes:
         sweep_dir: the sweep directory.
         table: the results table (also at ``results_path(sweep_dir)``).
-        best: per group key, the Δτ of the best completed candidate (seed-mean final score).
+        best: per group key, the Δτ of the best completed candidate (IQM of its seeds' final
+            returns, the report's rule).
         plan: the plan printed before launching.
         wall_s: seconds the sweep ran in this invocation.
         trial_stats: per Tune trial id of this invocation: ``wall_s`` and ``cpu_s`` of its
@@ -416,7 +424,7 @@ class SweepMonitor:
 
 
 def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str, Any]:
-    """Per group: the Δτ whose seed-mean return at the final step is highest.
+    """Per group: the Δτ whose seeds' returns at the final step have the highest IQM.
 
     Only COMPLETE candidates count (pruned ones stopped early). With ``provisional`` a group
     without a completed candidate reports its current leader at the latest common step.
@@ -432,12 +440,15 @@ def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str,
         if pool.empty:
             continue
         last = pool[pool["step"] == pool.groupby("tune_trial_id")["step"].transform("max")]
-        scores = last.groupby("tune_trial_id").agg(aux=("aux_delay", "first"),
-                                                    score=("return_mean", "mean"))
-        scores = scores[scores["score"].notna()]
-        if scores.empty:
+        last = last[last["return_mean"].notna()]
+        if last.empty:
             continue
-        aux = scores.sort_values("score", ascending=False, kind="stable")["aux"].iloc[0]
+        # The report's rule: highest IQM of the seeds' returns, an exact tie to the smaller Δτ.
+        scores = last.groupby("tune_trial_id").agg(
+            aux=("aux_delay", "first"),
+            score=("return_mean", lambda r: interquartile_mean(r.to_numpy(dtype=float))))
+        scores["neg"] = -scores["score"]
+        aux = scores.sort_values(["neg", "aux"], kind="stable")["aux"].iloc[0]
         out[name] = None if pd.isna(aux) else int(aux)
     return out
 
