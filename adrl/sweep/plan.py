@@ -18,7 +18,8 @@ class Plan:
         seed_runs: trials × seeds (each one a full ``run_trial``).
         env_steps: seed_runs × total_steps (training steps; evaluation excluded).
         workers: concurrent trials.
-        steps_per_s: measured training throughput of one trial (all its seeds), or None.
+        steps_per_s: measured training env steps per second of one trial, summed over its
+            seeds (they share one CPU), or None.
     """
 
     groups: int
@@ -30,7 +31,7 @@ class Plan:
 
     @property
     def eta_s(self) -> float | None:
-        """Upper-bound wall time if every trial runs its full budget (no pruning)."""
+        """Wall time if every trial runs its full budget (no pruning; Ray overhead excluded)."""
         if not self.steps_per_s:
             return None
         parallel = max(1, min(self.workers, self.trials))
@@ -50,7 +51,7 @@ class Plan:
             f"{self.workers} worker(s)",
         ]
         if self.eta_s is not None:
-            lines.append(f"[sweep]   probe {self.steps_per_s:,.0f} steps/s per trial → ETA ≤ "
+            lines.append(f"[sweep]   probe {self.steps_per_s:,.0f} steps/s per trial → ETA ≈ "
                          f"{_hms(self.eta_s)} without pruning")
         return "\n".join(lines)
 
@@ -60,9 +61,10 @@ def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
     """Count the sweep and (optionally) time a short run of its first candidate."""
     trials = len(spec.groups) * spec.num_samples
     seed_runs = trials * len(spec.seeds)
+    # A trial runs its seeds in lockstep on one CPU, so its env steps per second (all seeds
+    # together) are one seed's: the probe's rate is the trial's, in the same unit as
+    # `env_steps` (steps summed over seeds).
     rate = probe_throughput(spec, probe_steps) if probe else None
-    if rate is not None:
-        rate /= len(spec.seeds)  # a trial runs its seeds on one CPU
     return Plan(len(spec.groups), trials, seed_runs, seed_runs * spec.budget.total_steps,
                 workers, rate)
 
