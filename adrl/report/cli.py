@@ -27,10 +27,17 @@ def run_report(args: argparse.Namespace) -> int:
     for p in report.problems:
         print(f"adrl report: warning: {p}", file=sys.stderr)
     best = report.tables["best_aux_delay"]
+    per = report.tables["per_aux_delay"].csv
     for _, r in best.csv.iterrows():
         tied = str(r["tied_with"]).replace(" ", ", ")
         verdict = (f"tied with Δτ {tied} (intervals overlap: more seeds would separate them)"
-                   if tied else "decisive (no other candidate's interval overlaps)")
+                   if tied else "no other completed candidate's interval overlaps")
+        same = per[(per["env"] == r["env"]) & (per["delay"] == r["delay"])
+                   & (per["noise"] == r["noise"]) & (per["algo"] == r["algo"])
+                   & (per["total_steps"] == r["total_steps"])]
+        stopped = same[(same["n_seeds"] == 0) & (same["n_pruned"] > 0)]["aux_delay"].tolist()
+        if stopped:  # judged on partial curves only: say so next to the verdict
+            verdict += f"; pruned early: Δτ {', '.join(str(int(d)) for d in stopped)}"
         print(f"{r['env']} Δ={r['delay']} p={float(r['noise']):g} {r['algo']}: "
               f"Δτ_best = {r['aux_delay_best']}, {verdict}")
     print(f"report written to {report.out_dir} ({len(best.rows)} groups with a Δτ_best, "

@@ -87,6 +87,11 @@ def test_cli_report_ok_and_bad_input(make_sweep: Callable[..., Path], tmp_path: 
     assert main(["report", str(sweep), "--no-plots", "--n-boot", "200"]) == 0
     out, err = capsys.readouterr()
     assert "3 groups with a Δτ_best" in out and "no completed Δτ=0 run" in err
+    lines = {ln.split(":")[0]: ln for ln in out.splitlines()}
+    assert "Δτ_best = 3, tied with Δτ 0 (" in lines["toy-stochastic Δ=8 p=0.1 ad-ql"]
+    # Δτ=2 of Δ=4 lost one seed to pruning but completed four: nothing was pruned *early*.
+    assert lines["toy-stochastic Δ=4 p=0.1 ad-ql"].endswith(
+        "Δτ_best = 1, no other completed candidate's interval overlaps")
     (tmp_path / "foreign").mkdir()
     assert main(["report", str(tmp_path / "foreign")]) == 2
     assert "not a sweep directory" in capsys.readouterr().err
