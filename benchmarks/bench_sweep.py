@@ -54,7 +54,7 @@ from adrl.report.build import analyze_sweep
 from adrl.results import read_table, results_path
 from adrl.sweep.command import find_spec_file
 from adrl.sweep.pruning import OptunaPruningScheduler, TuneGridSampler, make_pruner
-from adrl.sweep.runner import SweepOutcome, best_aux_delays, run_sweep
+from adrl.sweep.runner import SweepOutcome, run_sweep
 from adrl.sweep.spec import Budget, SweepSpec, parse_spec
 
 WORKERS = 2
@@ -290,8 +290,8 @@ def measure(root: Path) -> bool:
         print(f"{'oracle bound':>22}  {oracle_ratio(full, budget, best_full):.2f} of the full "
               f"grid: the least a score-based pruner that keeps Δτ={best_full} alive could spend")
     for name, table in (("full grid", full), ("pruned", pruned)):
-        finals = (table[table["step"] == total].groupby("aux_delay")["return_mean"]
-                  .mean().round(1).to_dict())
+        means = table[table["step"] == total].groupby("aux_delay")["return_mean"].mean()
+        finals = {int(d): round(float(v), 1) for d, v in means.items()}
         print(f"{'final return / Δτ':>22}  {name}: {finals}")
     stops = pruned.groupby("aux_delay").agg(state=("trial_state", "first"), step=("step", "max"))
     print(f"{'pruned run':>22}  " + ", ".join(
@@ -304,7 +304,7 @@ def measure(root: Path) -> bool:
               f" s/trial, CPU utilisation {100 * f['cpu_util']:.0f}% of {WORKERS} workers "
               f"(trial-busy {100 * f['busy_util']:.0f}%)")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    key = next(iter(best_aux_delays(full)))
+    key = group.key  # the study's name, as in the sweep (Hyperband hashes it)
     print(f"replayed on the full grid's curves (Δτ_best {best_full}):")
     for pr in replayed(budget):
         best, r = replay(full, pr, budget, key)

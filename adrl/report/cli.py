@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from adrl.report.load import ReportError
+from adrl.report.load import GROUP, ReportError
 
 
 def run_report(args: argparse.Namespace) -> int:
@@ -32,9 +32,7 @@ def run_report(args: argparse.Namespace) -> int:
         tied = str(r["tied_with"]).replace(" ", ", ")
         verdict = (f"tied with Δτ {tied} (intervals overlap: more seeds would separate them)"
                    if tied else "no other completed candidate's interval overlaps")
-        same = per[(per["env"] == r["env"]) & (per["delay"] == r["delay"])
-                   & (per["noise"] == r["noise"]) & (per["algo"] == r["algo"])
-                   & (per["total_steps"] == r["total_steps"])]
+        same = per[(per[list(GROUP)] == r[list(GROUP)]).all(axis=1)]
         stopped = same[(same["n_seeds"] == 0) & (same["n_pruned"] > 0)]["aux_delay"].tolist()
         if stopped:  # judged on partial curves only: say so next to the verdict
             verdict += f"; pruned early: Δτ {', '.join(str(int(d)) for d in stopped)}"

@@ -205,13 +205,11 @@ def _pick_best(
     order = np.argsort([-float(c["iqm"]) for c in scored], kind="stable")  # type: ignore[arg-type]
     best = scored[int(order[0])]
     runner = scored[int(order[1])] if len(scored) > 1 else None
-    ival = (float(best["iqm_lo"]), float(best["iqm_hi"]))  # type: ignore[arg-type]
-    tie = runner is not None and stats.intervals_overlap(
-        ival, (float(runner["iqm_lo"]), float(runner["iqm_hi"])))  # type: ignore[arg-type]
     # Every candidate the data cannot tell apart from Δτ_best, not only the runner-up: a
     # Δτ_best tied with most of the grid is decided by the seeds, not by the task.
     tied_with = [c["aux_delay"] for c in scored
-                 if c is not best and stats.intervals_overlap(ival, _interval(c))]
+                 if c is not best and stats.intervals_overlap(_interval(best), _interval(c))]
+    tie = runner is not None and runner["aux_delay"] in tied_with
     s_best = scores_of[(*key, int(best["aux_delay"]))]  # type: ignore[call-overload]
     s_zero = scores_of[(*key, 0)]
     if best is zero:

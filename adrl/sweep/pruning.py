@@ -145,6 +145,8 @@ class PeerPercentilePruner(optuna.pruners.BasePruner):
         others = [t.intermediate_values for t in study.get_trials(deepcopy=False)
                   if t.number != trial.number]
         maximize = study.direction == optuna.study.StudyDirection.MAXIMIZE
+        # A maximised study prunes below the percentile; a minimised one above 100 - it.
+        q = self.percentile if maximize else 100.0 - self.percentile
         trailing = 0
         for step in sorted(own, reverse=True):  # the latest evaluations first
             if step < self.n_warmup_steps:
@@ -152,8 +154,6 @@ class PeerPercentilePruner(optuna.pruners.BasePruner):
             peers = [v[step] for v in others if step in v and math.isfinite(v[step])]
             if len(peers) < self.n_min_peers:
                 continue  # nobody to compare with at this step: it neither counts nor resets
-            # A maximised study prunes below the percentile; a minimised one above 100 - it.
-            q = self.percentile if maximize else 100.0 - self.percentile
             bar = float(np.percentile(peers, q))
             if (own[step] < bar) if maximize else (own[step] > bar):
                 trailing += 1

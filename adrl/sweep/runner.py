@@ -447,8 +447,7 @@ def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str,
         scores = last.groupby("tune_trial_id").agg(
             aux=("aux_delay", "first"),
             score=("return_mean", lambda r: interquartile_mean(r.to_numpy(dtype=float))))
-        scores["neg"] = -scores["score"]
-        aux = scores.sort_values(["neg", "aux"], kind="stable")["aux"].iloc[0]
+        aux = scores.sort_values(["score", "aux"], ascending=[False, True])["aux"].iloc[0]
         out[name] = None if pd.isna(aux) else int(aux)
     return out
 

@@ -35,6 +35,15 @@ def _study() -> optuna.Study:
     return optuna.create_study(direction="maximize")
 
 
+def _reference_and(study: optuna.Study, aux: int) -> tuple[optuna.Trial, optuna.Trial]:
+    """Ask the Δτ=0 reference, then a candidate with Δτ = ``aux`` (both running)."""
+    dist = {"aux_delay": CategoricalDistribution([0, 1, 2])}
+    study.enqueue_trial({"aux_delay": 0})
+    ref = study.ask(dist)
+    study.enqueue_trial({"aux_delay": aux})
+    return ref, study.ask(dist)
+
+
 def test_median_pruner_stops_a_candidate_below_the_median_at_the_same_step():
     study = _study()
     _completed(study, 0, {100: 10.0, 200: 20.0, 300: 30.0})
@@ -70,11 +79,7 @@ def test_peer_pruner_judges_beside_a_running_reference():
     # Optuna's median pruner sees no COMPLETE trial here and lets everybody run; the peer
     # pruner compares with the running reference's value at the same step.
     study = _study()
-    dist = {"aux_delay": CategoricalDistribution([0, 1, 2])}
-    study.enqueue_trial({"aux_delay": 0})
-    ref = study.ask(dist)
-    study.enqueue_trial({"aux_delay": 1})
-    cand = study.ask(dist)
+    ref, cand = _reference_and(study, 1)
     median = OptunaPruningScheduler(None, make_pruner("median", {}, BUDGET), 300)  # type: ignore
     peer = OptunaPruningScheduler(None, make_pruner("peer", {}, BUDGET), 300)  # type: ignore
     assert peer.decide(study, ref._trial_id, {"aux_delay": 0}, 10.0, 100) == CONT
@@ -126,11 +131,7 @@ def test_successive_halving_counts_env_steps():
 
 def test_a_candidate_racing_ahead_of_the_reference_is_judged_once_it_has_reported():
     study = _study()
-    dist = {"aux_delay": CategoricalDistribution([0, 1, 2])}
-    study.enqueue_trial({"aux_delay": 0})
-    ref = study.ask(dist)
-    study.enqueue_trial({"aux_delay": 2})
-    other = study.ask(dist)
+    ref, other = _reference_and(study, 2)
     sched = OptunaPruningScheduler(None, make_pruner("successive-halving", {}, BUDGET), 300)  # type: ignore
     # The candidate reaches rung 0 (step 100) first: alone there, halving would promote it.
     assert sched.decide(study, other._trial_id, {"aux_delay": 2}, 1.0, 100, key="o") == CONT
