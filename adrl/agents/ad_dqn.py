@@ -39,7 +39,6 @@ from adrl.agents.dqn_parts import (
     lr_at,
     make_qnet,
     max_target,
-    net_seed,
     numpy_layers,
     q_values,
     qnet_state,
@@ -48,6 +47,7 @@ from adrl.agents.dqn_parts import (
     should_train,
     to_batch,
 )
+from adrl.agents.nets import net_seed
 from adrl.config import TrialConfig
 from adrl.envs import EnvSpaces
 from adrl.replay import TrajectoryReplay

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from adrl.agents.nets import as_tensor, seeded_init, soft_update
+from adrl.agents.nets import as_tensor, net_seed, seeded_init, soft_update
 from adrl.agents.sac_parts import (
     SacHyperparams,
     TanhGaussianActor,
@@ -33,7 +33,6 @@ from adrl.agents.sac_parts import (
     batch_tensors,
     critic_loss,
     frozen,
-    init_seed,
     load_agent_state,
     n_step_target,
     noise_generator,
@@ -68,7 +67,7 @@ class BPQL:
         self.rng = np.random.default_rng([config.seed, _SEED_TAG])  # replay sampling, warm-up
         self.gen = noise_generator(config.seed, _SEED_TAG)  # action noise
         obs_dim = spaces.obs_dim(self.delay)
-        with seeded_init(init_seed(config.seed, _SEED_TAG)):  # thread-safe, seeded weights
+        with seeded_init(net_seed(config.seed, _SEED_TAG)):  # thread-safe, seeded weights
             self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
             self.critic = TwinCritic(spaces.state_dim, spaces.action_dim, hp.hidden)
             self.critic_target = copy.deepcopy(self.critic)

@@ -128,11 +128,6 @@ def should_copy_target(step: int, hp: Hyperparams) -> bool:
 
 
 # ----------------------------------------------------------------------------- networks
-def net_seed(seed: int, tag: int) -> int:
-    """A 32-bit torch seed for one network of a trial (independent per ``tag``)."""
-    return int(np.random.SeedSequence([seed, tag]).generate_state(1)[0])
-
-
 class QNet(NamedTuple):
     """A Q-network with its target copy and optimiser.
 

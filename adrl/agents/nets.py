@@ -25,6 +25,11 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
 _INIT_LOCK = threading.Lock()
 
 
+def net_seed(seed: int, tag: int) -> int:
+    """A 32-bit torch seed for one network (set) of a trial, independent per ``tag``."""
+    return int(np.random.SeedSequence([seed, tag]).generate_state(1)[0])
+
+
 @contextmanager
 def seeded_init(seed: int) -> Iterator[None]:
     """Networks built inside this block draw their initial weights from torch's global

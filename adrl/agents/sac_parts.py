@@ -282,11 +282,6 @@ def adam_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
 
 
 # --------------------------------------------------------------------------------- plumbing
-def init_seed(seed: int, tag: int) -> int:
-    """The network-initialisation seed of an agent (use with ``nets.seeded_init``)."""
-    return int(np.random.SeedSequence([seed, tag]).generate_state(1)[0])
-
-
 def noise_generator(seed: int, tag: int) -> torch.Generator:
     """The agent's private generator of action noise (saved with its checkpoint)."""
     generator = torch.Generator()
