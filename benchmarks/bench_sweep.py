@@ -86,10 +86,11 @@ def design(pruner: dict[str, Any] | None, name: str) -> SweepSpec:
 
 
 def spec_pruner() -> dict[str, Any]:
+    """``BENCH_SWEEP_PRUNER``, else the spec's own pruner (as validated by ``parse_spec``)."""
     if _P:
         return json.loads(_P) if _P.startswith("{") else {"type": _P}
-    p = yaml.safe_load(find_spec_file(SPEC, None).read_text()).get("pruner", {"type": "median"})
-    return {"type": p} if isinstance(p, str) else dict(p)
+    spec = design(None, "probe")
+    return {"type": spec.pruner, **spec.pruner_args}
 
 
 def env_steps(table: pd.DataFrame, interval: int, total: int, in_flight: bool = False) -> int:
