@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: install demo test test-slow lint bench report dashboard sweep clean
+.PHONY: install demo test test-slow lint bench report dashboard sweep sync-data clean
 
 $(BIN)/adrl: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -32,9 +32,22 @@ lint: install ## ruff + mypy on adrl/
 bench: install ## speed and memory benchmarks (figures printed, targets checked)
 	$(BIN)/python benchmarks/run.py
 
-report: install ## write SWEEP/report (tables, plots, index.html): make report SWEEP=runs/sweeps/NAME
+report: install sync-data ## write SWEEP/report (tables, plots, index.html): make report SWEEP=runs/sweeps/NAME
 	@test -n "$(SWEEP)" || { echo "usage: make report SWEEP=<sweep dir>"; exit 2; }
 	$(BIN)/adrl report $(SWEEP)
+
+# The package ships copies of sweeps/*.yaml and dashboards/* as package data (a wheel install
+# needs them). The top-level files are the ones to edit; this copies them into adrl/data/, and
+# tests/test_package_data.py fails until it has been run. `sweep` and `report` sync first, so
+# an edited spec or template is what they use.
+DATA_SOURCES := $(wildcard sweeps/*.yaml dashboards/*.html dashboards/*.css)
+DATA_COPIES := $(addprefix adrl/data/,$(DATA_SOURCES))
+
+adrl/data/%: %
+	@mkdir -p $(@D)
+	cp $< $@
+
+sync-data: $(DATA_COPIES) ## copy sweeps/*.yaml and dashboards/* into the package (adrl/data/)
 
 PORT ?= 8080
 dashboard: install ## optuna-dashboard on SWEEP's Optuna journal (localhost:$(PORT))
@@ -47,7 +60,7 @@ dashboard: install ## optuna-dashboard on SWEEP's Optuna journal (localhost:$(PO
 PROFILE ?= quick
 # With neither ENV nor SPEC, `make sweep` runs the small default: sweeps/toy.yaml (AD-QL on
 # toy-tradeoff, Δ=5, Δτ ∈ 0..4), whose exact answer (Δτ ≥ 3) the tabular solver knows.
-sweep: install ## find Δτ_best: make sweep [ENV=Ant-v4 DELAY=50] [NOISE= ALGO= AUX_DELAYS= SEEDS= PROFILE=quick WORKERS= SPEC=]
+sweep: install sync-data ## find Δτ_best: make sweep [ENV=Ant-v4 DELAY=50] [NOISE= ALGO= AUX_DELAYS= SEEDS= PROFILE=quick WORKERS= SPEC=]
 	$(BIN)/adrl sweep --profile $(PROFILE) $(if $(ENV)$(SPEC),,--spec toy) \
 	    $(if $(SPEC),--spec $(SPEC)) $(if $(ENV),--env $(ENV)) $(if $(DELAY),--delay $(DELAY)) \
 	    $(if $(NOISE),--noise $(NOISE)) $(if $(ALGO),--algo $(ALGO)) \

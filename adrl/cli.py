@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from adrl.algos import ALGOS
 from adrl.errors import ConfigError
 
 DELAY_SEMANTICS = {
@@ -29,8 +30,6 @@ def parse_overrides(algo: str, items: Sequence[str]) -> dict[str, Any]:
     Raises:
         ConfigError: malformed item, unknown key, or a value of the wrong type.
     """
-    from adrl.agents import ALGOS
-
     if algo not in ALGOS:
         raise ConfigError(f"algo={algo!r} is unknown; choose one of {sorted(ALGOS)}")
     fields = {f.name: f for f in dataclasses.fields(ALGOS[algo].load().Hyperparams)}
@@ -126,8 +125,6 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from adrl.agents import ALGOS
-
     parser = argparse.ArgumentParser(prog="adrl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -238,8 +235,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "aux_delay", "absent") is None:
-        from adrl.agents import ALGOS
-
         spec = ALGOS.get(args.algo)
         if spec is not None and spec.uses_aux_delay:
             args.aux_delay = 0

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from adrl.algos import ALGOS
 from adrl.errors import ConfigError
 
 BEHAVIORS = ("paper", "delayed")
@@ -23,8 +24,6 @@ def hyperparams_for(algo: str, overrides: Mapping[str, Any]) -> Any:
     Raises:
         ConfigError: unknown algo, unknown hyper-parameter name, or a value out of range.
     """
-    from adrl.agents import ALGOS
-
     spec = ALGOS.get(algo)
     if spec is None:
         raise ConfigError(f"algo={algo!r} is unknown; choose one of {sorted(ALGOS)}")
@@ -46,7 +45,7 @@ class TrialConfig:
     """One trial: algorithm, task, delays, budget and hyper-parameters.
 
     Attributes:
-        algo: an ``--algo`` name from :data:`adrl.agents.ALGOS`.
+        algo: an ``--algo`` name from :data:`adrl.algos.ALGOS`.
         env: gymnasium id or adrl toy id.
         delay: observation delay Δ ≥ 0 the task is defined with. Delay-free algorithms run
             with Δ forced to 0 (see :attr:`effective_delay`) but keep the task's Δ here.
@@ -79,7 +78,6 @@ class TrialConfig:
     hparams: Any = field(default=None, compare=True)
 
     def __post_init__(self) -> None:
-        from adrl.agents import ALGOS
         from adrl.envs import env_spaces
 
         spec = ALGOS.get(self.algo)
@@ -135,8 +133,6 @@ class TrialConfig:
     @property
     def effective_delay(self) -> int:
         """The Δ the env actually runs with: 0 for delay-free algorithms, else ``delay``."""
-        from adrl.agents import ALGOS
-
         return 0 if ALGOS[self.algo].delay_free else self.delay
 
     def to_dict(self) -> dict[str, Any]:

@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from adrl.envs.make import EnvSpaces
+from adrl.spaces import EnvSpaces
 
 
 class TransitionBatch(NamedTuple):

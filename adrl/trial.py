@@ -27,11 +27,13 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from adrl.agents import ALGOS, Agent
+from adrl.agents import Agent
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
-from adrl.envs import EnvSpaces, ObservationDelay, env_spaces, make_env
+from adrl.envs import ObservationDelay, env_spaces, make_env
 from adrl.errors import DivergenceError
 from adrl.replay import TrajectoryReplay
+from adrl.spaces import EnvSpaces
 
 EVAL_COLUMNS = (
     "step", "return_mean", "return_std", "return_count", "wall_s", "env_steps_per_s",

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adrl.envs import EnvSpaces
 from adrl.replay import TrajectoryReplay
+from adrl.spaces import EnvSpaces
 
 S = 2
 

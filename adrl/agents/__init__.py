@@ -1,4 +1,4 @@
-"""Agent registry: one module per algorithm, found by its ``--algo`` name.
+"""Agents: one module per algorithm, found by its ``--algo`` name in :data:`adrl.algos.ALGOS`.
 
 Agents share functions (``adrl.agents.nets`` and friends), never a base class. Each agent module
 exposes:
@@ -19,9 +19,6 @@ and the returned agent object provides (duck-typed, see :class:`Agent`):
 
 from __future__ import annotations
 
-import importlib
-from dataclasses import dataclass
-from types import ModuleType
 from typing import Any, Protocol
 
 import numpy as np
@@ -41,63 +38,3 @@ class Agent(Protocol):
     def state_dict(self) -> dict[str, Any]: ...
 
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
-
-
-@dataclass(frozen=True)
-class AlgoSpec:
-    """Static facts about one ``--algo``.
-
-    Attributes:
-        name: the ``--algo`` value.
-        module: the module implementing it (imported on first use).
-        actions: which action spaces it supports: subset of {"discrete", "continuous"}.
-        uses_aux_delay: it learns an auxiliary task at Δτ < Δ (AD-* algorithms).
-        delay_free: it always runs with Δ forced to 0 (the normaliser's upper reference).
-        tabular: it needs a finite toy env (``adrl.tabular``).
-        summary: one line for ``--help``.
-    """
-
-    name: str
-    module: str
-    actions: frozenset[str]
-    uses_aux_delay: bool = False
-    delay_free: bool = False
-    tabular: bool = False
-    summary: str = ""
-
-    def load(self) -> ModuleType:
-        """Import the implementing module (exposes ``Hyperparams`` and ``build``)."""
-        return importlib.import_module(self.module)
-
-
-_BOTH = frozenset({"discrete", "continuous"})
-_CONT = frozenset({"continuous"})
-_DISC = frozenset({"discrete"})
-
-ALGOS: dict[str, AlgoSpec] = {
-    spec.name: spec
-    for spec in (
-        AlgoSpec("random", "adrl.agents.random_agent", _BOTH,
-                 summary="uniform random actions (the normaliser's lower reference)"),
-        # Continuous control. The delay-free references reuse the augmented-state module: the
-        # runner forces Δ = 0 for them (AlgoSpec.delay_free), so there is nothing else to code.
-        AlgoSpec("ad-sac", "adrl.agents.ad_sac", _CONT, uses_aux_delay=True,
-                 summary="auxiliary-delayed SAC (the paper's AD-SAC)"),
-        AlgoSpec("a-sac", "adrl.agents.a_sac", _CONT, summary="SAC on the augmented state"),
-        AlgoSpec("bpql", "adrl.agents.bpql", _CONT,
-                 summary="actor on x_t, critic on the undelayed state"),
-        AlgoSpec("sac", "adrl.agents.a_sac", _CONT, delay_free=True,
-                 summary="delay-free SAC (the normaliser's upper reference)"),
-        # Discrete control (issue: AD-DQN and its baselines).
-        AlgoSpec("ad-dqn", "adrl.agents.ad_dqn", _DISC, uses_aux_delay=True,
-                 summary="auxiliary-delayed DQN (the paper's AD-DQN)"),
-        AlgoSpec("a-dqn", "adrl.agents.a_dqn", _DISC, summary="DQN on the augmented state"),
-        AlgoSpec("dqn", "adrl.agents.a_dqn", _DISC, delay_free=True, summary="delay-free DQN"),
-        # Tabular ground truth on the toy MDPs.
-        AlgoSpec("ad-ql", "adrl.tabular.ad_ql", _DISC, uses_aux_delay=True, tabular=True,
-                 summary="tabular auxiliary-delayed Q-learning"),
-        AlgoSpec("a-ql", "adrl.tabular.a_ql", _DISC, tabular=True,
-                 summary="tabular Q-learning on the augmented state"),
-    )
-}
-

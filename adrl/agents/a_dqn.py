@@ -38,8 +38,8 @@ from adrl.agents.dqn_parts import (
 )
 from adrl.agents.nets import net_seed
 from adrl.config import TrialConfig
-from adrl.envs import EnvSpaces
 from adrl.replay import TrajectoryReplay
+from adrl.spaces import EnvSpaces
 
 __all__ = ["ADQNAgent", "Hyperparams", "build"]
 

@@ -41,8 +41,8 @@ from adrl.agents.sac_parts import (
     uniform_action,
 )
 from adrl.config import TrialConfig
-from adrl.envs import EnvSpaces
 from adrl.replay import TrajectoryReplay
+from adrl.spaces import EnvSpaces
 
 Hyperparams = SacHyperparams
 

@@ -4,13 +4,12 @@
 """
 
 from adrl.envs.delay import ObservationDelay, RandomDelay, encode
-from adrl.envs.make import LOCAL_ENVS, EnvSpaces, env_spaces, make_env
+from adrl.envs.make import LOCAL_ENVS, env_spaces, make_env
 from adrl.envs.noise import ActionNoise
 
 __all__ = [
     "LOCAL_ENVS",
     "ActionNoise",
-    "EnvSpaces",
     "ObservationDelay",
     "RandomDelay",
     "encode",

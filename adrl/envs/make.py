@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 from functools import lru_cache
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -13,6 +13,7 @@ from gymnasium import spaces
 from adrl.envs.delay import ObservationDelay, RandomDelay
 from adrl.envs.noise import ActionNoise
 from adrl.errors import ConfigError, EnvUnavailableError
+from adrl.spaces import EnvSpaces
 
 # adrl's own envs (the tabular toy MDPs), by id → "module:callable". They need no gymnasium
 # registration; make_env resolves them first.
@@ -78,30 +79,6 @@ def make_env(
     env.reset(seed=seed)
     env.action_space.seed(seed)
     return env
-
-
-class EnvSpaces(NamedTuple):
-    """What an agent needs to know about an env, independent of the delay.
-
-    Attributes:
-        state_dim: S, flat size of one encoded state.
-        action_dim: A, flat size of one encoded action (n for Discrete: one-hot).
-        discrete: whether actions are Discrete.
-        n_actions: number of actions for Discrete, else 0.
-        action_low: (A,) lower bounds of a Box action space (zeros for Discrete).
-        action_high: (A,) upper bounds.
-    """
-
-    state_dim: int
-    action_dim: int
-    discrete: bool
-    n_actions: int
-    action_low: np.ndarray
-    action_high: np.ndarray
-
-    def obs_dim(self, delay: int) -> int:
-        """Size of the delay-k augmented state: S + k·A."""
-        return self.state_dim + delay * self.action_dim
 
 
 @lru_cache(maxsize=64)

@@ -4,7 +4,7 @@ self-contained index.html (images embedded as data URIs, CSS inline: the page fe
 Layout written::
 
     report/
-      index.html                    the dashboard page (template in the repo's dashboards/)
+      index.html                    the dashboard page (template: dashboards/, packaged)
       report.md                     all tables, problems and plot links in one Markdown file
       tables/<name>.{md,csv,tex}    best_aux_delay, per_aux_delay, normalized_scores, references
       plots/*.png                   learning curves, sample efficiency, Δτ_best vs Δ, heat-maps
@@ -22,6 +22,7 @@ import os
 import shutil
 import string
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 import pandas as pd
@@ -52,7 +53,10 @@ from adrl.report.tables import (
 from adrl.results import RESULTS_FILE
 
 REPORT_DIR = "report"
-TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "dashboards"
+# The page's template and stylesheet are package data (a wheel install has them). They are
+# copies of the top-level dashboards/ (the files to edit; `make sync-data` copies them here and
+# tests/test_package_data.py fails when the two differ).
+TEMPLATE_DIR = resources.files("adrl") / "data" / "dashboards"
 TITLES = {
     "best_aux_delay": "Best auxiliary delay per group",
     "per_aux_delay": "Every Δτ candidate",
@@ -83,7 +87,7 @@ class Report:
         problems: messages about input that was skipped (the report still rendered).
         tables: rendered tables by name.
         plots: PNG paths.
-        html: path of index.html, or None if the template was missing.
+        html: path of index.html (None only before the build has finished).
     """
 
     out_dir: Path
@@ -163,15 +167,10 @@ def build_report(
     plot_paths = plots.all_plots(table, a, refs, tmp / "plots") if make_plots else []
     prov = sweep_provenance(sweep_dir, table)
     (tmp / "report.md").write_text(render_markdown(a, report.tables, plot_paths, prov, tmp))
-    template = TEMPLATE_DIR / "report.html"
-    if template.exists():
-        (tmp / "index.html").write_text(render_html(a, report.tables, plot_paths, prov))
-    else:
-        report.problems.append(f"HTML template {template} not found; index.html not written "
-                               "(run from a source checkout)")
+    (tmp / "index.html").write_text(render_html(a, report.tables, plot_paths, prov))
     _swap_in(tmp, out)
     report.plots = [out / p.relative_to(tmp) for p in plot_paths]
-    report.html = out / "index.html" if template.exists() else None
+    report.html = out / "index.html"
     return report
 
 
@@ -252,7 +251,7 @@ def _html_table(t: Rendered) -> str:
 def render_html(
     a: Analysis, tables: dict[str, Rendered], plot_paths: list[Path], prov: dict[str, object]
 ) -> str:
-    """index.html from ``dashboards/report.html`` + ``report.css``, every image inlined."""
+    """index.html from the packaged ``report.html`` + ``report.css``, every image inlined."""
     template = string.Template((TEMPLATE_DIR / "report.html").read_text())
     css = (TEMPLATE_DIR / "report.css").read_text()
     problems = ""

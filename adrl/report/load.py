@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from adrl.algos import ALGOS
 from adrl.report import stats
 from adrl.results import COLUMNS, RESULTS_FILE, ResultsError, read_table
 
@@ -169,9 +170,7 @@ def paper_references(path: str | Path | None = None) -> pd.DataFrame:
 
 
 def delay_free_algos() -> frozenset[str]:
-    """Algorithms whose returns serve as the delay-free reference (from the agent registry)."""
-    from adrl.agents import ALGOS
-
+    """Algorithms whose returns serve as the delay-free reference (from adrl.algos)."""
     return frozenset(name for name, spec in ALGOS.items() if spec.delay_free)
 
 

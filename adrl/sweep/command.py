@@ -7,29 +7,49 @@ The parser lives in :mod:`adrl.cli`; this module turns its namespace into a vali
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from adrl.errors import ConfigError
 from adrl.sweep.spec import SweepSpec, load_spec, parse_aux_delays
 
-SPEC_DIR = Path(__file__).resolve().parents[2] / "sweeps"
+# The shipped specs are package data, so a wheel install has them too. They are copies of the
+# top-level sweeps/*.yaml (the files to read and edit; `make sync-data` copies them here and
+# tests/test_package_data.py fails when the two differ).
+SPEC_DIR = Path(str(resources.files("adrl") / "data" / "sweeps"))
+
+
+def shipped_specs() -> list[str]:
+    """Names of the packaged specs (``toy``, ``acrobot``, ...), sorted."""
+    return sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
 
 
 def find_spec_file(name: str | None, env: str | None) -> Path:
-    """The YAML to read: ``--spec`` (a path or a name under sweeps/), else one chosen by env.
+    """The YAML to read: ``--spec`` (a path or a packaged spec's name), else one chosen by env.
 
-    Without ``--spec``: toy ids → ``toy.yaml``, discrete-action envs → ``acrobot.yaml``,
-    continuous-action envs → ``mujoco-stochastic.yaml``.
+    ``--spec`` is a *path* when it contains a path separator or ends in ``.yaml`` / ``.yml``
+    (relative to the current directory, e.g. ``sweeps/toy.yaml``); anything else is the *name*
+    of a spec shipped in the package (``toy`` → ``adrl/data/sweeps/toy.yaml``), whatever the
+    current directory holds. Without ``--spec`` the packaged spec is chosen by env: toy ids →
+    ``toy``, discrete-action envs → ``acrobot``, continuous-action envs → ``mujoco-stochastic``.
+
+    Raises:
+        ConfigError: a path that is not a file, or a name that is not a packaged spec.
     """
     if name:
-        for cand in (Path(name), Path("sweeps") / name, Path("sweeps") / f"{name}.yaml",
-                     SPEC_DIR / name, SPEC_DIR / f"{name}.yaml"):
-            if cand.is_file():
-                return cand
-        raise ConfigError(f"--spec {name}: no such file (looked in ./, sweeps/ and {SPEC_DIR})")
+        if "/" in name or os.sep in name or name.endswith((".yaml", ".yml")):
+            path = Path(name)
+            if not path.is_file():
+                raise ConfigError(f"--spec {name}: no such file")
+            return path
+        if not (SPEC_DIR / f"{name}.yaml").is_file():
+            raise ConfigError(f"--spec {name}: not a packaged spec (one of {shipped_specs()}); "
+                              "give a path (e.g. ./my-spec.yaml) for any other file")
+        return SPEC_DIR / f"{name}.yaml"
     if not env:
         raise ConfigError("--spec or --env is required (e.g. --env Acrobot-v1 --delay 10)")
     from adrl.envs import LOCAL_ENVS, env_spaces
@@ -39,10 +59,7 @@ def find_spec_file(name: str | None, env: str | None) -> Path:
         stem = "toy"
     else:
         stem = "acrobot" if env_spaces(first).discrete else "mujoco-stochastic"
-    for base in (Path("sweeps"), SPEC_DIR):
-        if (base / f"{stem}.yaml").is_file():
-            return base / f"{stem}.yaml"
-    raise ConfigError(f"default spec {stem}.yaml not found in sweeps/; pass --spec")
+    return SPEC_DIR / f"{stem}.yaml"
 
 
 def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
@@ -119,8 +136,6 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
 
 
 def _cpus() -> int:
-    import os
-
     return os.cpu_count() or 1
 
 

@@ -196,7 +196,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         if key not in data:
             raise ConfigError(f"spec key {key!r} is missing")
 
-    from adrl.agents import ALGOS
+    from adrl.algos import ALGOS
 
     algo = data["algo"]
     if algo not in ALGOS:

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from adrl.config import TrialConfig
-from adrl.envs import EnvSpaces
 from adrl.replay import TrajectoryReplay
+from adrl.spaces import EnvSpaces
 from adrl.tabular.qtable import (
     Hyperparams,
     QTable,

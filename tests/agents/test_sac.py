@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adrl.agents import ALGOS
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.trial import Trial, run_trial
 from tests.agents.sac_testing import tiny_config, widths_seen

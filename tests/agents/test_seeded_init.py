@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator
 import pytest
 import torch
 
-from adrl.agents import ALGOS
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 

@@ -1,0 +1,28 @@
+# Stochastic Acrobot (the paper's Fig. 3c study): AD-DQN, action noise p=0.1, Δ=10, Δτ ∈ 0..5.
+name: acrobot
+description: AD-DQN on stochastic Acrobot-v1 (p=0.1), Δτ_best per delay
+algo: ad-dqn
+envs: [Acrobot-v1]
+delays: [10]
+noises: [0.1]
+aux_delays: auto
+profile: quick
+profiles:
+  # CI: seconds per trial; nothing learns, it only exercises the plumbing.
+  smoke:
+    total_steps: 3000
+    eval_interval: 1000
+    eval_episodes: 1
+    seeds: 2
+    hparams: {learning_starts: 500, eps_decay_steps: 2000, buffer_size: 3000}
+  quick:
+    total_steps: 100000
+    eval_interval: 10000
+    eval_episodes: 5
+    seeds: 3
+    hparams: {learning_starts: 5000, eps_decay_steps: 50000}
+  # The paper: 1M steps, 10 seeds (cluster scale); the agent's own defaults otherwise.
+  paper: {total_steps: 1000000, eval_interval: 10000, eval_episodes: 10, seeds: 10}
+sampler: {type: auto, seed: 0}
+pruner: {type: peer, warmup: 0.25}
+retries: 2
