@@ -5,6 +5,13 @@ model (:meth:`tabular`), so :mod:`adrl.tabular.solver` can compute ground truth 
 constructible with no arguments (``adrl.envs.LOCAL_ENVS`` refers to them); keyword arguments
 vary them for tests and experiments.
 
+They are also gymnasium envs by id: importing :mod:`adrl.tabular` registers
+``adrl/toy-deterministic-v0``, ``adrl/toy-stochastic-v0`` and ``adrl/toy-tradeoff-v0``, so
+``gymnasium.make("adrl/toy-tradeoff-v0", q=0.2)`` builds ``TradeoffToy(q=0.2)`` inside
+gymnasium's usual checker wrappers. Without that import, gymnasium's ``module:id`` form imports
+it first: ``gymnasium.make("adrl.tabular:adrl/toy-tradeoff-v0")``. No time limit is registered:
+each toy ends its own episodes at ``horizon``.
+
 Attributes every toy has:
     gamma: the discount its learners use by default (``Hyperparams.gamma=None``) and the solver
         uses for discounted values.
@@ -266,3 +273,18 @@ def make_toy(env_id: str, **kwargs: Any) -> _Toy:
     if env_id not in TOYS:
         raise ConfigError(f"env={env_id!r} is not one of the toys {sorted(TOYS)}")
     return TOYS[env_id](**kwargs)
+
+
+# Gymnasium ids of the toys: adrl's namespace, version 0 (bump it if a toy's dynamics change).
+GYM_IDS: dict[str, str] = {toy_id: f"adrl/{toy_id}-v0" for toy_id in TOYS}
+
+
+def register_toys() -> None:
+    """Register every toy with gymnasium under :data:`GYM_IDS` (idempotent).
+
+    An id already present is left alone, so a second call neither re-registers nor makes
+    gymnasium warn about overriding an env.
+    """
+    for toy_id, gym_id in GYM_IDS.items():
+        if gym_id not in gym.registry:
+            gym.register(gym_id, entry_point=f"{__name__}:{TOYS[toy_id].__name__}")

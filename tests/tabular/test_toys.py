@@ -1,18 +1,23 @@
-"""The toy MDPs: spaces, episode ends, and that each env samples its own tabular model."""
+"""The toy MDPs: spaces, episode ends, each env samples its own tabular model, gymnasium ids."""
 
 from __future__ import annotations
 
+import warnings
+
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from adrl.envs import LOCAL_ENVS, env_spaces, make_env
 from adrl.errors import ConfigError
 from adrl.tabular.toys import (
+    GYM_IDS,
     TOYS,
     DeterministicToy,
     StochasticToy,
     TradeoffToy,
     make_toy,
+    register_toys,
 )
 
 
@@ -103,3 +108,55 @@ def test_bad_toy_parameters_are_config_errors():
         StochasticToy(horizon=0)
     with pytest.raises(ConfigError, match="toys"):
         make_toy("toy-nope")
+
+
+# Non-default parameters for each toy, so a registration that dropped its kwargs would differ.
+TOY_KWARGS = {
+    "toy-deterministic": {"horizon": 6, "gamma": 0.9},
+    "toy-stochastic": {"p": 0.3, "horizon": 15},
+    "toy-tradeoff": {"q": 0.4, "horizon": 20, "slow_reward": 0.5},
+}
+
+
+def _rollout(env: gym.Env, seed: int, episodes: int = 3) -> list[tuple]:
+    """Every (obs, reward, terminated, truncated) of a few episodes under a fixed action cycle."""
+    out: list[tuple] = []
+    n = int(env.action_space.n)
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        out.append(("reset", int(obs)))
+        for t in range(10_000):
+            obs, r, term, trunc, _ = env.step((t * 7 + ep) % n)
+            out.append((int(obs), float(r), bool(term), bool(trunc)))
+            if term or trunc:
+                break
+    return out
+
+
+def test_every_toy_has_a_registered_gymnasium_id():
+    assert sorted(GYM_IDS) == sorted(TOYS) == sorted(TOY_KWARGS)
+    for toy_id, gym_id in GYM_IDS.items():
+        assert gym_id == f"adrl/{toy_id}-v0"
+        assert gym_id in gym.registry  # registered by importing adrl.tabular (above)
+
+
+@pytest.mark.parametrize("toy_id", sorted(TOYS))
+def test_gymnasium_make_gives_the_constructors_transitions(toy_id):
+    kwargs = TOY_KWARGS[toy_id]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # gymnasium's env checker must find nothing to warn about
+        made = gym.make(GYM_IDS[toy_id], **kwargs)
+        via_gym = _rollout(made, seed=11)
+    assert isinstance(made.unwrapped, TOYS[toy_id])
+    direct = _rollout(TOYS[toy_id](**kwargs), seed=11)
+    assert via_gym == direct
+    # The kwargs reached the toy: the default toy's episodes differ (length or dynamics).
+    assert _rollout(TOYS[toy_id](), seed=11) != direct
+
+
+def test_registering_again_keeps_the_registration_and_does_not_warn():
+    spec = gym.spec(GYM_IDS["toy-tradeoff"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        register_toys()
+    assert gym.spec(GYM_IDS["toy-tradeoff"]) is spec
