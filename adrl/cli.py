@@ -3,75 +3,26 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from adrl.algos import ALGOS
 from adrl.errors import ConfigError
 
-DELAY_SEMANTICS = {
-    "observation": "x_t = concat(s_{t-D}, a_{t-D}, ..., a_{t-1}), actions oldest first, "
-    "discrete actions one-hot",
-    "padding": "before D steps have passed the state slot holds s_0 and pre-episode action "
-    "slots are zeros",
-    "undelayed": "reward, terminated and truncated arrive undelayed",
-    "action_noise": "with probability p the executed action is uniform; the intended one is "
-    "stored",
-}
-
-
-def parse_overrides(algo: str, items: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings → typed hyper-parameter overrides (types from the defaults).
-
-    Raises:
-        ConfigError: malformed item, unknown key, or a value of the wrong type.
-    """
-    if algo not in ALGOS:
-        raise ConfigError(f"algo={algo!r} is unknown; choose one of {sorted(ALGOS)}")
-    fields = {f.name: f for f in dataclasses.fields(ALGOS[algo].load().Hyperparams)}
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ConfigError(f"--set {item!r} must look like KEY=VALUE")
-        if key not in fields:
-            raise ConfigError(f"--set {key}: not one of {algo}'s hyper-parameters {sorted(fields)}")
-        f = fields[key]
-        default = f.default if f.default is not dataclasses.MISSING else None
-        out[key] = _coerce(key, raw, default)
-    return out
-
-
-def _coerce(key: str, raw: str, default: Any) -> Any:
-    try:
-        if isinstance(default, bool):
-            if raw.lower() not in ("true", "false", "1", "0"):
-                raise ValueError(raw)
-            return raw.lower() in ("true", "1")
-        if isinstance(default, int):
-            return int(float(raw)) if float(raw).is_integer() else int(raw)
-        if isinstance(default, float):
-            return float(raw)
-        if isinstance(default, tuple):
-            return tuple(int(v) for v in raw.split(",") if v)
-    except ValueError as err:
-        raise ConfigError(f"--set {key}={raw!r} must be of type {type(default).__name__}") from err
-    return raw
-
 
 def _train(args: argparse.Namespace) -> int:
-    from adrl.config import TrialConfig
-    from adrl.provenance import provenance
+    from adrl.config import TrialConfig, parse_overrides
 
+    aux_delay = args.aux_delay  # None: 0 for the AD algorithms, absent for the others
+    spec = ALGOS.get(args.algo)
+    if aux_delay is None and spec is not None and spec.uses_aux_delay:
+        aux_delay = 0
     config = TrialConfig(
         algo=args.algo,
         env=args.env,
         delay=args.delay,
-        aux_delay=args.aux_delay,
+        aux_delay=aux_delay,
         noise=args.noise,
         seed=args.seed,
         total_steps=args.steps,
@@ -82,42 +33,11 @@ def _train(args: argparse.Namespace) -> int:
         torch_threads=args.torch_threads,
         hparams=parse_overrides(args.algo, args.set),
     )
-    out = Path(args.out)
-    config_path = out / "config.json"
-    resolved = json.loads(json.dumps(config.to_dict()))
-    if config_path.exists():
-        existing = json.loads(config_path.read_text()).get("config")
-        if existing != resolved:
-            old = existing or {}
-            changed = sorted(k for k in resolved if old.get(k) != resolved[k])
-            raise ConfigError(
-                f"--out {out} holds a run with a different config (differs in {changed}); "
-                "choose another directory"
-            )
-    out.mkdir(parents=True, exist_ok=True)
     # Imported late: the trial runner pulls in torch, which --help and bad flags don't need.
-    from adrl.trial import CsvEvalSink, Progress, run_trial
+    from adrl.trial import Progress, train_in_dir
 
-    meta = {
-        "config": resolved,
-        "effective_delay": config.effective_delay,
-        "behavior": config.behavior,
-        "delay_semantics": DELAY_SEMANTICS,
-        "provenance": provenance(),
-    }
-    config_path.write_text(json.dumps(meta, indent=2) + "\n")
-    sink = CsvEvalSink(out / "evals.csv")
-    checkpoint = out / "checkpoint"
-
-    def on_eval(record: Any, trial: Any) -> None:
-        sink(record, trial)
-        if record.step == config.total_steps:
-            trial.save(checkpoint)
-
-    try:
-        records = run_trial(config, on_eval, progress=None if args.quiet else Progress(args.steps))
-    finally:
-        sink.close()
+    out = Path(args.out)
+    records = train_in_dir(config, out, progress=None if args.quiet else Progress(args.steps))
     last = records[-1]
     print(f"final eval return {last.return_mean:.2f} ± {last.return_std:.2f} "
           f"({last.return_count} episodes) at step {last.step}; results in {out}")
@@ -234,10 +154,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``adrl`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "aux_delay", "absent") is None:
-        spec = ALGOS.get(args.algo)
-        if spec is not None and spec.uses_aux_delay:
-            args.aux_delay = 0
     try:
         return int(args.func(args))
     except ConfigError as err:

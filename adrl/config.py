@@ -8,7 +8,7 @@ any compute starts. Code below this layer does not re-validate.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +38,45 @@ def hyperparams_for(algo: str, overrides: Mapping[str, Any]) -> Any:
         return cls(**overrides)
     except TypeError as err:
         raise ConfigError(f"{algo} hyper-parameters: {err}") from err
+
+
+def parse_overrides(algo: str, items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings → typed hyper-parameter overrides (types from the defaults).
+
+    Raises:
+        ConfigError: malformed item, unknown key, or a value of the wrong type.
+    """
+    if algo not in ALGOS:
+        raise ConfigError(f"algo={algo!r} is unknown; choose one of {sorted(ALGOS)}")
+    fields = {f.name: f for f in dataclasses.fields(ALGOS[algo].load().Hyperparams)}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set {item!r} must look like KEY=VALUE")
+        if key not in fields:
+            raise ConfigError(f"--set {key}: not one of {algo}'s hyper-parameters {sorted(fields)}")
+        f = fields[key]
+        default = f.default if f.default is not dataclasses.MISSING else None
+        out[key] = _coerce(key, raw, default)
+    return out
+
+
+def _coerce(key: str, raw: str, default: Any) -> Any:
+    try:
+        if isinstance(default, bool):
+            if raw.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(raw)
+            return raw.lower() in ("true", "1")
+        if isinstance(default, int):
+            return int(float(raw)) if float(raw).is_integer() else int(raw)
+        if isinstance(default, float):
+            return float(raw)
+        if isinstance(default, tuple):
+            return tuple(int(v) for v in raw.split(",") if v)
+    except ValueError as err:
+        raise ConfigError(f"--set {key}={raw!r} must be of type {type(default).__name__}") from err
+    return raw
 
 
 @dataclass(frozen=True)

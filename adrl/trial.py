@@ -15,6 +15,7 @@ between checkpoints). The agent draws from its own generator seeded by the trial
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import shutil
@@ -31,7 +32,8 @@ from adrl.agents import Agent
 from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import ObservationDelay, env_spaces, make_env
-from adrl.errors import DivergenceError
+from adrl.errors import ConfigError, DivergenceError
+from adrl.provenance import provenance
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
@@ -322,3 +324,81 @@ class Progress:
 def _hms(seconds: float) -> str:
     s = int(seconds)
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+# -------------------------------------------------------------- run directory (``adrl train``)
+DELAY_SEMANTICS = {
+    "observation": "x_t = concat(s_{t-D}, a_{t-D}, ..., a_{t-1}), actions oldest first, "
+    "discrete actions one-hot",
+    "padding": "before D steps have passed the state slot holds s_0 and pre-episode action "
+    "slots are zeros",
+    "undelayed": "reward, terminated and truncated arrive undelayed",
+    "action_noise": "with probability p the executed action is uniform; the intended one is "
+    "stored",
+}
+
+
+def check_run_dir(out: str | Path, config: TrialConfig) -> None:
+    """Refuse a run directory that holds a run of another config; the same config may rerun.
+
+    Raises:
+        ConfigError: ``out/config.json`` records a different config (names the fields).
+    """
+    out = Path(out)
+    config_path = out / "config.json"
+    if not config_path.exists():
+        return
+    resolved = _resolved(config)
+    existing = json.loads(config_path.read_text()).get("config")
+    if existing != resolved:
+        old = existing or {}
+        changed = sorted(k for k in resolved if old.get(k) != resolved[k])
+        raise ConfigError(
+            f"--out {out} holds a run with a different config (differs in {changed}); "
+            "choose another directory"
+        )
+
+
+def run_metadata(config: TrialConfig) -> dict[str, Any]:
+    """A run's ``config.json``: resolved config, the Δ it runs with, delay semantics, provenance."""
+    return {
+        "config": _resolved(config),
+        "effective_delay": config.effective_delay,
+        "behavior": config.behavior,
+        "delay_semantics": DELAY_SEMANTICS,
+        "provenance": provenance(),
+    }
+
+
+def train_in_dir(config: TrialConfig, out: str | Path, *,
+                 progress: Progress | None = None) -> list[EvalRecord]:
+    """Run one trial into the run directory ``out`` (what ``adrl train`` writes).
+
+    Checks ``out`` (:func:`check_run_dir`), writes ``config.json`` (:func:`run_metadata`),
+    streams ``evals.csv`` and saves ``checkpoint/`` after the final evaluation.
+
+    Returns:
+        The trial's evaluation records.
+    """
+    out = Path(out)
+    check_run_dir(out, config)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(run_metadata(config), indent=2) + "\n")
+    sink = CsvEvalSink(out / "evals.csv")
+    checkpoint = out / "checkpoint"
+
+    def on_eval(record: EvalRecord, trial: Trial) -> None:
+        sink(record, trial)
+        if record.step == config.total_steps:
+            trial.save(checkpoint)
+
+    try:
+        return run_trial(config, on_eval, progress=progress)
+    finally:
+        sink.close()
+
+
+def _resolved(config: TrialConfig) -> dict[str, Any]:
+    """The config as ``config.json`` stores it (JSON round trip: tuples become lists)."""
+    out: dict[str, Any] = json.loads(json.dumps(config.to_dict()))
+    return out

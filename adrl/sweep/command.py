@@ -102,7 +102,7 @@ def resolve(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     if args.set:  # command-line hyper-parameters win over the YAML's and the profile's
         import dataclasses
 
-        from adrl.cli import parse_overrides
+        from adrl.config import parse_overrides
         from adrl.sweep.spec import check_trials
 
         hp = {**spec.hparams, **parse_overrides(spec.groups[0].algo, args.set)}
