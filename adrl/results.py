@@ -156,3 +156,49 @@ def interquartile_mean(scores: np.ndarray, axis: int | None = None) -> np.ndarra
     middle = np.take(np.sort(x, axis=axis), np.arange(cut, n - cut), axis=axis)
     out = middle.mean(axis=axis)
     return float(out) if np.ndim(out) == 0 else out
+
+
+# ---------------------------------------------------------------------------- the score
+# One score definition for the sweep, the race and the report: a seed's score is the mean of
+# its last ``window`` evaluations (one evaluation is a few episodes, and on Acrobot a seed's
+# return jumps by 100–300 between consecutive evaluations; averaging the tail steadies it).
+def eval_steps(total_steps: int, eval_interval: int) -> list[int]:
+    """The steps at which every trial evaluates: multiples of the interval, and the last."""
+    steps = list(range(eval_interval, total_steps + 1, eval_interval))
+    if not steps or steps[-1] != total_steps:
+        steps.append(total_steps)
+    return steps
+
+
+def default_window(total_steps: int, eval_interval: int) -> int:
+    """Evaluations in the last 10 % of the budget (at least 1): the default score window."""
+    return max(1, sum(1 for s in eval_steps(total_steps, eval_interval)
+                      if s > 0.9 * total_steps))
+
+
+def seed_score(returns: list[float] | np.ndarray, window: int) -> float:
+    """A seed's score: the mean of its last ``window`` evaluation returns (ordered by step).
+
+    Args:
+        returns: the seed's evaluation returns up to the step scored, oldest first.
+        window: how many of the latest to average (fewer when fewer exist).
+    """
+    x = np.asarray(returns, dtype=float)
+    if x.size == 0:
+        raise ValueError("seed_score of a seed without evaluations")
+    return float(x[-max(1, int(window)):].mean())
+
+
+def group_key(env: str, delay: int, noise: float, algo: str) -> str:
+    """The name of a (env, Δ, p, algo) group, e.g. ``Acrobot-v1_d10_p0.1_ad-dqn``."""
+    return f"{env}_d{int(delay)}_p{float(noise):g}_{algo}"
+
+
+# The race's answers per group (Δτ_best, plausible set, confidence, spend), written by the
+# sweep when a group's race ends and read by the report: a JSON object keyed by group key.
+RACE_FILE = "race.json"
+
+
+def race_path(sweep_dir: str | Path) -> Path:
+    """Where a sweep directory keeps the race's answers."""
+    return Path(sweep_dir) / RACE_FILE

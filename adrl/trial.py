@@ -108,9 +108,15 @@ class Trial:
         self._wall_before = 0.0  # wall seconds of earlier runs (resume)
 
     # ------------------------------------------------------------------ loop
-    def run(self, on_eval: EvalSink | None = None, progress: Progress | None = None
-            ) -> list[EvalRecord]:
+    def run(self, on_eval: EvalSink | None = None, progress: Progress | None = None,
+            stop_at: int | None = None) -> list[EvalRecord]:
         """Train until ``total_steps``; evaluate every ``eval_interval`` steps and at the end.
+
+        Args:
+            on_eval: sink of every evaluation.
+            progress: optional progress display.
+            stop_at: stop after this many env steps instead (a race segment ends at a rung;
+                the trial is then saved and later restored, always at the same steps).
 
         Returns:
             All evaluation records of the trial (including those before a resume).
@@ -122,7 +128,8 @@ class Trial:
         replay.cut_episode()  # a fresh episode starts; no view may bridge into it
         x, info = env.reset(seed=derived_seed(cfg.seed, self.episode))
         state = info["state"]
-        while self.step < cfg.total_steps:
+        end = cfg.total_steps if stop_at is None else min(stop_at, cfg.total_steps)
+        while self.step < end:
             x_aux = env.view(aux) if aux is not None else None
             action = agent.act(x, x_aux, explore=True)
             x, reward, terminated, truncated, info = env.step(action)
@@ -236,8 +243,8 @@ class Trial:
 
 
 def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
-              resume_from: str | Path | None = None, progress: Progress | None = None
-              ) -> list[EvalRecord]:
+              resume_from: str | Path | None = None, progress: Progress | None = None,
+              stop_at: int | None = None) -> list[EvalRecord]:
     """Run one trial to completion, streaming each evaluation to ``on_eval(record, trial)``.
 
     Args:
@@ -245,6 +252,7 @@ def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
         on_eval: sink called after every evaluation (it may call ``trial.save(dir)``).
         resume_from: a checkpoint directory written by :meth:`Trial.save`, or None.
         progress: optional progress display.
+        stop_at: train only up to this env step (see :meth:`Trial.run`).
 
     Returns:
         The trial's evaluation records.
@@ -254,7 +262,7 @@ def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
     else:
         trial = Trial(config)
     try:
-        return trial.run(on_eval, progress)
+        return trial.run(on_eval, progress, stop_at=stop_at)
     finally:
         trial.close()
 

@@ -33,8 +33,12 @@ from ray.tune import Callback
 
 from adrl.results import (
     COLUMNS,
+    GROUP_KEYS,
     empty_table,
+    eval_steps,
+    group_key,
     interquartile_mean,
+    race_path,
     read_table,
     results_path,
     write_table,
@@ -64,6 +68,8 @@ class SweepOutcome:
         wall_s: seconds the sweep ran in this invocation.
         trial_stats: per Tune trial id of this invocation: ``wall_s`` and ``cpu_s`` of its
             trainable process, ``env_steps`` (all seeds) at its last report.
+        answers: with the race, per group key its answer (``race.json``: best, plausible,
+            decisive, confidence, epsilon, seeds and env steps per candidate, spend).
     """
 
     sweep_dir: Path
@@ -72,6 +78,7 @@ class SweepOutcome:
     plan: Plan
     wall_s: float
     trial_stats: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
+    answers: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
 
 def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = None,
@@ -101,12 +108,19 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
     print(plan.describe(spec), file=stream, flush=True)
     t0 = time.perf_counter()
     monitor = SweepMonitor(spec, sweep_dir, plan, stream, progress_every_s)
+    answers: dict[str, dict[str, Any]] = {}
     with ray_session(sweep_dir, workers, address, verbose) as n_cpus:
         n_workers = workers or n_cpus
         for group in spec.groups:
             done_mark = store.tune_root(sweep_dir) / group.key / store.DONE_MARK
             if done_mark.exists():
                 print(f"[sweep] {group.key}: already finished, kept", file=stream)
+                continue
+            if spec.race is not None:
+                answers[group.key] = _run_race_group(spec, group, sweep_dir, n_workers,
+                                                     monitor, verbose)
+                monitor.flush()
+                done_mark.write_text("done\n")
                 continue
             _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
             finished = monitor.reconcile(group)
@@ -120,12 +134,18 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
     monitor.flush()
     table = monitor.table()
     best = best_aux_delays(table)
-    for key, value in best.items():
-        print(f"[sweep] {key}: best Δτ = {value}", file=stream)
+    if spec.race is not None:
+        answers = read_answers(sweep_dir)
+        best = {key: a["best"] for key, a in answers.items()}
+        for a in answers.values():
+            print(f"[sweep] {a['line']}", file=stream)
+    else:
+        for key, value in best.items():
+            print(f"[sweep] {key}: best Δτ = {value}", file=stream)
     print(f"[sweep] results: {results_path(sweep_dir)}; Optuna: "
           f"{store.journal_path(sweep_dir)}", file=stream, flush=True)
     return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0,
-                        dict(monitor.trial_stats))
+                        dict(monitor.trial_stats), answers)
 
 
 @contextlib.contextmanager
@@ -255,6 +275,169 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
     tuner.fit()
 
 
+# ---------------------------------------------------------------------------- the race
+def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
+                    monitor: SweepMonitor, verbose: bool) -> dict[str, Any]:
+    """Race one group: replay the race on the table, train what it asks for, repeat.
+
+    Each round is one Tune experiment over the pending work (seed block × candidate, rung to
+    rung); nothing waits while holding a CPU: a segment ends at its rung and the next round
+    starts from the checkpoints it left. The race itself (:func:`adrl.sweep.race.run_race`)
+    reads only the results table, so a re-run after an interruption recomputes the same
+    decisions and trains only what is missing.
+
+    Returns:
+        The group's answer (also merged into ``race.json``).
+    """
+    from ray import tune
+
+    from adrl.sweep.race import run_race
+    from adrl.sweep.trainable import train_segment
+
+    settings = spec.race
+    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+    exp_root = store.tune_root(sweep_dir) / group.key
+    ckpt_root = store.race_root(sweep_dir) / group.key
+    trainable = tune.with_resources(
+        tune.with_parameters(train_segment, spec=spec, group=group,
+                             ckpt_root=str(ckpt_root)), {"cpu": 1})
+    monitor.start_group(group)
+    failed = store.read_failed(ckpt_root)
+    while True:
+        res = run_race(settings, group.aux_delays, spec.seeds, steps,
+                       monitor.curves(group), frozenset(failed))
+        monitor.set_race_states(group, res, settings, spec.seeds, spec.budget.total_steps,
+                                frozenset(failed))
+        monitor.flush()
+        if res.finished:
+            break
+        grid = [{"aux_delay": w.aux, "block": w.block, "seeds": list(w.seeds),
+                 "start": w.start, "stop": w.stop} for w in res.pending]
+        exp_root.mkdir(parents=True, exist_ok=True)
+        name = f"round{sum(1 for _ in exp_root.glob('round*')):03d}"
+        tuner = tune.Tuner(
+            trainable, param_space={"work": tune.grid_search(grid)},
+            tune_config=tune.TuneConfig(num_samples=1, max_concurrent_trials=workers,
+                                        reuse_actors=True),
+            run_config=tune.RunConfig(
+                name=name, storage_path=str(exp_root),
+                failure_config=tune.FailureConfig(max_failures=spec.retries),
+                callbacks=[MonitorProxy(str(sweep_dir))], verbose=1 if verbose else 0))
+        grid_result = tuner.fit()
+        monitor.flush()
+        for i in range(len(grid_result)):
+            r = grid_result[i]
+            if r.error is not None:
+                aux = (r.config or {})["work"]["aux_delay"]
+                failed.add(aux)
+                print(f"[sweep] {group.key}: Δτ={aux} failed after {spec.retries} retries "
+                      f"({type(r.error).__name__}); it leaves the race", file=monitor.stream)
+        store.write_failed(ckpt_root, failed)
+        after = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
+                         frozenset(failed))
+        if set(after.pending) & {w for w in res.pending if w.aux not in failed}:
+            raise SweepInterrupted(
+                f"sweep interrupted; state saved in {sweep_dir} — re-run the same command "
+                "to resume")
+        store.prune_checkpoints(ckpt_root)
+    answer = race_answer(group, res, settings)
+    write_answer(sweep_dir, group.key, answer)
+    _write_race_study(sweep_dir, group, monitor.table(), res, settings, spec.seeds)
+    print(f"[sweep] {answer['line']}", file=monitor.stream, flush=True)
+    return answer
+
+
+def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
+    """The JSON-able answer of a finished race (what ``race.json`` holds per group)."""
+    from adrl.sweep.race import answer_line
+
+    def key(c: Any) -> str:
+        return "-" if c is None else str(c)
+
+    label = f"{group.env} Δ={group.delay}" + (f" p={group.noise:g}" if group.noise else "")
+    return {
+        "env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
+        "best": res.best, "plausible": list(res.plausible), "decisive": res.decisive,
+        "confidence": settings.confidence, "epsilon": settings.epsilon,
+        "rungs": list(settings.rungs),
+        "seeds": {key(c): list(s) for c, s in res.seeds_used.items()},
+        "env_steps": {key(c): n for c, n in res.env_steps.items()},
+        "dropped_at": {key(c): at for c, (_, at) in res.dropped.items()},
+        "scores": {key(c): v for c, v in res.scores.items()},
+        "spend": res.spend, "full_grid_env_steps": res.full_grid_steps,
+        "seeds_needed": res.seeds_needed,
+        "line": answer_line(label, res, settings),
+    }
+
+
+def read_answers(sweep_dir: Path) -> dict[str, dict[str, Any]]:
+    path = race_path(sweep_dir)
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any]) -> None:
+    answers = read_answers(sweep_dir)
+    answers[key] = answer
+    path = race_path(sweep_dir)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(answers, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
+                      settings: Any, seeds: tuple[int, ...]) -> None:
+    """Mirror the finished race into the group's Optuna study (public API only).
+
+    One Optuna trial per (candidate, seed block): its intermediate values are the block's
+    seed means per step; COMPLETE when the block ran the whole budget, PRUNED when the race
+    stopped it earlier, FAIL for a failed candidate. Written once, from the table, when the
+    race ends (a re-run rewrites it), so the study never disagrees with the table.
+    """
+    import optuna
+    from optuna.distributions import BaseDistribution, CategoricalDistribution
+    from optuna.trial import TrialState, create_trial
+
+    from adrl.sweep.race import seed_blocks
+
+    storage = store.open_storage(sweep_dir)
+    with contextlib.suppress(KeyError):
+        optuna.delete_study(study_name=group.key, storage=storage)
+    study = optuna.create_study(study_name=group.key, storage=storage, direction="maximize")
+    study.set_user_attr("group", {"env": group.env, "delay": group.delay,
+                                  "noise": group.noise, "algo": group.algo})
+    rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
+                 & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
+    dist: dict[str, BaseDistribution] = {
+        "aux_delay": CategoricalDistribution(list(group.aux_delays))}
+    total = int(rows["total_steps"].max()) if not rows.empty else 0
+    for aux in group.aux_delays:
+        tid = candidate_id(aux)
+        for b, block in enumerate(seed_blocks(settings, seeds)):
+            part = rows[(rows["tune_trial_id"] == tid) & rows["seed"].isin(block)]
+            if part.empty:
+                continue
+            means = part.groupby("step")["return_mean"].mean()
+            states = set(part["trial_state"])
+            attrs = {"tune_trial_id": tid, "block": b, "seeds": list(block),
+                     "plausible": aux in res.plausible}
+            if "FAILED" in states:
+                state, value = TrialState.FAIL, None
+            elif int(part["step"].max()) >= total and "PRUNED" not in states:
+                state, value = TrialState.COMPLETE, float(means.iloc[-1])
+            else:
+                state, value = TrialState.PRUNED, None
+            study.add_trial(create_trial(
+                params={"aux_delay": aux}, distributions=dist, value=value, state=state,
+                intermediate_values={int(k): float(v)  # type: ignore[call-overload]
+                                     for k, v in means.items()},
+                user_attrs=attrs))
+
+
+def candidate_id(aux: int | None) -> str:
+    """The results table's ``tune_trial_id`` of a race candidate (one id over its blocks)."""
+    return f"dt{'-' if aux is None else aux}"
+
+
 def _close_orphans(sweep_dir: Path, group: Group) -> None:
     """Mark Optuna trials left RUNNING by a killed driver (never known to Tune) as FAIL."""
     import optuna
@@ -304,17 +487,22 @@ class SweepMonitor:
     def on_result(self, trial: Any, result: dict[str, Any]) -> None:
         if "seeds" not in result or self.group is None:
             return
-        tid, step = trial.trial_id, int(result[STEP])
+        # A race segment reports its candidate (one id over its seed blocks, independent of
+        # Tune's random trial ids, so the table is the same on every run).
+        tid, step = str(result.get("candidate") or trial.trial_id), int(result[STEP])
+        records = json.loads(result["seeds"])
+        seeds = {int(rec["seed"]) for rec in records}
         # A trial restarted from a checkpoint re-reports later steps: drop its stale rows.
-        for key in [k for k in self.rows if k[0] == tid and k[2] > step]:
+        for key in [k for k in self.rows if k[0] == tid and k[1] in seeds and k[2] > step]:
             del self.rows[key]
-        aux = trial.config.get("aux_delay")
+        aux = result["aux_delay"] if "candidate" in result else trial.config.get("aux_delay")
         if tid not in self._hparams:  # resolving a TrialConfig builds env spaces: once per trial
-            extra = {k: v for k, v in trial.config.items() if k != "aux_delay"}
+            extra = {} if "candidate" in result else \
+                {k: v for k, v in trial.config.items() if k != "aux_delay"}
             self._hparams[tid] = json.dumps(dataclasses.asdict(self.spec.trial_config(
                 self.group, aux, self.spec.seeds[0], extra).hparams), sort_keys=True)
         hp = self._hparams[tid]
-        for rec in json.loads(result["seeds"]):
+        for rec in records:
             self.rows[(tid, int(rec["seed"]), step)] = {
                 "sweep": self.spec.name, "env": self.group.env, "delay": self.group.delay,
                 "aux_delay": aux, "noise": self.group.noise, "algo": self.group.algo,
@@ -324,14 +512,57 @@ class SweepMonitor:
                 "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
                 "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
             }
-        self.trial_stats[tid] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
+        self.trial_stats[trial.trial_id] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
                                  "cpu_s": float(result.get("trial_cpu_s", math.nan)),
                                  "env_steps": float(result.get("env_steps", 0))}
-        self._set_state(tid, "RUNNING")
+        if "candidate" not in result:  # race states are set by the race, per seed block
+            self._set_state(tid, "RUNNING")
         self.tick()
+
+    # ---------------------------------------------------------------- the race
+    def curves(self, group: Group) -> dict[Any, dict[int, dict[int, float]]]:
+        """The group's stored returns as the race reads them: Δτ → seed → step → return."""
+        out: dict[Any, dict[int, dict[int, float]]] = {}
+        for row in self.rows.values():
+            if (row["env"], row["delay"], row["noise"], row["algo"]) != (
+                    group.env, group.delay, group.noise, group.algo):
+                continue
+            aux = None if pd.isna(row["aux_delay"]) else int(row["aux_delay"])
+            out.setdefault(aux, {}).setdefault(int(row["seed"]), {})[int(row["step"])] = \
+                float(row["return_mean"])
+        return out
+
+    def set_race_states(self, group: Group, res: Any, settings: Any, seeds: tuple[int, ...],
+                        total_steps: int, failed: frozenset[Any]) -> None:
+        """Each (candidate, seed)'s rows take its seed block's state in the race."""
+        from adrl.sweep.race import seed_blocks
+
+        state_of: dict[tuple[str, int], str] = {}
+        for b, block in enumerate(seed_blocks(settings, seeds)):
+            for aux in group.aux_delays:
+                reached = res.block_reached.get((aux, b), 0)
+                if aux in failed:
+                    state = "FAILED"
+                elif reached >= total_steps:
+                    state = "COMPLETE"
+                elif aux in res.dropped or res.finished:
+                    state = "PRUNED"
+                else:
+                    state = "RUNNING"
+                for seed in block:
+                    state_of[(candidate_id(aux), seed)] = state
+        for (tid, seed, _), row in self.rows.items():
+            if (tid, seed) in state_of and row["env"] == group.env and \
+                    row["delay"] == group.delay and row["noise"] == group.noise and \
+                    row["algo"] == group.algo:
+                row["trial_state"] = state_of[(tid, seed)]
+                self.states[f"{tid}-b{seed}"] = state_of[(tid, seed)]
 
     def on_end(self, trial: Any, failed: bool) -> None:
         """A trial stopped: its state is whatever the Optuna study recorded (the truth)."""
+        if "work" in trial.config:  # a race segment: the race sets the states
+            self.flush()
+            return
         state = self._optuna_states().get(trial.trial_id)
         if state is None:
             state = "FAILED" if failed else "RUNNING"
@@ -432,9 +663,9 @@ def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str,
     out: dict[str, Any] = {}
     if table.empty:
         return out
-    for key, g in table.groupby(["env", "delay", "noise", "algo"], sort=False):
+    for key, g in table.groupby(list(GROUP_KEYS), sort=False):
         env, delay, noise, algo = key
-        name = f"{env}_d{delay}_p{noise:g}_{algo}"
+        name = group_key(str(env), int(delay), float(noise), str(algo))  # type: ignore[call-overload, arg-type]
         done = g[(g["trial_state"] == "COMPLETE") & (g["step"] == g["total_steps"])]
         pool = done if not done.empty else (g if provisional else done)
         if pool.empty:

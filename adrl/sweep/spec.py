@@ -18,8 +18,13 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
       lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
     num_samples: 12           # candidates per group when `search` is given
     sampler: {type: auto, seed: 0}           # auto | grid | tpe | random
-    pruner: {type: peer, warmup: 0.25}       # peer | median | percentile | successive-halving
-                                             # | hyperband | threshold | asha | none
+    score: {window: 2}        # a seed's score: mean of its last `window` evaluations
+                              # (default: those in the last 10 % of the budget, >= 1)
+    pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 0.0,
+             seeds_min: 3, seeds_step: 2}    # race (default; see adrl.sweep.race) | peer
+                              # | median | percentile | successive-halving | hyperband
+                              # | threshold | asha | none (all but race and none depend on
+                              # timing: which peers happened to report first)
     retries: 2                # re-runs of a crashed / diverged trial before it is FAILED
 
 Every problem is reported as one :class:`~adrl.errors.ConfigError` naming the key, before any
@@ -41,8 +46,11 @@ from adrl.errors import ConfigError
 
 PROFILES = ("smoke", "quick", "paper")
 SAMPLERS = ("auto", "grid", "tpe", "random")
-PRUNERS = ("none", "median", "percentile", "peer", "successive-halving", "hyperband", "threshold",
-           "asha")
+PRUNERS = ("race", "none", "median", "percentile", "peer", "successive-halving", "hyperband",
+           "threshold", "asha")
+# Only the race decides on whole rungs (a pure function of the stored returns); the others
+# decide on whatever peers happen to have reported when a trial reports, i.e. on timing.
+TIMING_INDEPENDENT_PRUNERS = ("race", "none")
 SEARCH_TYPES = ("uniform", "loguniform", "int", "choice")
 
 # Budget defaults per profile; a spec's `profiles:` section overrides any of these keys.
@@ -55,7 +63,7 @@ _PROFILE_KEYS = ("total_steps", "eval_interval", "eval_episodes", "seeds")
 _TOP_KEYS = {
     "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
-    "checkpoint_every", "description",
+    "checkpoint_every", "description", "score",
 }
 _REQUIRED = ("algo", "envs", "delays")
 
@@ -100,7 +108,9 @@ class Group:
     @property
     def key(self) -> str:
         """Study name / directory name of the group, e.g. ``Acrobot-v1_d10_p0.1_ad-dqn``."""
-        return f"{self.env}_d{self.delay}_p{self.noise:g}_{self.algo}"
+        from adrl.results import group_key
+
+        return group_key(self.env, self.delay, self.noise, self.algo)
 
 
 @dataclass(frozen=True)
@@ -120,6 +130,9 @@ class SweepSpec:
         retries: re-runs of a crashed or diverged trial before it is recorded FAILED.
         behavior: TrialConfig.behavior of every trial.
         checkpoint_every: save a trial checkpoint every this many evaluations.
+        score_window: evaluations averaged into a seed's score (None: the default of
+            :func:`adrl.results.default_window`).
+        race: the race's settings when ``pruner`` is ``race``.
     """
 
     name: str
@@ -136,6 +149,17 @@ class SweepSpec:
     retries: int = 2
     behavior: str = "paper"
     checkpoint_every: int = 1
+    score_window: int | None = None
+    race: Any = None  # adrl.sweep.race.RaceSettings
+
+    @property
+    def window(self) -> int:
+        """Evaluations averaged into a seed's score (the one score rule, adrl.results)."""
+        from adrl.results import default_window
+
+        if self.score_window is not None:
+            return self.score_window
+        return default_window(self.budget.total_steps, self.budget.eval_interval)
 
     def trial_config(self, group: Group, aux_delay: int | None, seed: int,
                      extra: Mapping[str, Any] | None = None) -> Any:
@@ -249,7 +273,8 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     if not search:
         num_samples = n_cands  # the grid is exhausted exactly once
 
-    pruner_cfg = data.get("pruner", {"type": "median"})
+    # The race is the default for a Δτ grid; it cannot rank a TPE search's continuous space.
+    pruner_cfg = data.get("pruner", {"type": "median" if search else "race"})
     if isinstance(pruner_cfg, str) or pruner_cfg is None:
         pruner_cfg = {"type": pruner_cfg or "none"}
     if not isinstance(pruner_cfg, Mapping) or "type" not in pruner_cfg:
@@ -258,6 +283,21 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     if pruner not in PRUNERS:
         raise ConfigError(f"spec key 'pruner.type': {pruner!r} is unknown; choose {PRUNERS}")
     pruner_args = {k: v for k, v in pruner_cfg.items() if k != "type"}
+
+    score_cfg = data.get("score") or {}
+    if not isinstance(score_cfg, Mapping) or set(score_cfg) - {"window"}:
+        raise ConfigError("spec key 'score' must be a mapping with only 'window'")
+    window = score_cfg.get("window")
+    if window is not None:
+        window = _int("score.window", window, 1)
+    race = None
+    if pruner == "race":
+        from adrl.sweep.race import parse_race
+
+        if search:
+            raise ConfigError("spec key 'pruner.type': the race compares the Δτ grid; with "
+                              "'search' use another pruner (e.g. median)")
+        race = parse_race(pruner_args, len(seeds), window)
 
     spec = SweepSpec(
         name=_name(data.get("name", "sweep")),
@@ -274,11 +314,19 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         retries=_int("retries", data.get("retries", 2), 0),
         behavior=str(data.get("behavior", "paper")),
         checkpoint_every=_int("checkpoint_every", data.get("checkpoint_every", 1), 1),
+        score_window=window,
+        race=race,
     )
     check_trials(spec)
     from adrl.sweep.pruning import make_pruner
 
-    make_pruner(spec.pruner, spec.pruner_args, spec.budget)  # bad pruner arguments fail here
+    if race is not None:
+        from adrl.results import eval_steps
+        from adrl.sweep.race import rung_steps
+
+        rung_steps(race, eval_steps(budget.total_steps, budget.eval_interval))  # fail here
+    else:
+        make_pruner(spec.pruner, spec.pruner_args, spec.budget)  # bad arguments fail here
     return spec
 
 

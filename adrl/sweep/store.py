@@ -138,3 +138,41 @@ def _alive(pid: str | None) -> bool:
     except OSError:
         return False
     return stat.rsplit(")", 1)[-1].split()[0] != "Z"  # a zombie is not alive
+
+
+# ---------------------------------------------------------------------------- the race
+_FAILED_FILE = "failed.json"
+
+
+def race_root(sweep_dir: Path) -> Path:
+    """The race's rung checkpoints: ``<sweep_dir>/race/<group>/dt<Δτ>/seed<s>/step<n>``."""
+    return sweep_dir / "race"
+
+
+def read_failed(group_root: Path) -> set[Any]:
+    """Candidates whose training failed for good (they leave the race; kept across resumes)."""
+    path = group_root / _FAILED_FILE
+    return set(json.loads(path.read_text())) if path.exists() else set()
+
+
+def write_failed(group_root: Path, failed: set[Any]) -> None:
+    group_root.mkdir(parents=True, exist_ok=True)
+    path = group_root / _FAILED_FILE
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(sorted(failed, key=lambda c: (c is None, c or 0))))
+    os.replace(tmp, path)
+
+
+def prune_checkpoints(group_root: Path) -> None:
+    """Keep only each seed's latest rung checkpoint (the race never goes back a rung).
+
+    Called only after a round finished completely, so every checkpoint the next round may
+    start from is the latest of its seed.
+    """
+    import shutil
+
+    for seed_dir in group_root.glob("dt*/seed*"):
+        steps = sorted((int(p.name[4:]), p) for p in seed_dir.glob("step*")
+                       if p.name[4:].isdigit())
+        for _, path in steps[:-1]:
+            shutil.rmtree(path, ignore_errors=True)

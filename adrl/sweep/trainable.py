@@ -26,16 +26,12 @@ from typing import Any
 
 import numpy as np
 
+from adrl.results import eval_steps
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
 
-
-def eval_steps(total_steps: int, eval_interval: int) -> list[int]:
-    """The steps at which every trial evaluates (multiples of the interval, and the last)."""
-    steps = list(range(eval_interval, total_steps + 1, eval_interval))
-    if not steps or steps[-1] != total_steps:
-        steps.append(total_steps)
-    return steps
+__all__ = ["candidate_params", "eval_steps", "segment_checkpoint", "train_candidate",
+           "train_segment"]
 
 
 def candidate_params(config: Mapping[str, Any]) -> tuple[int | None, dict[str, Any]]:
@@ -174,3 +170,80 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
         "env_steps": step * len(records),
         "seeds": json.dumps(per_seed),
     }
+
+
+# ---------------------------------------------------------------------------- race segments
+def segment_checkpoint(root: Path, aux: int | None, seed: int, step: int) -> Path:
+    """Where a race segment leaves a seed's trial state at a rung (``root``: the group's)."""
+    return Path(root) / f"dt{'-' if aux is None else aux}" / f"seed{seed}" / f"step{step}"
+
+
+def train_segment(config: dict[str, Any], *, spec: SweepSpec, group: Group,
+                  ckpt_root: str) -> None:
+    """Tune function trainable of the race: one seed block of one candidate, rung to rung.
+
+    ``config["work"]`` holds ``aux_delay``, ``block``, ``seeds``, ``start`` and ``stop``. Each
+    seed restores its trial state saved at ``start`` (none at 0), trains to ``stop`` and, unless
+    ``stop`` is the budget, saves its state at ``stop`` *before* that evaluation is reported, so
+    a row in the results table at a rung step always has its checkpoint. A segment always
+    starts from a rung checkpoint (Tune checkpoints are not used: a retried or resumed segment
+    restarts from its rung), so every run of the race restores at the same steps and its
+    values do not depend on interruptions, retries or the worker count.
+    """
+    from ray import tune
+
+    from adrl.trial import run_trial
+
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    work = config["work"]
+    aux, seeds = work["aux_delay"], tuple(int(s) for s in work["seeds"])
+    start, stop = int(work["start"]), int(work["stop"])
+    configs = [spec.trial_config(group, aux, seed) for seed in seeds]
+    root = Path(ckpt_root)
+    resume = [segment_checkpoint(root, aux, s, start) if start > 0 else None for s in seeds]
+    for seed, path in zip(seeds, resume, strict=True):
+        if path is not None and not (path / "trial.pt").exists():
+            raise FileNotFoundError(f"race checkpoint of Δτ={aux} seed {seed} at step {start} "
+                                    f"is missing: {path}")
+    todo = [s for s in eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+            if start < s <= stop]
+    lock = _Lockstep(len(configs))
+    final = stop >= spec.budget.total_steps
+
+    def seed_loop(i: int) -> None:
+        def on_eval(record: Any, trial: Any) -> None:
+            if record.step <= start:
+                return
+            if record.step == stop and not final:
+                trial.save(segment_checkpoint(root, aux, seeds[i], stop))
+            lock.records[i] = record
+            lock.wait(lock.arrive)
+            lock.wait(lock.leave)
+
+        try:
+            run_trial(configs[i], on_eval, resume_from=resume[i], stop_at=stop)
+        except BaseException as err:
+            lock.fail(err)
+
+    threads = [threading.Thread(target=seed_loop, args=(i,), daemon=True,
+                                name=f"adrl-seed{seeds[i]}") for i in range(len(configs))]
+    for t in threads:
+        t.start()
+    try:
+        for step in todo:
+            lock.wait(lock.arrive)
+            records = list(lock.records)
+            assert all(r.step == step for r in records), [r.step for r in records]
+            metrics = _metrics(step, records, seeds)
+            metrics.update(candidate=f"dt{'-' if aux is None else aux}", aux_delay=aux,
+                           block=int(work["block"]), trial_wall_s=time.perf_counter() - t0,
+                           trial_cpu_s=time.process_time() - cpu0)
+            tune.report(metrics)
+            lock.wait(lock.leave)
+    except BaseException as err:
+        lock.fail(err)
+        raise
+    for t in threads:
+        t.join()
+    if lock.error is not None:
+        raise lock.error

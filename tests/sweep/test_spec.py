@@ -26,7 +26,7 @@ def test_defaults_give_aux_delays_up_to_min_5_and_delay_minus_1():
                                             "toy-tradeoff_d10_p0_ad-ql"]
     assert spec.sampler == "grid" and spec.num_samples == 3  # grid: one trial per candidate
     assert spec.seeds == (0, 1)  # smoke default: 2 seeds
-    assert spec.pruner == "median"
+    assert spec.pruner == "race" and spec.race.seeds_min == spec.race.seeds_max == 2
 
 
 def test_aux_delay_forms_and_groups_are_env_delay_noise_products():
