@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from adrl.algos import ALGOS
-from adrl.errors import ConfigError
+from adrl.errors import ConfigError, int_at_least
 
 BEHAVIORS = ("paper", "delayed")
 
@@ -122,12 +122,12 @@ class TrialConfig:
         spec = ALGOS.get(self.algo)
         if spec is None:
             raise ConfigError(f"algo={self.algo!r} is unknown; choose one of {sorted(ALGOS)}")
-        _int_at_least("delay", self.delay, 0)
-        _int_at_least("seed", self.seed, 0)
-        _int_at_least("total_steps", self.total_steps, 1)
-        _int_at_least("eval_interval", self.eval_interval, 1)
-        _int_at_least("eval_episodes", self.eval_episodes, 1)
-        _int_at_least("torch_threads", self.torch_threads, 1)
+        int_at_least("delay", self.delay, 0)
+        int_at_least("seed", self.seed, 0)
+        int_at_least("total_steps", self.total_steps, 1)
+        int_at_least("eval_interval", self.eval_interval, 1)
+        int_at_least("eval_episodes", self.eval_episodes, 1)
+        int_at_least("torch_threads", self.torch_threads, 1)
         if not isinstance(self.noise, (int, float)) or not 0.0 <= self.noise <= 1.0:
             raise ConfigError(f"noise={self.noise} must be in [0, 1]")
         if self.behavior not in BEHAVIORS:
@@ -135,7 +135,7 @@ class TrialConfig:
         if spec.uses_aux_delay:
             if self.aux_delay is None:
                 raise ConfigError(f"aux_delay is required by algo={self.algo}")
-            _int_at_least("aux_delay", self.aux_delay, 0)
+            int_at_least("aux_delay", self.aux_delay, 0)
             if self.aux_delay >= self.delay:
                 raise ConfigError(f"aux_delay={self.aux_delay} must be < delay={self.delay}")
         elif self.aux_delay is not None:
@@ -192,9 +192,3 @@ class TrialConfig:
     def replace(self, **changes: Any) -> TrialConfig:
         """A copy with some fields changed (validated again, hparams kept unless given)."""
         return dataclasses.replace(self, **changes)
-
-
-def _int_at_least(name: str, value: Any, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f"{name}={value!r} must be an integer >= {low}")
-

@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from adrl.agents.nets import as_tensor, mlp, seeded_init
-from adrl.errors import ConfigError
+from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TransitionBatch
 
 
@@ -82,12 +82,12 @@ class Hyperparams:
         for name in ("eps_start", "eps_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name}={getattr(self, name)} must be in [0, 1]")
-        _int_at_least("batch_size", self.batch_size, 1)
-        _int_at_least("eps_decay_steps", self.eps_decay_steps, 0)
-        _int_at_least("buffer_size", self.buffer_size, 2)
-        _int_at_least("learning_starts", self.learning_starts, 0)
-        _int_at_least("train_freq", self.train_freq, 1)
-        _int_at_least("target_update_freq", self.target_update_freq, 1)
+        int_at_least("batch_size", self.batch_size, 1)
+        int_at_least("eps_decay_steps", self.eps_decay_steps, 0)
+        int_at_least("buffer_size", self.buffer_size, 2)
+        int_at_least("learning_starts", self.learning_starts, 0)
+        int_at_least("train_freq", self.train_freq, 1)
+        int_at_least("target_update_freq", self.target_update_freq, 1)
         if not isinstance(self.lr_anneal, bool):
             raise ConfigError(f"lr_anneal={self.lr_anneal!r} must be true or false")
 
@@ -95,11 +95,6 @@ class Hyperparams:
 def _positive(name: str, value: object) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
         raise ConfigError(f"{name}={value!r} must be > 0")
-
-
-def _int_at_least(name: str, value: object, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f"{name}={value!r} must be an integer >= {low}")
 
 
 # ----------------------------------------------------------------------------- schedules

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from adrl.agents.nets import mlp
-from adrl.errors import ConfigError
+from adrl.errors import ConfigError, int_at_least
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -70,14 +70,13 @@ class SacHyperparams:
 
     def __post_init__(self) -> None:
         hidden = tuple(self.hidden)
-        if not hidden or any(_bad_int(h, 1) for h in hidden):
+        if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1
+                                 for h in hidden):
             raise ConfigError(f"hidden={self.hidden!r} must be a non-empty tuple of ints >= 1")
         object.__setattr__(self, "hidden", hidden)
         for name, low in (("batch_size", 1), ("n_step", 1), ("actor_every", 1),
                           ("buffer_size", 2), ("learning_starts", 0)):
-            value = getattr(self, name)
-            if _bad_int(value, low):
-                raise ConfigError(f"{name}={value!r} must be an integer >= {low}")
+            int_at_least(name, getattr(self, name), low)
         for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
             value = getattr(self, name)
             if not _is_real(value) or not value > 0:
@@ -93,10 +92,6 @@ class SacHyperparams:
                 f"learning_starts={self.learning_starts} must be >= n_step+1={self.n_step + 1} "
                 "(a first n-step transition must exist before the first update)"
             )
-
-
-def _bad_int(value: Any, low: int) -> bool:
-    return isinstance(value, bool) or not isinstance(value, int) or value < low
 
 
 def _is_real(value: Any) -> bool:

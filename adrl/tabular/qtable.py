@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from adrl.errors import ConfigError
+from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TrajectoryReplay
 
 
@@ -73,12 +73,8 @@ class Hyperparams:
         if self.q_init is not None and (not _is_number(self.q_init)
                                         or not math.isfinite(self.q_init)):
             raise ConfigError(f"q_init={self.q_init!r} must be a finite number or None")
-        if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, int) \
-                or self.learning_starts < 0:
-            raise ConfigError(f"learning_starts={self.learning_starts!r} must be an integer >= 0")
-        if isinstance(self.buffer_size, bool) or not isinstance(self.buffer_size, int) \
-                or self.buffer_size < 64:
-            raise ConfigError(f"buffer_size={self.buffer_size!r} must be an integer >= 64")
+        int_at_least("learning_starts", self.learning_starts, 0)
+        int_at_least("buffer_size", self.buffer_size, 64)
 
 
 def _is_number(v: Any) -> bool:
