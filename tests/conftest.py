@@ -1,13 +1,42 @@
-"""Shared test fixtures: tiny deterministic envs whose state is a step counter."""
+"""Shared test fixtures (tiny deterministic envs whose state is a step counter) and test tiers.
+
+Tiers (markers declared in pyproject.toml): ``slow`` is marked by hand on each test; every other
+test is ``smoke`` if its module is in :data:`SMOKE_MODULES` (it starts Ray, a browser, a server
+or a CLI subprocess running real envs), else ``unit``. ``pytest -m unit`` is then the quick
+inner loop, ``pytest -m smoke`` the end-to-end checks; the default run is both.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
+
+TESTS = Path(__file__).resolve().parent
+SMOKE_MODULES = frozenset({
+    "test_cli.py",  # `adrl train` in a subprocess
+    "test_sweep_to_report.py",  # a 2-worker Ray sweep, then its report
+    "sweep/test_runner.py",  # 2-worker Ray sweeps
+    "report/test_browser.py",  # headless chromium renders index.html
+    "report/test_dashboard.py",  # an optuna-dashboard server
+})
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects, so `-m unit` / `-m smoke` see the marks
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark every test that has no tier yet: ``smoke`` in SMOKE_MODULES, else ``unit``."""
+    missing = sorted(m for m in SMOKE_MODULES if not (TESTS / m).is_file())
+    if missing:  # a moved or renamed module would silently drop to `unit`
+        raise pytest.UsageError(f"tests/conftest.py SMOKE_MODULES names missing files {missing}")
+    for item in items:
+        if any(item.get_closest_marker(m) for m in ("slow", "smoke", "unit")):
+            continue
+        module = item.path.relative_to(TESTS).as_posix()
+        item.add_marker(pytest.mark.smoke if module in SMOKE_MODULES else pytest.mark.unit)
 
 
 class CounterEnv(gym.Env[np.ndarray, Any]):

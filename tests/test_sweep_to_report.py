@@ -1,4 +1,10 @@
-"""A report built from a real (tiny) sweep: adrl sweep on the toy spec, then adrl report."""
+"""A report built from a real (tiny) sweep: adrl sweep on the toy spec, then the report.
+
+It spans both wings (a Ray sweep writes the results table, the report reads it back and must
+agree with it), so it sits at the top of the test tree, beside the CLI that chains them, rather
+than under tests/report/ or tests/sweep/: each wing's tests exercise only that wing, as each
+wing imports only itself and the floors below.
+"""
 
 from __future__ import annotations
 
@@ -11,17 +17,15 @@ import pandas as pd
 
 from adrl.report import build_report
 
-REPO = Path(__file__).resolve().parents[2]
-
 
 def test_report_from_a_real_smoke_sweep(tmp_path: Path) -> None:
     sweep = tmp_path / "toy-smoke"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     cmd = [str(Path(sys.executable).with_name("adrl")), "sweep",
-           "--spec", str(REPO / "sweeps" / "toy.yaml"), "--profile", "smoke",
+           "--spec", "toy", "--profile", "smoke",
            "--aux-delays", "0,3", "--seeds", "2", "--workers", "2", "--no-probe",
            "--no-report", "--out", str(sweep)]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=400, env=env, cwd=REPO)
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=400, env=env, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-2000:]
     report = build_report(sweep, n_boot=300)
     best = report.tables["best_aux_delay"].csv

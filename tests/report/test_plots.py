@@ -1,0 +1,125 @@
+"""The report's figures: what each one draws, read back from the matplotlib objects."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from report_synth import BUDGET, golden_table, ramp
+
+from adrl.report import plots
+from adrl.report.build import analyze_sweep
+from adrl.report.load import Reference
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def golden(make_sweep: Callable[..., Path]):
+    """(table, analysis, refs) of the golden sweep (see report_synth.golden_table)."""
+    return analyze_sweep(make_sweep(golden_table()), n_boot=200)
+
+
+@pytest.fixture
+def figures(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
+    """Every figure the plots module saves, by file name (it still writes the PNG)."""
+    seen: dict[str, object] = {}
+    save = plots._save
+
+    def keep(fig, path):
+        seen[path.name] = fig
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return seen
+
+
+def _group(table, env="toy-stochastic", delay=4, algo="ad-ql"):
+    return table[(table["env"] == env) & (table["delay"] == delay) & (table["algo"] == algo)]
+
+
+def test_slug_is_filename_safe():
+    assert plots.slug("Hopper-v4", 5, 0.1, "ad sac/x") == "Hopper-v4_5_0.1_ad-sac-x"
+
+
+def test_learning_curves_draw_one_mean_line_per_aux_delay_and_mark_pruned_trials(
+        golden, figures, tmp_path):
+    table, _, _ = golden
+    key = ("toy-stochastic", 4, 0.1, "ad-ql", BUDGET)
+    ref = Reference(ret_rand=0.0, ret_df=10.0, source="measured", total_steps=BUDGET, detail="t")
+    path = plots.learning_curves(_group(table), key, ref, tmp_path / "c.png")
+    assert path.read_bytes()[:8] == PNG
+    (ax,) = figures["c.png"].axes
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert sorted(lines) == ["Δτ=0 (n=4)", "Δτ=1 (n=4)", "Δτ=2 (n=4)"]
+    # Δτ=1: finals 5, 6, 5, 6 on linear ramps, normalized by (ret − 0) / (10 − 0).
+    np.testing.assert_allclose(lines["Δτ=1 (n=4)"].get_xdata(), [1000, 2000, 3000, 4000])
+    np.testing.assert_allclose(lines["Δτ=1 (n=4)"].get_ydata(), np.array(ramp(5.5)) / 10)
+    (pruned,) = [c for c in ax.collections if c.get_label() == "Δτ=2 pruned (1)"]
+    np.testing.assert_allclose(pruned.get_offsets(), [[2000, 0.1]])  # where it stopped
+    assert "normalized" in ax.get_ylabel()
+
+
+def test_without_a_reference_curves_are_raw_returns(golden, figures, tmp_path):
+    table, _, _ = golden
+    plots.learning_curves(_group(table), ("toy-stochastic", 4, 0.1, "ad-ql", BUDGET), None,
+                          tmp_path / "raw.png")
+    (ax,) = figures["raw.png"].axes
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label() == "Δτ=1 (n=4)"]
+    np.testing.assert_allclose(line.get_ydata(), ramp(5.5))
+    assert ax.get_ylabel().startswith("raw")
+
+
+def test_heatmap_shows_the_iqm_per_cell_and_boxes_the_best(golden, figures, tmp_path):
+    _, a, _ = golden
+    per = a.per_aux_delay
+    rows = per[(per["env"] == "toy-stochastic") & (per["algo"] == "ad-ql") & (per["n_seeds"] > 0)]
+    plots.heatmap(rows, ("toy-stochastic", 0.1, "ad-ql", BUDGET), tmp_path / "h.png")
+    ax = figures["h.png"].axes[0]
+    texts = {(round(t.get_position()[1]), round(t.get_position()[0])): t.get_text()
+             for t in ax.texts}
+    delays = sorted(int(d) for d in rows["delay"].unique())
+    auxes = sorted(int(x) for x in rows["aux_delay"].unique())
+    for _, r in rows.iterrows():
+        cell = (delays.index(int(r["delay"])), auxes.index(int(r["aux_delay"])))
+        assert texts[cell] == f"{r['iqm']:.2f}"
+    boxes = [p for p in ax.patches if p.get_edgecolor()[:3] == (1.0, 0.0, 0.0)]
+    boxed = {(round(p.get_y() + 0.5), round(p.get_x() + 0.5)) for p in boxes}
+    best = rows[rows["is_best"]]
+    assert boxed == {(delays.index(int(r["delay"])), auxes.index(int(r["aux_delay"])))
+                     for _, r in best.iterrows()}
+    assert len(boxed) == len(best) > 0
+
+
+def test_best_vs_delay_draws_ties_hollow(golden, figures, tmp_path):
+    _, a, _ = golden
+    plots.best_vs_delay(a, tmp_path / "b.png")
+    (ax,) = figures["b.png"].axes
+    best = a.best_aux_delay
+    ours = best[(best["env"] == "toy-stochastic") & (best["algo"] == "ad-ql")]
+    filled = [c for c in ax.collections if c.get_label().startswith("toy-stochastic")]
+    assert len(filled) == 1
+    expected = ours[~ours["tie"]][["delay", "aux_delay_best"]].to_numpy(dtype=float)
+    np.testing.assert_allclose(filled[0].get_offsets(), expected)
+    assert ours["tie"].any()  # the golden Δ=8 group is a tie, so there is a hollow marker too
+    hollow = [c for c in ax.collections if not c.get_label() or c.get_label().startswith("_")]
+    points = np.concatenate([np.asarray(c.get_offsets()).reshape(-1, 2) for c in hollow])
+    tied = ours[ours["tie"]][["delay", "aux_delay_best"]].to_numpy(dtype=float)
+    assert all(any(np.allclose(t, p) for p in points) for t in tied)
+
+
+def test_all_plots_writes_two_figures_per_ad_group_plus_summaries(golden, tmp_path):
+    table, a, refs = golden
+    paths = plots.all_plots(table, a, refs, tmp_path / "plots")
+    names = sorted(p.name for p in paths)
+    ad_groups = table[table["aux_delay"].notna()].groupby(
+        ["env", "delay", "noise", "algo", "total_steps"]).ngroups
+    assert sum(n.startswith("curves_") for n in names) == ad_groups == 4
+    assert sum(n.startswith("efficiency_") for n in names) == ad_groups
+    assert "best_aux_delay_vs_delay.png" in names
+    assert [n for n in names if n.startswith("heatmap_")] == [
+        "heatmap_Hopper-v4_0.0_ad-sac_4000.png", "heatmap_toy-stochastic_0.1_ad-ql_4000.png"]
+    assert all(p.read_bytes()[:8] == PNG for p in paths)
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == names

@@ -1,0 +1,128 @@
+"""The sweep directory: spec guard, Optuna storage, Ray's temp dir, reaping a dead session.
+
+The race's rung bookkeeping (``race_root``, ``read_failed``, ...) is tested with the race.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from adrl.errors import ConfigError
+from adrl.results import journal_path
+from adrl.sweep.spec import parse_spec
+from adrl.sweep.store import (
+    SPEC_FILE,
+    _alive,
+    check_or_write_spec,
+    open_storage,
+    ray_temp_dir,
+    reap_stale_ray,
+)
+
+RAW = {"name": "s", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3], "noises": [0.0],
+       "aux_delays": [0, 1], "profile": "smoke"}
+
+
+def test_a_new_directory_records_the_spec_and_a_rerun_is_a_resume(tmp_path):
+    spec = parse_spec(RAW)
+    d = tmp_path / "sweep"
+    assert check_or_write_spec(d, spec) is False
+    meta = json.loads((d / SPEC_FILE).read_text())
+    assert meta["name"] == "s" and meta["identity"] == spec.identity()
+    assert {"versions", "git_commit", "created_utc"} <= set(meta["provenance"])
+    assert check_or_write_spec(d, parse_spec(RAW)) is True
+    # The name is not part of the design: renaming a sweep still resumes it.
+    assert check_or_write_spec(d, parse_spec({**RAW, "name": "renamed"})) is True
+    assert [p.name for p in d.iterdir()] == [SPEC_FILE]  # no temp file left behind
+
+
+def test_a_different_design_is_refused_naming_the_keys(tmp_path):
+    check_or_write_spec(tmp_path, parse_spec(RAW))
+    before = (tmp_path / SPEC_FILE).read_text()
+    with pytest.raises(ConfigError, match=r"different design \(differs in \['groups'"):
+        check_or_write_spec(tmp_path, parse_spec({**RAW, "aux_delays": [0, 2]}))
+    assert (tmp_path / SPEC_FILE).read_text() == before
+
+
+def test_open_storage_is_the_sweeps_journal_and_persists(tmp_path):
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(study_name="g", storage=open_storage(tmp_path))
+    study.optimize(lambda t: 1.5 * t.suggest_int("aux_delay", 2, 2), n_trials=1)
+    assert journal_path(tmp_path).is_file()
+    again = optuna.load_study(study_name="g", storage=open_storage(tmp_path))
+    assert [(t.params, t.value) for t in again.trials] == [({"aux_delay": 2}, 3.0)]
+
+
+def test_ray_temp_dir_is_inside_a_short_sweep_dir():
+    d = Path(tempfile.mkdtemp(prefix="s", dir="/tmp"))
+    try:
+        temp = ray_temp_dir(d)
+        assert temp == d.resolve() / "ray" and temp.is_dir()
+    finally:
+        shutil.rmtree(d)
+
+
+def test_a_long_sweep_dir_gets_a_short_temp_dir_linked_from_it(tmp_path):
+    d = tmp_path / ("long-" * 10)
+    d.mkdir()
+    digest = hashlib.sha1(str(d.resolve()).encode()).hexdigest()[:10]
+    try:
+        temp = ray_temp_dir(d)
+        assert temp == Path(f"/tmp/adrl-ray-{digest}") and temp.is_dir()
+        assert len(str(temp)) <= 36  # Ray's socket names must still fit in 108 characters
+        assert (d / "ray").is_symlink() and (d / "ray").resolve() == temp.resolve()
+        assert ray_temp_dir(d) == temp  # stable: a resume finds the same sessions
+    finally:
+        shutil.rmtree(f"/tmp/adrl-ray-{digest}", ignore_errors=True)
+
+
+def _sleeper(env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
+                            env={**os.environ, **env})
+
+
+def test_alive_sees_running_processes_only():
+    assert _alive(str(os.getpid()))
+    assert not _alive(None) and not _alive("") and not _alive("abc")
+    child = _sleeper({})
+    assert _alive(str(child.pid))
+    child.kill()
+    deadline = time.monotonic() + 5
+    while _alive(str(child.pid)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(str(child.pid))  # killed, not yet waited for: a zombie is not alive
+    child.wait()
+    assert not _alive(str(child.pid))
+
+
+def test_reap_stops_only_the_leftovers_of_a_dead_session(tmp_path):
+    assert reap_stale_ray(tmp_path) == []  # no session recorded: nothing to do
+    (tmp_path / "session_1").mkdir()
+    (tmp_path / "session_1" / "gcs_server_port_node42").write_text("1234")
+    dead = _sleeper({})
+    dead.kill()
+    dead.wait()  # a raylet pid that no longer exists
+    orphan = _sleeper({"RAY_NODE_ID": "node42", "RAY_RAYLET_PID": str(dead.pid)})
+    live_node = _sleeper({"RAY_NODE_ID": "node42", "RAY_RAYLET_PID": str(os.getpid())})
+    other = _sleeper({"RAY_NODE_ID": "node7", "RAY_RAYLET_PID": str(dead.pid)})
+    try:
+        time.sleep(0.2)  # let the children exec so /proc shows their environment
+        assert reap_stale_ray(tmp_path) == [orphan.pid]
+        assert orphan.wait(timeout=5) != 0
+        assert live_node.poll() is None and other.poll() is None
+    finally:
+        for p in (orphan, live_node, other):
+            p.kill()
+            p.wait()
