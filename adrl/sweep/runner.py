@@ -343,7 +343,6 @@ def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int
     answer = race_answer(group, res, settings)
     write_answer(sweep_dir, group.key, answer)
     _write_race_study(sweep_dir, group, monitor.table(), res, settings, spec.seeds)
-    print(f"[sweep] {answer['line']}", file=monitor.stream, flush=True)
     return answer
 
 

@@ -51,3 +51,31 @@ def check_storage_agrees_with_table(sweep_dir: Path, table: pd.DataFrame, key: s
         means = rows.groupby("step")["return_mean"].mean()
         assert t.intermediate_values == pytest.approx(means.to_dict()), tid
         assert t.params["aux_delay"] == int(rows["aux_delay"].iloc[0])
+
+
+def check_race_storage_agrees_with_table(sweep_dir: Path, table: pd.DataFrame, key: str,
+                                         spec) -> None:
+    """One Optuna trial per (candidate, seed block), mirroring the table's rows of that block."""
+    import optuna
+
+    from adrl.sweep.race import seed_blocks
+    from adrl.sweep.store import open_storage
+
+    study = optuna.load_study(study_name=key, storage=open_storage(sweep_dir))
+    blocks = seed_blocks(spec.race, spec.seeds)
+    seen = set()
+    for t in study.trials:
+        tid, b = t.user_attrs["tune_trial_id"], t.user_attrs["block"]
+        assert tuple(t.user_attrs["seeds"]) == blocks[b]
+        rows = table[(table["tune_trial_id"] == tid) & table["seed"].isin(blocks[b])]
+        assert not rows.empty and (rows["aux_delay"] == t.params["aux_delay"]).all()
+        state = set(rows["trial_state"])
+        assert len(state) == 1
+        assert t.state.name == {"COMPLETE": "COMPLETE", "PRUNED": "PRUNED",
+                                "FAILED": "FAIL"}[state.pop()], (tid, b)
+        means = rows.groupby("step")["return_mean"].mean()
+        assert t.intermediate_values == pytest.approx(means.to_dict()), (tid, b)
+        seen.add((tid, b))
+    blocks_in_table = {(tid, b) for tid, seed in table[["tune_trial_id", "seed"]].itertuples(
+        index=False) for b, block in enumerate(blocks) if seed in block}
+    assert seen == blocks_in_table

@@ -1,53 +1,69 @@
-"""Smoke sweeps on local Ray with 2 workers: toy MDP (peer pruner) and Acrobot (AD-DQN)."""
+"""Smoke sweeps on local Ray: the toy race on 1 and 2 workers, Acrobot (AD-DQN), TPE."""
 
 from __future__ import annotations
 
 import io
 import json
 
+import pandas as pd
 import pytest
 
 from adrl.errors import ConfigError
-from adrl.results import read_table
-from adrl.sweep.runner import best_aux_delays, run_sweep
+from adrl.results import COLUMNS, read_table
+from adrl.sweep.runner import run_sweep
 from adrl.sweep.spec import parse_spec
-from tests.sweep.conftest import check_storage_agrees_with_table, study_trials
+from tests.sweep.conftest import (
+    check_race_storage_agrees_with_table,
+    check_storage_agrees_with_table,
+    study_trials,
+)
 
 TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5],
        "profile": "smoke",
        "profiles": {"smoke": {"total_steps": 600, "eval_interval": 200, "eval_episodes": 1,
-                              "seeds": 2}},
-       "pruner": {"type": "peer"}}
+                              "seeds": 4}},
+       # A low confidence, so that a 600-step run already drops candidates (at 95 % nothing
+       # separates at this budget). The race decides on whole rungs, so its decisions are a
+       # pure function of (spec, seeds) and this test can name them.
+       "pruner": {"type": "race", "rungs": [0.34, 1.0], "confidence": 0.6, "seeds_min": 2,
+                  "seeds_step": 2}}
+VALUES = [c for c in COLUMNS if c not in ("wall_s", "git_commit")]  # not timing / checkout
 
 
-def test_toy_smoke_sweep_storage_and_table_agree_and_rerun_resumes(ray_local, tmp_path):
+def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_local, tmp_path):
     spec = parse_spec(TOY)
-    out = run_sweep(spec, tmp_path / "s", workers=2, probe=False, stream=io.StringIO())
-    table = read_table(tmp_path / "s")
+    one = run_sweep(spec, tmp_path / "w1", workers=1, probe=False, stream=io.StringIO())
+    two = run_sweep(spec, tmp_path / "w2", workers=2, probe=False, stream=io.StringIO())
+    t1, t2 = read_table(tmp_path / "w1"), read_table(tmp_path / "w2")
+    pd.testing.assert_frame_equal(t1[VALUES], t2[VALUES])
+    assert one.answers == two.answers
     key = spec.groups[0].key
-    assert sorted(table["aux_delay"].unique()) == [0, 1, 2, 3, 4]
-    assert set(table["trial_state"]) <= {"COMPLETE", "PRUNED"}
-    ref = table[table["aux_delay"] == 0]
-    assert set(ref["trial_state"]) == {"COMPLETE"} and ref["step"].max() == 600
-    assert sorted(ref["step"].unique()) == [200, 400, 600]
-    pruned = table[table["trial_state"] == "PRUNED"]
-    # The peer pruner judges beside the running reference: the lowest candidates at step 400
-    # (seed means ≈ 40 against the reference's ≈ 46; training is seeded) are stopped there.
-    assert not pruned.empty and (pruned.groupby("tune_trial_id")["step"].max() < 600).all()
-    # every (candidate, seed) has the same steps for both seeds: decisions were seed-aggregated
-    per = table.groupby(["tune_trial_id", "seed"])["step"].apply(tuple)
-    assert per.groupby(level=0).nunique().eq(1).all()
-    check_storage_agrees_with_table(tmp_path / "s", table, key)
-    assert out.best == best_aux_delays(table) and out.best[key] in range(5)
+    answer = two.answers[key]
+    # Block 0 (seeds 0, 1) runs to the rung at 400 (0.34 of 600, rounded up to an
+    # evaluation); Δτ=4 trails the leader there and is dropped; at 600 Δτ=3 is; the rest get
+    # block 1 (seeds 2, 3), after which Δτ=1 is dropped and 0, 2 stay plausible.
+    assert answer["dropped_at"] == {"4": 400, "3": 600, "1": 600}
+    assert answer["plausible"] == [0, 2] and answer["best"] in (0, 2)
+    assert answer["env_steps"] == {"0": 2400, "1": 2400, "2": 2400, "3": 1200, "4": 800}
+    assert answer["spend"] == pytest.approx(9200 / 12000)
+    assert answer["confidence"] == 0.6 and not answer["decisive"]
+    assert answer["line"].startswith("toy-tradeoff Δ=5: undecided — plausible: 0, 2 at 60 %")
+    states = {k: set(v) for k, v in t2.groupby("aux_delay")["trial_state"]}
+    assert states == {0: {"COMPLETE"}, 1: {"COMPLETE"}, 2: {"COMPLETE"}, 3: {"COMPLETE"},
+                      4: {"PRUNED"}}
+    assert t2[t2["aux_delay"] == 4]["step"].max() == 400
+    assert sorted(t2[t2["aux_delay"] == 3]["seed"].unique()) == [0, 1]
+    check_race_storage_agrees_with_table(tmp_path / "w2", t2, key, spec)
+    assert two.best == {key: answer["best"]}
 
     log = io.StringIO()
-    again = run_sweep(spec, tmp_path / "s", workers=2, probe=False, stream=log)
-    assert "already finished" in log.getvalue()
-    assert again.table.equals(out.table)
+    again = run_sweep(spec, tmp_path / "w2", workers=2, probe=False, stream=log)
+    assert "already finished" in log.getvalue() and answer["line"] in log.getvalue()
+    assert again.table.equals(two.table)
 
     changed = parse_spec({**TOY, "aux_delays": [0, 1]})
     with pytest.raises(ConfigError, match="different design"):
-        run_sweep(changed, tmp_path / "s", workers=2, probe=False, stream=io.StringIO())
+        run_sweep(changed, tmp_path / "w2", workers=2, probe=False, stream=io.StringIO())
 
 
 def test_acrobot_smoke_sweep_prunes_all_but_the_reference(ray_local, tmp_path):
