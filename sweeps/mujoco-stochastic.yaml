@@ -24,5 +24,7 @@ profiles:
     seeds: 3
   paper: {total_steps: 1000000, eval_interval: 5000, eval_episodes: 10, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: peer, warmup: 0.25}
+# The race (docs/sweep.md). ε = 0: the nine tasks' returns differ in scale by 10^3, so one
+# margin in return units fits none of them; set one per task when sweeping a single env.
+pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 0.0}
 retries: 2

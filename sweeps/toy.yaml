@@ -12,8 +12,12 @@ profiles:
   smoke: {total_steps: 2000, eval_interval: 500, eval_episodes: 2, seeds: 2}
   # quick: 200k steps, where Δτ ≥ 3 leads on every seed (docs/tabular.md; 100k found Δτ=3
   # only because Δτ=4 still lagged).
-  quick: {total_steps: 200000, eval_interval: 10000, eval_episodes: 10, seeds: 3}
+  # 6 seeds at most: the race starts every candidate on 3 and adds 3 only where needed.
+  quick: {total_steps: 200000, eval_interval: 10000, eval_episodes: 10, seeds: 6}
   paper: {total_steps: 1000000, eval_interval: 50000, eval_episodes: 20, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: peer, warmup: 0.5}   # judge after half the budget (docs/sweep.md)
+# The race (docs/sweep.md): decisions at 75 % and at the end of the budget, 95 % confidence
+# over all looks; ε = 2 (return units, 2.5 % of the optimal 80): closer than that is "as good".
+# The first rung is late because Δτ = 4, an optimum, learns slowest (it trails Δτ = 3 to ~120k).
+pruner: {type: race, rungs: [0.75, 1.0], confidence: 0.95, epsilon: 2.0}
 retries: 2

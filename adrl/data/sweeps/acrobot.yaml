@@ -19,10 +19,12 @@ profiles:
     total_steps: 100000
     eval_interval: 10000
     eval_episodes: 5
-    seeds: 3
+    seeds: 5                  # the race starts on 3 and adds 2 where needed
     hparams: {learning_starts: 5000, eps_decay_steps: 50000}
   # The paper: 1M steps, 10 seeds (cluster scale); the agent's own defaults otherwise.
   paper: {total_steps: 1000000, eval_interval: 10000, eval_episodes: 10, seeds: 10}
 sampler: {type: auto, seed: 0}
-pruner: {type: peer, warmup: 0.25}
+# The race (docs/sweep.md): looks at half and all of the budget; ε = 5 (return units; Acrobot
+# returns span -500..-60).
+pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 5.0}
 retries: 2
