@@ -16,6 +16,7 @@ report intact.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import datetime as _dt
 import html
 import os
@@ -64,7 +65,9 @@ TITLES = {
     "references": "Normalization references",
 }
 NOTES = {
-    "best_aux_delay": "Δτ_best has the highest IQM over completed seeds (exact ties → smaller Δτ). "
+    "best_aux_delay": "A seed's score is the mean of its last evaluations (the sweep's score "
+    "window; by default those in the last 10 % of the budget). "
+    "Δτ_best has the highest IQM over completed seeds (exact ties → smaller Δτ). "
     "`relative` is (Ret_best − Ret_0)/(Ret_0 − Ret_rand); `P(beats Δτ=0)` is the probability "
     "that a seed of Δτ_best scores above a seed of Δτ=0; `tied with` lists every candidate whose "
     "interval overlaps Δτ_best's: the data cannot tell them apart (add seeds), so Δτ_best is "
@@ -78,6 +81,15 @@ NOTES = {
 }
 
 
+ANSWER_NOTE = (
+    "The sweep's race: candidates are compared with the leader at each rung, paired on seeds, "
+    "by one-sided t-tests whose levels add up to 1 − confidence over every look the race can "
+    "take; a candidate is dropped when it trails the leader by more than ε with confidence. "
+    "The plausible set is what the data cannot separate from the best; the answer is decisive "
+    "when it has one member or all members are shown within ε of the best. Spend counts env "
+    "steps against every candidate trained on every seed for the whole budget.")
+
+
 @dataclass
 class Report:
     """What ``build_report`` wrote.
@@ -88,6 +100,7 @@ class Report:
         tables: rendered tables by name.
         plots: PNG paths.
         html: path of index.html (None only before the build has finished).
+        answers: the race's one-line answer per group, if the sweep raced.
     """
 
     out_dir: Path
@@ -95,6 +108,7 @@ class Report:
     tables: dict[str, Rendered] = field(default_factory=dict)
     plots: list[Path] = field(default_factory=list)
     html: Path | None = None
+    answers: list[str] = field(default_factory=list)
 
 
 def analyze_sweep(
@@ -114,11 +128,12 @@ def analyze_sweep(
     if not 0.0 < confidence < 1.0:
         raise ReportError(f"confidence={confidence} must be in (0, 1)")
     data = load_sweep(sweep_dir)
-    trials, trial_problems = trial_summary(data.table)
+    trials, trial_problems = trial_summary(data.table, data.window)
     paper = paper_references()
     a = analyze(trials, paper, selection=selection, seed=seed, n_boot=n_boot,
                 confidence=confidence)
     a.problems[:0] = [*data.problems, *trial_problems]
+    a = dataclasses.replace(a, answers=dict(data.answers or {}), window=data.window)
     keys = [group_key(k) for k in trials.groupby(list(GROUP)).groups]
     refs = {k: find_reference(trials, paper, k[0], k[2], k[4]) for k in keys}
     return data.table, a, refs
@@ -157,7 +172,7 @@ def build_report(
     tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "tables").mkdir(parents=True)
-    report = Report(out, list(a.problems))
+    report = Report(out, list(a.problems), answers=[ans["line"] for ans in a.answers.values()])
     for name, render in RENDERERS.items():
         t = render(a)
         report.tables[name] = t
@@ -225,9 +240,14 @@ def render_markdown(
     out = [f"# Sweep report: {prov['sweep']}", "",
            f"Selection: Δτ_best by **{a.selection}** score; intervals: {a.confidence:.0%} "
            "stratified bootstrap of the IQM over seeds.", ""]
+    if a.answers:
+        out += ["## Answer", "", *[f"- **{ans['line']}**" for ans in a.answers.values()], "",
+                ANSWER_NOTE, ""]
     if a.problems:
         out += ["## Problems", "", *[f"- {p}" for p in a.problems], ""]
     for name, t in tables.items():
+        if not t.rows:
+            continue  # an empty section says nothing
         out += [f"## {TITLES[name]}", "", NOTES[name], "", to_markdown(t)]
     if plot_paths:
         out += ["## Figures", ""]
@@ -258,8 +278,16 @@ def render_html(
     if a.problems:
         items = "".join(f"<li>{html.escape(p)}</li>" for p in a.problems)
         problems = f'<section id="problems"><h2>Problems</h2><ul>{items}</ul></section>'
+    answers = ""
+    if a.answers:
+        cards = "".join(f'<div class="card"><p>{html.escape(ans["line"])}</p></div>'
+                        for ans in a.answers.values())
+        answers = (f'<section id="answer"><h2>Answer</h2>{cards}'
+                   f'<p class="note">{html.escape(ANSWER_NOTE)}</p></section>')
     sections = []
     for name, t in tables.items():
+        if not t.rows:
+            continue  # an empty section says nothing
         sections.append(f'<section id="{name}"><h2>{html.escape(TITLES[name])}</h2>'
                         f'<p class="note">{html.escape(NOTES[name].replace("`", ""))}</p>'
                         f'<div class="scroll">{_html_table(t)}</div></section>')
@@ -288,6 +316,7 @@ def render_html(
         summary=html.escape(f"{prov['trials']} trials, {prov['evaluations']} evaluations "
                             f"({prov['states']}); Δτ_best by {a.selection} score; "
                             f"{a.confidence:.0%} stratified-bootstrap intervals of the IQM."),
+        answers=answers,
         problems=problems,
         tables="\n".join(sections),
         figures="\n".join(figures) or "<p>(no figures)</p>",

@@ -26,6 +26,8 @@ def run_report(args: argparse.Namespace) -> int:
         return 2
     for p in report.problems:
         print(f"adrl report: warning: {p}", file=sys.stderr)
+    for line in report.answers:  # the race's answer per group comes first
+        print(line)
     best = report.tables["best_aux_delay"]
     per = report.tables["per_aux_delay"].csv
     for _, r in best.csv.iterrows():

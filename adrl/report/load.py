@@ -3,8 +3,10 @@
 The report reads only the results table (``adrl.results``); nothing here knows how the sweep ran.
 Scoring rules, stated once:
 
-- a trial's *final* score is its return at its last evaluation; its *auc* score is the
-  time-averaged return over its evaluations (``stats.area_under_curve``);
+- a trial's *final* score is :func:`adrl.results.seed_score`: the mean of its last ``window``
+  evaluations (the sweep's ``score.window``, by default those in the last 10 % of the budget),
+  the same rule the sweep's race decides by; its *auc* score is the time-averaged return over
+  its evaluations (``stats.area_under_curve``);
 - only COMPLETE trials are scored; PRUNED ones are counted (with the step they stopped at),
   RUNNING and FAILED ones are counted and otherwise ignored;
 - trials are only ever compared at the same budget (``total_steps``).
@@ -23,7 +25,15 @@ import pandas as pd
 
 from adrl.algos import ALGOS
 from adrl.report import stats
-from adrl.results import COLUMNS, RESULTS_FILE, ResultsError, read_table
+from adrl.results import (
+    COLUMNS,
+    RESULTS_FILE,
+    ResultsError,
+    default_window,
+    race_path,
+    read_table,
+    seed_score,
+)
 
 #: A comparison group plus its budget: candidates are only compared within one of these.
 GROUP = ("env", "delay", "noise", "algo", "total_steps")
@@ -50,11 +60,15 @@ class SweepData:
         sweep_dir: the directory given.
         table: the conformed results table (one row per evaluation).
         problems: messages about rows that were dropped or look odd.
+        window: evaluations averaged into a seed's score (None: the default per budget).
+        answers: the race's answer per group key (``race.json``; empty without a race).
     """
 
     sweep_dir: Path
     table: pd.DataFrame
     problems: tuple[str, ...] = ()
+    window: int | None = None
+    answers: dict[str, Any] | None = None
 
 
 def load_sweep(sweep_dir: str | Path) -> SweepData:
@@ -86,14 +100,29 @@ def load_sweep(sweep_dir: str | Path) -> SweepData:
         # A resumed trial can report a step twice; its latest report wins.
         problems.append(f"{int(dupes.sum())} repeated (trial_id, step) rows; kept the latest")
         table = table[~dupes]
-    return SweepData(path, table.reset_index(drop=True), tuple(problems))
+    window = None
+    spec_file = path / "sweep.json"  # the sweep's identity: its score window, if it set one
+    if spec_file.exists():
+        import json
+
+        window = json.loads(spec_file.read_text()).get("identity", {}).get("score_window")
+    answers: dict[str, Any] = {}
+    if race_path(path).exists():
+        import json
+
+        answers = json.loads(race_path(path).read_text())
+    return SweepData(path, table.reset_index(drop=True), tuple(problems), window, answers)
 
 
-def trial_summary(table: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+def trial_summary(table: pd.DataFrame, window: int | None = None
+                  ) -> tuple[pd.DataFrame, list[str]]:
     """One row per trial: its keys, state, last step, final and auc scores, eval count.
 
     Args:
         table: a conformed results table.
+        window: evaluations averaged into the *final* score; None: the evaluations in the last
+            10 % of the trial's budget (``adrl.results.default_window``, the interval read
+            from the trial's first evaluation step).
 
     Returns:
         (trials, problems). ``trials`` has the GROUP columns plus aux_delay (Int64), seed,
@@ -111,6 +140,8 @@ def trial_summary(table: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
                 f"trial {trial_id} is COMPLETE but its last evaluation is at step "
                 f"{int(last['step'])} < budget {int(last['total_steps'])}; scored there"
             )
+        n_last = window if window is not None else default_window(
+            int(last["total_steps"]), max(1, int(steps[0])))
         rows.append({
             **{k: last[k] for k in GROUP},
             "aux_delay": last["aux_delay"],
@@ -118,7 +149,7 @@ def trial_summary(table: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             "trial_id": str(trial_id),
             "trial_state": state,
             "last_step": int(last["step"]),
-            "final": float(rets[-1]),
+            "final": seed_score(rets, n_last),
             "auc": stats.area_under_curve(steps, rets),
             "n_evals": len(g),
         })

@@ -21,6 +21,7 @@ import math
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -34,6 +35,7 @@ from adrl.report.load import (
     group_key,
     reference_algos,
 )
+from adrl.results import group_key as results_group_key
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,8 @@ class Analysis:
         problems: why groups or rows were left out (the partial report still renders).
         selection: "final" or "auc".
         confidence: interval mass of every CI.
+        answers: the sweep's race answers per group key (``race.json``), if it raced.
+        window: the score window the sweep set (None: the default per budget).
     """
 
     per_aux_delay: pd.DataFrame
@@ -57,6 +61,8 @@ class Analysis:
     problems: list[str] = field(default_factory=list)
     selection: str = "final"
     confidence: float = 0.95
+    answers: dict[str, Any] = field(default_factory=dict)
+    window: int | None = None
 
 
 def _key_seed(seed: int, key: Sequence[object]) -> np.random.Generator:
@@ -319,13 +325,19 @@ def render_best(a: Analysis) -> Rendered:
     pct = f"{a.confidence:.0%}"
     headers = ["env", "Δ", "p", "algo", "budget", "Δτ_best", "score (mean ± std)",
                f"IQM [{pct} CI]", "relative", "P(beats Δτ=0)", "seeds", "runner-up",
-               "tied with", "scale", "reference"]
+               "tied with", "race: plausible", "decisive", "spend", "scale", "reference"]
     tex = ["env", r"$\Delta$", "$p$", "algo", "budget", r"$\Delta^\tau_{best}$", "score",
            rf"IQM [{pct.replace('%', chr(92) + '%')} CI]", "relative",
-           r"P(beats $\Delta^\tau{=}0$)", "seeds", "runner-up", "tied with", "scale",
-           "reference"]
+           r"P(beats $\Delta^\tau{=}0$)", "seeds", "runner-up", "tied with",
+           "race: plausible", "decisive", "spend", "scale", "reference"]
     rows = []
     for _, r in a.best_aux_delay.iterrows():
+        ans = a.answers.get(results_group_key(str(r["env"]), int(r["delay"]),
+                                              float(r["noise"]), str(r["algo"])))
+        race = [DASH, DASH, DASH] if ans is None else [
+            ", ".join("-" if c is None else str(c) for c in ans["plausible"])
+            + f" ({100 * float(ans['confidence']):g} %)",
+            "yes" if ans["decisive"] else "no", f"{100 * float(ans['spend']):.0f} %"]
         runner = DASH if r["runner_up"] is pd.NA else (
             f"{int(r['runner_up'])} [{fmt(r['runner_up_lo'])}, {fmt(r['runner_up_hi'])}]")
         rows.append([str(r["env"]), str(r["delay"]), _noise(r["noise"]), str(r["algo"]),
@@ -333,7 +345,7 @@ def render_best(a: Analysis) -> Rendered:
                      fmt_pm(r["score_mean"], r["score_std"]),
                      fmt_ci(r["iqm"], r["iqm_lo"], r["iqm_hi"]), fmt(r["relative_score"]),
                      fmt(r["p_beats_zero"]), str(r["n_seeds"]), runner,
-                     str(r["tied_with"]).replace(" ", ", "), str(r["scale"]),
+                     str(r["tied_with"]).replace(" ", ", "), *race, str(r["scale"]),
                      str(r["reference"])])
     return Rendered("best_aux_delay", headers, tex, rows, a.best_aux_delay)
 

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from adrl.errors import ConfigError
-from adrl.results import seed_score
+from adrl.results import interquartile_mean, seed_score
 
 # Candidates are keyed by Δτ (None for algorithms without an auxiliary task).
 Candidate = int | None
@@ -221,7 +221,8 @@ class RaceResult:
     Attributes:
         pending: training needed before the next look (empty when finished).
         finished: no more looks will be taken.
-        best: the leader at the last look (highest mean score; ties to the smaller Δτ).
+        best: the leader at the last look (highest IQM of its seeds' scores, the report's
+            rule; ties to the smaller Δτ).
         plausible: candidates not dropped (the set the data cannot separate from the best).
         decisive: one plausible candidate, or all of them settled within ε of the best.
         dropped: candidate → (stage, rung step) of the look that dropped it.
@@ -233,7 +234,7 @@ class RaceResult:
         seeds_needed: when not decisive, about how many paired seeds per candidate would
             settle every contested comparison at the current estimates (None if unknown,
             ``MAX_SEEDS_ESTIMATE`` + 1 for "more than that").
-        scores: candidate → mean score over its seeds at the last rung reached by all.
+        scores: candidate → IQM of its seeds' scores at the last rung.
     """
 
     pending: tuple[Work, ...]
@@ -302,8 +303,10 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         return [s for b in assigned[c] if reached.get((c, b), 0) >= at for s in blocks[b]]
 
     def mean_score(c: Candidate, at: int) -> float:
+        # The report's ranking rule (IQM of the seeds' scores; the plain mean below 4 seeds).
         ss = seeds_at(c, at)
-        return float(np.mean([score(c, s, at) for s in ss])) if ss else -math.inf
+        return float(interquartile_mean(np.array([score(c, s, at) for s in ss]))) if ss \
+            else -math.inf
 
     def result(pending: tuple[Work, ...], finished: bool) -> RaceResult:
         plausible = tuple(c for c in cands if c not in dropped)
@@ -333,7 +336,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             for c in live:
                 reached[(c, block)] = at
             standing = [c for c in cands if c not in dropped and seeds_at(c, at)]
-            # The leader: highest mean score at this rung; an exact tie goes to the smaller Δτ
+            # The leader: highest IQM score at this rung; an exact tie goes to the smaller Δτ
             # (the order of ``cands``), so the choice never depends on dict or thread order.
             leader = max(standing, key=lambda c: (mean_score(c, at), -cands.index(c)))
             final = k == len(rungs) - 1

@@ -99,3 +99,38 @@ def test_cli_report_ok_and_bad_input(make_sweep: Callable[..., Path], tmp_path: 
     assert "give SWEEP_DIR" in capsys.readouterr().err
     assert main(["report", str(sweep), "--n-boot", "0"]) == 2
     assert "n_boot=0 must be >= 1" in capsys.readouterr().err
+
+
+def test_race_answer_card_opens_the_report(make_sweep: Callable[..., Path]) -> None:
+    import json
+
+    sweep = make_sweep(golden_table())
+    line = "toy-stochastic Δ=4 p=0.1: use Δτ=1 (plausible: 1, 2 at 95 %; 40 % of the full grid)"
+    (sweep / "race.json").write_text(json.dumps({"toy-stochastic_d4_p0.1_ad-ql": {
+        "line": line, "plausible": [1, 2], "decisive": False, "confidence": 0.95,
+        "spend": 0.4}}))
+    report = build_report(sweep, make_plots=False)
+    md = (report.out_dir / "report.md").read_text()
+    assert md.index("## Answer") < md.index("## Best auxiliary delay")
+    assert f"- **{line}**" in md
+    assert report.answers == [line]
+    row = next(r for r in report.tables["best_aux_delay"].rows
+               if r[0] == "toy-stochastic" and r[1] == "4")
+    headers = report.tables["best_aux_delay"].headers
+    assert row[headers.index("race: plausible")] == "1, 2 (95 %)"
+    assert row[headers.index("decisive")] == "no" and row[headers.index("spend")] == "40 %"
+    page = (report.out_dir / "index.html").read_text()
+    assert page.index('id="answer"') < page.index('id="best_aux_delay"')
+    assert "use Δτ=1 (plausible: 1, 2 at 95 %" in page
+
+
+def test_empty_sections_are_left_out(make_sweep: Callable[..., Path]) -> None:
+    rows = []
+    for s in range(2):
+        rows += trial_rows("toy-stochastic", 4, 0.1, "ad-ql", 0, s, ramp(2))
+        rows += trial_rows("toy-stochastic", 4, 0.1, "ad-ql", 1, s, ramp(3))
+    report = build_report(make_sweep(pd.DataFrame(rows)), make_plots=False)
+    assert not report.tables["references"].rows  # no random / delay-free runs here
+    md = (report.out_dir / "report.md").read_text()
+    assert "## Normalization references" not in md and "## Best auxiliary delay" in md
+    assert 'id="references"' not in (report.out_dir / "index.html").read_text()

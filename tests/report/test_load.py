@@ -88,3 +88,29 @@ def test_references_never_mix_budgets_or_sources() -> None:
     t2, _ = trial_summary(pd.concat([golden_table(), extra]))
     hop2 = find_reference(t2, paper, "Hopper-v4", 0.0, 4000)
     assert hop2 is not None and (hop2.source, hop2.ret_rand) == ("paper", 12.93)
+
+
+def test_final_score_is_the_mean_of_the_last_window_evaluations() -> None:
+    # Budget 4000 at interval 200 → evaluations 200..4000; the default window is those past
+    # 90 % of the budget (3800, 4000): the final score averages the last two returns.
+    curve = [float(i) for i in range(20)]
+    rows = trial_rows("toy", 2, 0.0, "ad-ql", 0, 0, curve)
+    rows = [{**r, "step": 200 * (i + 1)} for i, r in enumerate(rows)]
+    df = pd.DataFrame(rows).astype({"aux_delay": "Int64"})
+    trials, _ = trial_summary(df)
+    assert trials["final"].iloc[0] == pytest.approx((18 + 19) / 2)
+    trials, _ = trial_summary(df, window=4)  # the sweep's score.window, when it set one
+    assert trials["final"].iloc[0] == pytest.approx((16 + 17 + 18 + 19) / 4)
+    trials, _ = trial_summary(df, window=1)
+    assert trials["final"].iloc[0] == 19.0
+
+
+def test_load_sweep_reads_the_race_answers_and_the_score_window(
+        make_sweep: Callable[..., Path]) -> None:
+    import json
+
+    d = make_sweep(golden_table())
+    (d / "sweep.json").write_text(json.dumps({"identity": {"score_window": 3}}))
+    (d / "race.json").write_text(json.dumps({"g": {"line": "g: use Δτ=1"}}))
+    data = load_sweep(d)
+    assert data.window == 3 and data.answers == {"g": {"line": "g: use Δτ=1"}}
