@@ -34,6 +34,7 @@ from ray.tune import Callback
 from adrl.results import (
     COLUMNS,
     GROUP_KEYS,
+    default_window,
     empty_table,
     eval_steps,
     group_key,
@@ -41,6 +42,7 @@ from adrl.results import (
     race_path,
     read_table,
     results_path,
+    seed_score,
     write_table,
 )
 from adrl.sweep import store
@@ -133,7 +135,7 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
             done_mark.write_text("done\n")
     monitor.flush()
     table = monitor.table()
-    best = best_aux_delays(table)
+    best = best_aux_delays(table, window=spec.window)
     if spec.race is not None:
         answers = read_answers(sweep_dir)
         best = {key: a["best"] for key, a in answers.items()}
@@ -343,6 +345,7 @@ def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int
     answer = race_answer(group, res, settings)
     write_answer(sweep_dir, group.key, answer)
     _write_race_study(sweep_dir, group, monitor.table(), res, settings, spec.seeds)
+    store.drop_checkpoints(ckpt_root)  # the race is decided: no segment will start again
     return answer
 
 
@@ -638,7 +641,7 @@ class SweepMonitor:
         rate = (steps - self._steps0) / max(elapsed, 1e-9)
         left = max(self.plan.env_steps - steps, 0)
         eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
-        best = best_aux_delays(self.table(), provisional=True)
+        best = best_aux_delays(self.table(), provisional=True, window=self.spec.window)
         best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
         done = counts["COMPLETE"] + counts["PRUNED"] + counts["FAILED"]
         return (f"[sweep] trials {done}/{self.plan.trials} done (complete {counts['COMPLETE']}, "
@@ -653,33 +656,39 @@ class SweepMonitor:
         return list(latest.values())
 
 
-def best_aux_delays(table: pd.DataFrame, provisional: bool = False) -> dict[str, Any]:
-    """Per group: the Δτ whose seeds' returns at the final step have the highest IQM.
+def best_aux_delays(table: pd.DataFrame, provisional: bool = False,
+                    window: int | None = None) -> dict[str, Any]:
+    """Per group: the Δτ whose seeds' scores have the highest IQM (the report's rule).
 
-    Only COMPLETE candidates count (pruned ones stopped early). With ``provisional`` a group
-    without a completed candidate reports its current leader at the latest common step.
+    A seed's score is :func:`adrl.results.seed_score` (the mean of its last ``window``
+    evaluations; None: those in the last 10 % of the budget). Only COMPLETE candidates count
+    (pruned ones stopped early). With ``provisional`` a group without a completed candidate
+    reports its current leader on what it has.
     """
     out: dict[str, Any] = {}
     if table.empty:
         return out
     for key, g in table.groupby(list(GROUP_KEYS), sort=False):
-        env, delay, noise, algo = key
-        name = group_key(str(env), int(delay), float(noise), str(algo))  # type: ignore[call-overload, arg-type]
-        done = g[(g["trial_state"] == "COMPLETE") & (g["step"] == g["total_steps"])]
+        env, delay, noise, algo = (str(key[0]), int(key[1]), float(key[2]),  # type: ignore[call-overload, arg-type]
+                                   str(key[3]))
+        done = g[g["trial_state"] == "COMPLETE"]
         pool = done if not done.empty else (g if provisional else done)
+        pool = pool[pool["return_mean"].notna()]
         if pool.empty:
             continue
-        last = pool[pool["step"] == pool.groupby("tune_trial_id")["step"].transform("max")]
-        last = last[last["return_mean"].notna()]
-        if last.empty:
-            continue
-        # The report's rule: highest IQM of the seeds' returns, an exact tie to the smaller Δτ.
-        scores = last.groupby("tune_trial_id").agg(
+        interval = int(pool["step"].min())
+        k = window or default_window(int(pool["total_steps"].iloc[0]), max(1, interval))
+        per_seed = pool.sort_values("step").groupby(["tune_trial_id", "seed"]).agg(
             aux=("aux_delay", "first"),
-            score=("return_mean", lambda r: interquartile_mean(r.to_numpy(dtype=float))))
+            score=("return_mean", lambda r, k=k: seed_score(r.to_numpy(dtype=float), k)))
+        # Highest IQM over the seeds' scores; an exact tie goes to the smaller Δτ.
+        scores = per_seed.groupby(level=0).agg(
+            aux=("aux", "first"),
+            score=("score", lambda r: interquartile_mean(r.to_numpy(dtype=float))))
         aux = scores.sort_values(["score", "aux"], ascending=[False, True])["aux"].iloc[0]
-        out[name] = None if pd.isna(aux) else int(aux)
+        out[group_key(env, delay, noise, algo)] = None if pd.isna(aux) else int(aux)
     return out
+
 
 class MonitorProxy(Callback):
     """Tune callback forwarding to the live :class:`SweepMonitor` of a sweep directory.

@@ -176,3 +176,11 @@ def prune_checkpoints(group_root: Path) -> None:
                        if p.name[4:].isdigit())
         for _, path in steps[:-1]:
             shutil.rmtree(path, ignore_errors=True)
+
+
+def drop_checkpoints(group_root: Path) -> None:
+    """Remove a finished race's rung checkpoints (a replay buffer each); keep its failures."""
+    import shutil
+
+    for cand in group_root.glob("dt*"):
+        shutil.rmtree(cand, ignore_errors=True)
