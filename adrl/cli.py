@@ -12,7 +12,7 @@ from adrl.errors import ConfigError
 
 
 def _train(args: argparse.Namespace) -> int:
-    from adrl.config import TrialConfig, parse_overrides
+    from adrl.config import TrialConfig, parse_env_kwargs, parse_overrides
 
     aux_delay = args.aux_delay  # None: 0 for the AD algorithms, absent for the others
     spec = ALGOS.get(args.algo)
@@ -32,6 +32,7 @@ def _train(args: argparse.Namespace) -> int:
         eval_sample=args.eval_sample,
         torch_threads=args.torch_threads,
         hparams=parse_overrides(args.algo, args.set),
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
     )
     # Imported late: the trial runner pulls in torch, which --help and bad flags don't need.
     from adrl.trial import Progress, train_in_dir
@@ -73,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a hyper-parameter (repeatable), e.g. --set lr=1e-3")
     train.add_argument("--quiet", action="store_true", help="no progress line")
+    train.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
+                       help="env constructor argument, e.g. q=0.3 for toy-tradeoff (repeatable)")
     train.set_defaults(func=_train)
 
     report = sub.add_parser("report", help="write SWEEP_DIR/report (tables, plots, index.html)",
@@ -109,6 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seeds", default=None, help="seeds per candidate: a count or a list")
     sw.add_argument("--profile", choices=("smoke", "quick", "paper"), default=None)
     sw.add_argument("--pruner", default=None, help="override the spec's pruner type")
+    sw.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
+                    help="env constructor argument for every trial, e.g. q=0.3 (repeatable)")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="fixed hyper-parameter override (repeatable)")
     sw.add_argument("--workers", type=int, default=None,

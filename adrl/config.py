@@ -100,6 +100,8 @@ class TrialConfig:
         torch_threads: torch intra-op threads (1: two threads per trial are 3–30× slower when
             the other core is busy).
         hparams: the algorithm's resolved ``Hyperparams`` (defaults + overrides), frozen.
+        env_kwargs: keyword arguments of the env's constructor (``gym.make``), e.g. a toy's
+            ``{"q": 0.3}``; checked by building the env once.
     """
 
     algo: str
@@ -115,6 +117,7 @@ class TrialConfig:
     eval_sample: bool = False
     torch_threads: int = 1
     hparams: Any = field(default=None, compare=True)
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from adrl.envs import env_spaces
@@ -144,6 +147,7 @@ class TrialConfig:
                 f"algo={self.algo} takes none"
             )
         spaces = env_spaces(self.env)  # raises ConfigError for unknown / unavailable ids
+        object.__setattr__(self, "env_kwargs", check_env_kwargs(self.env, self.env_kwargs))
         kind = "discrete" if spaces.discrete else "continuous"
         if kind not in spec.actions:
             raise ConfigError(
@@ -178,6 +182,10 @@ class TrialConfig:
         """JSON-ready dict; ``hparams`` as a plain dict."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["hparams"] = dataclasses.asdict(self.hparams)
+        if not self.env_kwargs:  # absent, as in configs written before the field existed
+            del out["env_kwargs"]
+        else:
+            out["env_kwargs"] = dict(self.env_kwargs)
         return out
 
     @classmethod
@@ -192,3 +200,50 @@ class TrialConfig:
     def replace(self, **changes: Any) -> TrialConfig:
         """A copy with some fields changed (validated again, hparams kept unless given)."""
         return dataclasses.replace(self, **changes)
+
+
+def check_env_kwargs(env: str, kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Validate env constructor arguments by building the env once (before any compute).
+
+    Returns:
+        A plain dict sorted by key (so equal arguments compare and serialise equally).
+
+    Raises:
+        ConfigError: names ``env_kwargs`` and the constructor's complaint.
+    """
+    if not kwargs:
+        return {}
+    if not isinstance(kwargs, Mapping) or not all(isinstance(k, str) for k in kwargs):
+        raise ConfigError(f"env_kwargs={kwargs!r} must map argument names to values")
+    bad = [k for k, v in kwargs.items()
+           if not isinstance(v, (bool, int, float, str)) and v is not None]
+    if bad:
+        raise ConfigError(f"env_kwargs.{bad[0]}={kwargs[bad[0]]!r} must be a number, string, "
+                          "bool or null")
+    out = {k: kwargs[k] for k in sorted(kwargs)}
+    from adrl.envs import make_env
+
+    try:
+        make_env(env, delay=0, **out).close()
+    except ConfigError:
+        raise
+    except Exception as err:  # the constructor's own TypeError / ValueError / assertion
+        raise ConfigError(f"env_kwargs {out} rejected by env={env}: {err}") from err
+    return out
+
+
+def parse_env_kwargs(items: list[str] | str | None) -> dict[str, Any]:
+    """``["q=0.3", "p=0.1"]`` or ``"q=0.3,p=0.1"`` → ``{"q": 0.3, "p": 0.1}`` (YAML scalars)."""
+    import yaml
+
+    if not items:
+        return {}
+    parts = items.split(",") if isinstance(items, str) else [
+        p for item in items for p in item.split(",")]
+    out: dict[str, Any] = {}
+    for part in (p.strip() for p in parts if p.strip()):
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--env-kwargs {part!r} must look like NAME=VALUE")
+        out[key.strip()] = yaml.safe_load(value)
+    return out

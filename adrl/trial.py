@@ -93,9 +93,10 @@ class Trial:
         self.spaces: EnvSpaces = env_spaces(config.env)
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
-        self.env: ObservationDelay = make_env(config.env, delay=self.delay, noise_p=config.noise)
+        self.env: ObservationDelay = make_env(config.env, delay=self.delay, noise_p=config.noise,
+                                              **config.env_kwargs)
         self.eval_env: ObservationDelay = make_env(
-            config.env, delay=self.delay, noise_p=config.noise
+            config.env, delay=self.delay, noise_p=config.noise, **config.env_kwargs
         )
         self.agent: Agent = spec.load().build(config, self.spaces)
         capacity = getattr(config.hparams, "buffer_size", 1024)

@@ -52,3 +52,30 @@ def test_config_is_frozen() -> None:
 def test_from_dict_refuses_unknown_keys() -> None:
     with pytest.raises(ConfigError, match="'colour'"):
         TrialConfig.from_dict({**make().to_dict(), "colour": "red"})
+
+
+def test_env_kwargs_reach_the_env_and_are_checked_before_any_compute():
+    from adrl.config import TrialConfig, parse_env_kwargs
+    from adrl.errors import ConfigError
+    from adrl.trial import Trial
+
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
+                      total_steps=100, env_kwargs={"q": 0.3})
+    trial = Trial(cfg)
+    assert trial.env.unwrapped.q == 0.3 and trial.eval_env.unwrapped.q == 0.3
+    assert cfg.to_dict()["env_kwargs"] == {"q": 0.3}
+    assert TrialConfig.from_dict(cfg.to_dict()) == cfg
+    plain = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
+                        total_steps=100)
+    assert "env_kwargs" not in plain.to_dict()  # configs written before the field still match
+    assert Trial(plain).env.unwrapped.q == 0.1
+    with pytest.raises(ConfigError, match="env_kwargs .*'qq'"):
+        TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
+                    total_steps=100, env_kwargs={"qq": 0.3})
+    with pytest.raises(ConfigError, match="env_kwargs.q=.* must be a number"):
+        TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
+                    total_steps=100, env_kwargs={"q": [0.3]})
+    assert parse_env_kwargs(["q=0.3", "horizon=50,gamma=0.9"]) == {
+        "q": 0.3, "horizon": 50, "gamma": 0.9}
+    with pytest.raises(ConfigError, match="NAME=VALUE"):
+        parse_env_kwargs(["q"])

@@ -76,6 +76,10 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.pruner:
         out["pruner"] = {"type": args.pruner}
+    if getattr(args, "env_kwargs", None):
+        from adrl.config import parse_env_kwargs
+
+        out["env_kwargs"] = parse_env_kwargs(args.env_kwargs)
     return out
 
 

@@ -50,7 +50,9 @@ from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
 
-EXTRA_COLUMNS = {"tune_trial_id": "string"}  # beyond adrl.results.COLUMNS (kept by conform)
+# Beyond adrl.results.COLUMNS (kept by conform): Tune's trial id (a race's candidate id), and
+# the env constructor arguments as JSON ("{}" for none), so toy settings are recorded per row.
+EXTRA_COLUMNS = {"tune_trial_id": "string", "env_kwargs": "string"}
 
 
 class SweepInterrupted(RuntimeError):
@@ -513,6 +515,7 @@ class SweepMonitor:
                 "return_count": rec["return_count"], "total_steps": self.spec.budget.total_steps,
                 "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
                 "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
+                "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
             }
         self.trial_stats[trial.trial_id] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
                                  "cpu_s": float(result.get("trial_cpu_s", math.nan)),
@@ -611,8 +614,11 @@ class SweepMonitor:
 
     def table(self) -> pd.DataFrame:
         if not self.rows:
-            return empty_table().assign(tune_trial_id=pd.Series(dtype="string"))
+            return empty_table().assign(**{c: pd.Series(dtype=t) for c, t in EXTRA_COLUMNS.items()})
         df = pd.DataFrame(list(self.rows.values()))
+        if "env_kwargs" not in df:  # rows of a table written before the column existed
+            df["env_kwargs"] = "{}"
+        df["env_kwargs"] = df["env_kwargs"].fillna("{}")
         df = df.sort_values(["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id",
                              "seed", "step"], kind="stable", na_position="first")
         return df[[*COLUMNS, *EXTRA_COLUMNS]].astype(EXTRA_COLUMNS).reset_index(drop=True)

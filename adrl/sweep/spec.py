@@ -14,6 +14,7 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
       smoke: {total_steps: 3000, eval_interval: 1000, eval_episodes: 2, seeds: 2,
               hparams: {learning_starts: 500}}   # budget-tied overrides win over `hparams`
     hparams: {lr: 0.001}      # fixed overrides of the algo's Hyperparams
+    env_kwargs: {q: 0.3}      # env constructor arguments (e.g. a toy's parameters)
     search:                   # optional: extra hyper-parameters searched by TPE
       lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
     num_samples: 12           # candidates per group when `search` is given
@@ -63,7 +64,7 @@ _PROFILE_KEYS = ("total_steps", "eval_interval", "eval_episodes", "seeds")
 _TOP_KEYS = {
     "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
-    "checkpoint_every", "description", "score",
+    "checkpoint_every", "description", "score", "env_kwargs",
 }
 _REQUIRED = ("algo", "envs", "delays")
 
@@ -133,6 +134,7 @@ class SweepSpec:
         score_window: evaluations averaged into a seed's score (None: the default of
             :func:`adrl.results.default_window`).
         race: the race's settings when ``pruner`` is ``race``.
+        env_kwargs: env constructor arguments of every trial (e.g. a toy's ``q``).
     """
 
     name: str
@@ -151,6 +153,7 @@ class SweepSpec:
     checkpoint_every: int = 1
     score_window: int | None = None
     race: Any = None  # adrl.sweep.race.RaceSettings
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def window(self) -> int:
@@ -171,6 +174,7 @@ class SweepSpec:
             noise=group.noise, seed=seed, total_steps=self.budget.total_steps,
             eval_interval=self.budget.eval_interval, eval_episodes=self.budget.eval_episodes,
             behavior=self.behavior, hparams={**self.hparams, **(extra or {})},
+            env_kwargs=dict(self.env_kwargs),
         )
 
     def identity(self) -> dict[str, Any]:
@@ -316,6 +320,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         checkpoint_every=_int("checkpoint_every", data.get("checkpoint_every", 1), 1),
         score_window=window,
         race=race,
+        env_kwargs=_env_kwargs(data.get("env_kwargs")),
     )
     check_trials(spec)
     from adrl.sweep.pruning import make_pruner
@@ -465,6 +470,14 @@ def check_trials(spec: SweepSpec) -> None:
             spec.trial_config(group, group.aux_delays[-1], spec.seeds[0])
         except ConfigError as err:
             raise ConfigError(f"{where}: {err}") from err
+
+
+def _env_kwargs(value: Any) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ConfigError("spec key 'env_kwargs' must map env constructor arguments to values")
+    return {str(k): value[k] for k in sorted(value)}
 
 
 def _name(value: Any) -> str:

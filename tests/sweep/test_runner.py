@@ -26,7 +26,8 @@ TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays":
        # separates at this budget). The race decides on whole rungs, so its decisions are a
        # pure function of (spec, seeds) and this test can name them.
        "pruner": {"type": "race", "rungs": [0.34, 1.0], "confidence": 0.6, "seeds_min": 2,
-                  "seeds_step": 2}}
+                  "seeds_step": 2},
+       "env_kwargs": {"q": 0.1}}  # the toy's default, recorded in every row
 VALUES = [c for c in COLUMNS if c not in ("wall_s", "git_commit")]  # not timing / checkout
 
 
@@ -54,6 +55,7 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     assert t2[t2["aux_delay"] == 4]["step"].max() == 400
     assert sorted(t2[t2["aux_delay"] == 3]["seed"].unique()) == [0, 1]
     check_race_storage_agrees_with_table(tmp_path / "w2", t2, key, spec)
+    assert (t2["env_kwargs"] == '{"q": 0.1}').all()
     assert two.best == {key: answer["best"]}
 
     log = io.StringIO()

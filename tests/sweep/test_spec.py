@@ -113,3 +113,15 @@ def test_missing_file_and_bad_yaml(tmp_path):
     bad.write_text("algo: [unclosed\n")
     with pytest.raises(ConfigError, match="invalid YAML"):
         load_spec(bad)
+
+
+def test_env_kwargs_reach_every_trial_config_and_the_identity():
+    spec = parse_spec({**_base(), "env_kwargs": {"q": 0.3}})
+    cfg = spec.trial_config(spec.groups[0], 1, 0)
+    assert cfg.env_kwargs == {"q": 0.3}
+    assert spec.identity()["env_kwargs"] == {"q": 0.3}
+    assert parse_spec(_base()).identity()["env_kwargs"] == {}
+    with pytest.raises(ConfigError, match="env_kwargs"):
+        parse_spec({**_base(), "env_kwargs": {"qq": 0.3}})
+    with pytest.raises(ConfigError, match="'env_kwargs' must map"):
+        parse_spec({**_base(), "env_kwargs": [1]})
