@@ -476,6 +476,7 @@ class SweepMonitor:
         self._last_write = self._last_print = 0.0
         self._t0 = time.perf_counter()
         self._steps0: int | None = None
+        self._race: tuple[Group, Any] | None = None  # the latest race state, for progress
         path = results_path(sweep_dir)
         if path.exists():
             for row in read_table(path).to_dict("records"):
@@ -561,7 +562,7 @@ class SweepMonitor:
                     row["delay"] == group.delay and row["noise"] == group.noise and \
                     row["algo"] == group.algo:
                 row["trial_state"] = state_of[(tid, seed)]
-                self.states[f"{tid}-b{seed}"] = state_of[(tid, seed)]
+        self._race = (group, res)
 
     def on_end(self, trial: Any, failed: bool) -> None:
         """A trial stopped: its state is whatever the Optuna study recorded (the truth)."""
@@ -647,6 +648,14 @@ class SweepMonitor:
         rate = (steps - self._steps0) / max(elapsed, 1e-9)
         left = max(self.plan.env_steps - steps, 0)
         eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
+        if self._race is not None:
+            group, res = self._race
+            dropped = ", ".join(str(c) for c in res.dropped) or "none"
+            return (f"[sweep] race {group.key}: {len(res.plausible)} of "
+                    f"{len(group.aux_delays)} candidates in (dropped: {dropped}), "
+                    f"{sum(res.env_steps.values()):,} env steps = {res.spend:.0%} of the full "
+                    f"grid so far; leader Δτ={res.best}; {len(res.pending)} segment(s) in this "
+                    f"round; ETA ≤ {eta}")
         best = best_aux_delays(self.table(), provisional=True, window=self.spec.window)
         best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
         done = counts["COMPLETE"] + counts["PRUNED"] + counts["FAILED"]
