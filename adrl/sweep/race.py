@@ -286,7 +286,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
     assigned: dict[Candidate, list[int]] = {c: [] for c in cands}
     reached: dict[tuple[Candidate, int], int] = {}
     looks: list[Look] = []
-    leader: Candidate = cands[0]
+    leader: Candidate = None if failed >= set(cands) else cands[0]
     contested: list[Candidate] = []
     members = [c for c in cands if c not in dropped]
 
@@ -315,7 +315,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         steps = {c: sum(reached.get((c, b), 0) * len(blocks[b]) for b in assigned[c])
                  for c in cands}
         scores = {c: mean_score(c, last) for c in cands if seeds_at(c, last)}
-        decisive = finished and (len(plausible) <= 1 or not contested)
+        decisive = finished and bool(plausible) and (len(plausible) == 1 or not contested)
         needed = None if (decisive or not finished) else _seeds_needed(looks, settings, alpha)
         return RaceResult(pending, finished, leader, plausible, decisive, dict(dropped), used,
                           steps, len(cands) * settings.seeds_max * total, dict(reached),
@@ -336,6 +336,9 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             for c in live:
                 reached[(c, block)] = at
             standing = [c for c in cands if c not in dropped and seeds_at(c, at)]
+            if not standing:  # every candidate failed: nothing left to compare
+                leader = None
+                return result((), finished=True)
             # The leader: highest IQM score at this rung; an exact tie goes to the smaller Δτ
             # (the order of ``cands``), so the choice never depends on dict or thread order.
             leader = max(standing, key=lambda c: (mean_score(c, at), -cands.index(c)))

@@ -150,3 +150,13 @@ def test_leader_tie_goes_to_the_smaller_aux_delay():
     s = RaceSettings(rungs=(1.0,), confidence=0.9, seeds_min=2, seeds_step=2, seeds_max=2)
     res = run_race(s, [0, 3, 5], range(2), STEPS, curves({0: [1, 2], 3: [4, 5], 5: [5, 4]}))
     assert res.best == 3  # 3 and 5 tie on the mean (4.5)
+
+
+def test_when_every_candidate_failed_the_race_ends_undecided():
+    s = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, seeds_min=2, seeds_step=2, seeds_max=4)
+    res = run_race(s, [0, 1], range(4), STEPS, {}, failed=frozenset({0, 1}))
+    assert res.finished and res.plausible == () and not res.decisive and res.best is None
+    # one left: it is trained, and it is the (decisive) answer
+    data = curves({1: [1.0, 2.0]})
+    res = run_race(s, [0, 1], range(4), STEPS, data, failed=frozenset({0}))
+    assert res.plausible == (1,) and res.decisive and res.best == 1
