@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from adrl.errors import ConfigError
+from adrl.errors import ConfigError, int_at_least
 
 PROFILES = ("smoke", "quick", "paper")
 SAMPLERS = ("auto", "grid", "tpe", "random")
@@ -488,11 +488,7 @@ def _name(value: Any) -> str:
 
 
 def _int(key: str, value: Any, low: int) -> int:
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f"spec key '{key}'={value!r} must be an integer >= {low}")
-    return value
+    return int_at_least(f"spec key '{key}'", value, low, integral_float=True)
 
 
 def _as_list(key: str, value: Any) -> list[Any]:
