@@ -69,10 +69,10 @@ def test_env_kwargs_reach_the_env_and_are_checked_before_any_compute():
                         total_steps=100)
     assert "env_kwargs" not in plain.to_dict()  # configs written before the field still match
     assert Trial(plain).env.unwrapped.q == 0.1
-    with pytest.raises(ConfigError, match="env_kwargs .*'qq'"):
+    with pytest.raises(ConfigError, match=r"env_kwargs .*'qq'"):
         TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
                     total_steps=100, env_kwargs={"qq": 0.3})
-    with pytest.raises(ConfigError, match="env_kwargs.q=.* must be a number"):
+    with pytest.raises(ConfigError, match=r"env_kwargs.q=.* must be a number"):
         TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
                     total_steps=100, env_kwargs={"q": [0.3]})
     assert parse_env_kwargs(["q=0.3", "horizon=50,gamma=0.9"]) == {

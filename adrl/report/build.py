@@ -135,7 +135,7 @@ def analyze_sweep(
     a.problems[:0] = [*data.problems, *trial_problems]
     a = dataclasses.replace(a, answers=dict(data.answers or {}), window=data.window)
     keys = [group_key(k) for k in trials.groupby(list(GROUP)).groups]
-    refs = {k: find_reference(trials, paper, k[0], k[2], k[4]) for k in keys}
+    refs = {k: find_reference(trials, paper, k[0], k[2], k[4], delay=k[1]) for k in keys}
     return data.table, a, refs
 
 

@@ -152,6 +152,7 @@ def trial_summary(table: pd.DataFrame, window: int | None = None
             "final": seed_score(rets, n_last),
             "auc": stats.area_under_curve(steps, rets),
             "n_evals": len(g),
+            **({"env_kwargs": last["env_kwargs"]} if "env_kwargs" in g else {}),
         })
     trials = pd.DataFrame(rows)
     if trials.empty:
@@ -211,14 +212,18 @@ def reference_algos() -> frozenset[str]:
 
 
 def find_reference(
-    trials: pd.DataFrame, paper: pd.DataFrame, env: str, noise: float, total_steps: int
+    trials: pd.DataFrame, paper: pd.DataFrame, env: str, noise: float, total_steps: int,
+    delay: int | None = None,
 ) -> Reference | None:
     """The references for one (env, noise, budget), never mixing budgets or sources.
 
     Measured references win: COMPLETE random and delay-free trials of the same env, noise and
     budget (pooled over the Δ they were filed under, which they ignore), final returns averaged
-    over seeds. Both must be measured to use them. Otherwise the paper's row for the env at the
-    same noise, if any (its budget, 1M steps, is carried in the label). Otherwise None.
+    over seeds. Both must be measured to use them. Otherwise, for adrl's toys given the task's
+    ``delay``, the exact ones (``adrl.tabular.references``: the optimal Δ-delayed and the
+    uniform-random expected evaluation return, with the sweep's env_kwargs and action noise),
+    labelled ``solver``. Otherwise the paper's row for the env at the same noise, if any (its
+    budget, 1M steps, is carried in the label). Otherwise None.
     """
     same = trials[(trials["env"] == env) & np.isclose(trials["noise"], noise)
                   & (trials["total_steps"] == total_steps) & (trials["trial_state"] == "COMPLETE")]
@@ -230,6 +235,24 @@ def find_reference(
         return Reference(float(rand["final"].mean()), float(free["final"].mean()), "measured",
                          int(total_steps),
                          f"random n={len(rand)}, {names} n={len(free)} at {total_steps} steps")
+    if delay is not None:
+        from adrl.envs import LOCAL_ENVS
+
+        if env in LOCAL_ENVS:
+            import json
+
+            from adrl.tabular.references import toy_references
+
+            kwargs: dict[str, Any] = {}
+            if "env_kwargs" in trials:
+                rows = trials[trials["env"] == env]["env_kwargs"].dropna().unique()
+                if len(rows) == 1:
+                    kwargs = json.loads(str(rows[0]))
+            ret_rand, ret_opt = toy_references(env, delay, noise, kwargs)
+            extra = f", {kwargs}" if kwargs else ""
+            return Reference(ret_rand, ret_opt, "solver", int(total_steps),
+                             f"exact solver: optimal Δ={delay}-delayed and uniform-random "
+                             f"evaluation returns (p={noise:g}{extra})")
     hit = paper[(paper["env"] == env) & np.isclose(paper["noise"], noise)]
     if len(hit):
         row = hit.iloc[0]

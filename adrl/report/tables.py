@@ -99,10 +99,15 @@ def analyze(
     if selection not in SELECTIONS:
         raise ValueError(f"selection={selection!r} must be one of {SELECTIONS}")
     problems: list[str] = []
-    refs: dict[tuple[str, float, int], Reference | None] = {}
+    refs: dict[tuple[object, ...], Reference | None] = {}
 
-    def ref_for(env: str, noise: float, total: int) -> Reference | None:
+    def ref_for(env: str, noise: float, total: int, delay: int) -> Reference | None:
+        # Exact toy references depend on Δ; measured and paper ones do not (key them once).
         k = (env, float(noise), int(total))
+        exact = find_reference(trials, paper, env, noise, total, delay=int(delay))
+        if exact is not None and exact.source == "solver":
+            refs[(*k, int(delay))] = exact
+            return exact
         if k not in refs:
             refs[k] = find_reference(trials, paper, env, noise, total)
         return refs[k]
@@ -117,7 +122,7 @@ def analyze(
     scores_of: dict[tuple[object, ...], np.ndarray] = {}
     for raw_key, g in ad.groupby(list(GROUP), sort=True):
         key = group_key(raw_key)
-        ref = ref_for(key[0], key[2], key[4])
+        ref = ref_for(key[0], key[2], key[4], key[1])
         cands: list[dict[str, object]] = []
         for raw_aux, c in g.groupby("aux_delay", sort=True):
             aux = int(raw_aux)  # type: ignore[arg-type]
@@ -158,7 +163,7 @@ def analyze(
     best_df = pd.DataFrame(best_rows, columns=BEST_COLUMNS)
     for group in ad.groupby(list(GROUP)).groups:
         gk = group_key(group)
-        r = ref_for(gk[0], gk[2], gk[4])
+        r = ref_for(gk[0], gk[2], gk[4], gk[1])
         if r is None:
             problems.append(f"{group_label(gk)}: no random/delay-free reference at this budget "
                             "and noise (none measured, none shipped); scores are raw returns")
@@ -248,7 +253,7 @@ def _normalized_long(
     trials: pd.DataFrame,
     best: pd.DataFrame,
     scaled: Callable[[pd.DataFrame, Reference | None], np.ndarray],
-    ref_for: Callable[[str, float, int], Reference | None],
+    ref_for: Callable[[str, float, int, int], Reference | None],
     problems: list[str],
 ) -> pd.DataFrame:
     refs_only = reference_algos()
@@ -258,7 +263,7 @@ def _normalized_long(
     rows = []
     for raw_key, g in done.groupby(list(GROUP), sort=True):
         key = group_key(raw_key)
-        ref = ref_for(key[0], key[2], key[4])
+        ref = ref_for(key[0], key[2], key[4], key[1])
         if ref is None:
             continue
         aux: int | None = None

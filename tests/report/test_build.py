@@ -55,11 +55,14 @@ def test_all_files_written_and_page_is_self_contained(make_sweep: Callable[..., 
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (out / "index.html").read_text()
     assert EXTERNAL.findall(page) == []
-    assert page.count('<table class="data"') == 2  # normalized/references empty: no refs
+    # A toy is normalized by the exact solver (optimal Δ=4-delayed and random returns), so
+    # all four tables have rows.
+    assert page.count('<table class="data"') == 4 and "solver@4000" in page
     assert page.count("data:image/png;base64,") == 4
     assert "name: synthetic" in page and "abc123" in page  # spec and commit provenance
     csv = pd.read_csv(out / "tables" / "best_aux_delay.csv")
-    assert csv.loc[0, "aux_delay_best"] == 1 and csv.loc[0, "scale"] == "raw"
+    assert csv.loc[0, "aux_delay_best"] == 1 and csv.loc[0, "scale"] == "normalized"
+    assert csv.loc[0, "reference"] == "solver@4000"
 
 
 def test_external_reference_check_can_fail() -> None:
@@ -125,10 +128,10 @@ def test_race_answer_card_opens_the_report(make_sweep: Callable[..., Path]) -> N
 
 
 def test_empty_sections_are_left_out(make_sweep: Callable[..., Path]) -> None:
-    rows = []
+    rows = []  # an env with no reference anywhere (not a toy, not in the paper's data)
     for s in range(2):
-        rows += trial_rows("toy-stochastic", 4, 0.1, "ad-ql", 0, s, ramp(2))
-        rows += trial_rows("toy-stochastic", 4, 0.1, "ad-ql", 1, s, ramp(3))
+        rows += trial_rows("CartPole-v1", 4, 0.1, "ad-dqn", 0, s, ramp(2))
+        rows += trial_rows("CartPole-v1", 4, 0.1, "ad-dqn", 1, s, ramp(3))
     report = build_report(make_sweep(pd.DataFrame(rows)), make_plots=False)
     assert not report.tables["references"].rows  # no random / delay-free runs here
     md = (report.out_dir / "report.md").read_text()

@@ -114,3 +114,21 @@ def test_load_sweep_reads_the_race_answers_and_the_score_window(
     (d / "race.json").write_text(json.dumps({"g": {"line": "g: use Δτ=1"}}))
     data = load_sweep(d)
     assert data.window == 3 and data.answers == {"g": {"line": "g: use Δτ=1"}}
+
+
+def test_toys_are_normalized_by_the_exact_solver() -> None:
+    # toy-tradeoff q=0.1, Δ=5: optimal delayed 100-step return 80.32 (docs/tabular.md); a
+    # uniformly random policy earns 45 in expectation (reward 0.45 a step on average).
+    trials, _ = trial_summary(pd.DataFrame(
+        trial_rows("toy-tradeoff", 5, 0.0, "ad-ql", 3, 0, [50.0])).astype(
+        {"aux_delay": "Int64"}))
+    paper = paper_references()
+    ref = find_reference(trials, paper, "toy-tradeoff", 0.0, 4000, delay=5)
+    assert ref is not None and ref.source == "solver"
+    assert ref.ret_df == pytest.approx(80.32) and ref.ret_rand == pytest.approx(45.0)
+    # toy-stochastic with action noise p: P' = (1-p) P + p · mean_a P enters the solver
+    noisy = find_reference(trials, paper, "toy-stochastic", 0.1, 4000, delay=4)
+    clean = find_reference(trials, paper, "toy-stochastic", 0.0, 4000, delay=4)
+    assert noisy is not None and clean is not None and noisy.ret_df < clean.ret_df
+    assert clean.ret_df == pytest.approx(90.1)  # 1 + 0.9 · 99 for every Δ >= 1
+    assert find_reference(trials, paper, "toy-tradeoff", 0.0, 4000) is None  # no Δ given
