@@ -10,10 +10,17 @@ as COMPLETE. Two small pieces fix that:
   intermediate value into the Optuna trial and asks a real Optuna pruner (median, successive
   halving, hyperband, ...) whether to stop; STOP kills the trial's actor, so a pruned trial
   stops using CPU at the report that condemned it.
-* :class:`PeerPercentilePruner` — an Optuna pruner that compares a trial with the values its
-  *peers* reported at the same step, running trials included. Optuna's median/percentile
-  pruners only look at COMPLETE trials, so on 2 workers the candidate launched beside the
-  reference could never be judged (spec pruner type ``peer``).
+The pruners themselves (a name → factory registry, the ``peer`` pruner) are pure Optuna and
+live in :mod:`adrl.sweep.pruners`; this module is the Tune glue only.
+
+Private attributes reached for (no public API offers them; ``tests/sweep/test_private_api.py``
+fails loudly when a new Optuna or Ray version moves them):
+
+* ``OptunaSearch._ot_trials`` / ``._ot_study`` / ``._completed_trials``: the Optuna trial
+  behind a Tune trial id, and Tune's own bookkeeping of which ones it has told;
+* ``Study._storage`` and ``Trial._trial_id``: replace an intermediate value a resumed trial
+  re-reports (``Trial.report`` refuses a step twice), and read a trial's state by id;
+* ``GridSampler._all_grids`` / ``._param_names``: order the grid so the reference runs first.
 
 Soundness rules (see docs/sweep.md):
 
@@ -32,136 +39,15 @@ import math
 from collections.abc import Mapping
 from typing import Any, cast
 
-import numpy as np
 import optuna
 from optuna.trial import TrialState
 from ray.tune.schedulers import FIFOScheduler, TrialScheduler
 from ray.tune.search.optuna import OptunaSearch
 
-from adrl.errors import ConfigError
-
+# Keys of every Tune report of a trainable (adrl.sweep.trainable): the seed-mean return the
+# pruner sees, and the env step it belongs to.
 METRIC = "score"
 STEP = "step"
-
-
-def make_pruner(name: str, args: Mapping[str, Any],
-                budget: Any) -> optuna.pruners.BasePruner | None:
-    """The Optuna pruner a spec asks for (None for ``asha``, which is Ray's own scheduler).
-
-    Resource-based pruners count *env steps*: defaults are ``min_resource = eval_interval``
-    and ``max_resource = total_steps``.
-
-    Raises:
-        ConfigError: unknown pruner or bad arguments, naming ``pruner.<arg>``.
-    """
-    p = optuna.pruners
-    kwargs = dict(args)
-    # `warmup`: the fraction of the budget during which nobody is pruned. Small Δτ learns
-    # faster but may end worse, so judging too early would favour it.
-    warmup = kwargs.pop("warmup", None)
-    if warmup is not None:
-        if isinstance(warmup, bool) or not isinstance(warmup, (int, float)) \
-                or not 0.0 <= warmup < 1.0:
-            raise ConfigError(f"spec key 'pruner.warmup'={warmup!r} must be a fraction in [0, 1)")
-        steps = int(warmup * budget.total_steps)
-        if name in ("median", "percentile", "peer"):
-            kwargs.setdefault("n_warmup_steps", steps)
-        elif name in ("successive-halving", "hyperband"):
-            kwargs.setdefault("min_resource", max(budget.eval_interval, steps))
-        elif name == "asha":
-            kwargs.setdefault("grace_period", max(budget.eval_interval, steps))
-    try:
-        if name == "none":
-            return p.NopPruner()
-        if name == "median":
-            kwargs.setdefault("n_startup_trials", 1)
-            return p.MedianPruner(**kwargs)
-        if name == "percentile":
-            kwargs.setdefault("percentile", 25.0)
-            kwargs.setdefault("n_startup_trials", 1)
-            return p.PercentilePruner(**kwargs)
-        if name == "peer":
-            return PeerPercentilePruner(**kwargs)
-        if name == "successive-halving":
-            kwargs.setdefault("min_resource", budget.eval_interval)
-            kwargs.setdefault("reduction_factor", 2)
-            return p.SuccessiveHalvingPruner(**kwargs)
-        if name == "hyperband":
-            kwargs.setdefault("min_resource", budget.eval_interval)
-            kwargs.setdefault("max_resource", budget.total_steps)
-            kwargs.setdefault("reduction_factor", 2)
-            return p.HyperbandPruner(**kwargs)
-        if name == "threshold":
-            return p.ThresholdPruner(**kwargs)
-        if name == "asha":
-            bad = sorted(set(kwargs) - {"grace_period", "reduction_factor"})
-            if bad:
-                raise TypeError(f"unexpected keyword argument {bad[0]!r}")
-            return None
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f"spec key 'pruner' ({name}): {err}") from err
-    raise ConfigError(f"spec key 'pruner.type': {name!r} is unknown")
-
-
-class PeerPercentilePruner(optuna.pruners.BasePruner):
-    """Prune a trial that trails its peers at the same step for ``patience`` evaluations.
-
-    At the trial's latest step s (after ``n_warmup_steps``), the peers are all *other* trials
-    of the study with a value at s: complete, running and pruned ones alike (a pruned trial
-    reached s before it was stopped). The trial is pruned when its value is worse than the
-    ``percentile`` of the peers' values at s (50 = median; for a maximised study "worse"
-    means below) at each of its last ``patience`` evaluation steps that had at least
-    ``n_min_peers`` peers. ``patience`` > 1 keeps one noisy evaluation from condemning a
-    candidate.
-
-    Optuna's :class:`~optuna.pruners.PercentilePruner` uses completed trials only; in a sweep
-    whose workers run candidates side by side that leaves the early candidates unjudged.
-
-    Args:
-        percentile: in [0, 100]; the trial must reach this percentile of its peers.
-        n_warmup_steps: no verdict before this step.
-        n_min_peers: the fewest peers a comparison needs (≥ 1).
-        patience: consecutive trailing evaluations needed (≥ 1).
-    """
-
-    def __init__(self, percentile: float = 50.0, n_warmup_steps: int = 0, n_min_peers: int = 1,
-                 patience: int = 1):
-        checks = [("percentile", percentile, 0.0 <= float(percentile) <= 100.0, "in [0, 100]"),
-                  ("n_warmup_steps", n_warmup_steps, int(n_warmup_steps) >= 0, ">= 0"),
-                  ("n_min_peers", n_min_peers, int(n_min_peers) >= 1, ">= 1"),
-                  ("patience", patience, int(patience) >= 1, ">= 1")]
-        for name, value, ok, rule in checks:
-            if isinstance(value, bool) or not ok:
-                raise ValueError(f"{name}={value!r} must be {rule}")
-        self.percentile = float(percentile)
-        self.n_warmup_steps = int(n_warmup_steps)
-        self.n_min_peers = int(n_min_peers)
-        self.patience = int(patience)
-
-    def prune(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> bool:
-        own = trial.intermediate_values
-        if not own or max(own) < self.n_warmup_steps:
-            return False
-        others = [t.intermediate_values for t in study.get_trials(deepcopy=False)
-                  if t.number != trial.number]
-        maximize = study.direction == optuna.study.StudyDirection.MAXIMIZE
-        # A maximised study prunes below the percentile; a minimised one above 100 - it.
-        q = self.percentile if maximize else 100.0 - self.percentile
-        trailing = 0
-        for step in sorted(own, reverse=True):  # the latest evaluations first
-            if step < self.n_warmup_steps:
-                break
-            peers = [v[step] for v in others if step in v and math.isfinite(v[step])]
-            if len(peers) < self.n_min_peers:
-                continue  # nobody to compare with at this step: it neither counts nor resets
-            bar = float(np.percentile(peers, q))
-            if (own[step] < bar) if maximize else (own[step] > bar):
-                trailing += 1
-                if trailing >= self.patience:
-                    return True
-            else:
-                return False
-        return False
 
 
 def report_value(study: optuna.Study, trial_id: int, value: float, step: int) -> bool:
@@ -331,7 +217,7 @@ class OptunaPruningScheduler(FIFOScheduler):
     def _reference_reached(self, study: optuna.Study, step: int) -> bool:
         """Whether every unfinished reference trial of the study has a value at ``step``."""
         key_name, protected_value = self.protect
-        for t in study._storage.get_all_trials(study._study_id, deepcopy=False):
+        for t in study.get_trials(deepcopy=False):
             if t.params.get(key_name) == protected_value and not t.state.is_finished() \
                     and step not in t.intermediate_values:
                 return False

@@ -229,7 +229,8 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
                monitor: SweepMonitor, verbose: bool) -> None:
     from ray import tune
 
-    from adrl.sweep.pruning import OptunaPruningScheduler, StudySearch, make_pruner
+    from adrl.sweep.pruners import entry, make_pruner
+    from adrl.sweep.pruning import OptunaPruningScheduler, StudySearch
     from adrl.sweep.trainable import train_candidate
 
     root = store.tune_root(sweep_dir)
@@ -247,8 +248,9 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
             sampler=_sampler(spec, group), study_name=group.key,
             storage=store.open_storage(sweep_dir), total_steps=spec.budget.total_steps)
         pruner = make_pruner(spec.pruner, spec.pruner_args, spec.budget)
+        kind = entry(spec.pruner).kind
         scheduler: Any
-        if spec.pruner == "asha":
+        if kind == "ray":  # ASHA
             from ray.tune.schedulers import ASHAScheduler
 
             warm = int(float(spec.pruner_args.get("warmup", 0.0)) * spec.budget.total_steps)
@@ -257,7 +259,7 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
                 grace_period=int(spec.pruner_args.get(
                     "grace_period", max(spec.budget.eval_interval, warm))),
                 reduction_factor=float(spec.pruner_args.get("reduction_factor", 2)))
-        elif pruner is None or spec.pruner == "none":
+        elif pruner is None or kind == "none":
             scheduler = None
         else:
             scheduler = OptunaPruningScheduler(searcher, pruner, spec.budget.total_steps)
@@ -449,8 +451,10 @@ def _close_orphans(sweep_dir: Path, group: Group) -> None:
 
     study = optuna.load_study(study_name=group.key, storage=store.open_storage(sweep_dir))
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        # No public API sets a user attr on a trial we hold no Trial object of; the storage
+        # does (tests/sweep/test_private_api.py watches it).
         study._storage.set_trial_user_attr(t._trial_id, "orphaned", True)
-        study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
+        study.tell(t.number, state=TrialState.FAIL)
 
 
 # ---------------------------------------------------------------------------- monitoring

@@ -47,11 +47,7 @@ from adrl.errors import ConfigError, int_at_least
 
 PROFILES = ("smoke", "quick", "paper")
 SAMPLERS = ("auto", "grid", "tpe", "random")
-PRUNERS = ("race", "none", "median", "percentile", "peer", "successive-halving", "hyperband",
-           "threshold", "asha")
-# Only the race decides on whole rungs (a pure function of the stored returns); the others
-# decide on whatever peers happen to have reported when a trial reports, i.e. on timing.
-TIMING_INDEPENDENT_PRUNERS = ("race", "none")
+# Pruner names come from the registry (adrl.sweep.pruners): adding one touches that module only.
 SEARCH_TYPES = ("uniform", "loguniform", "int", "choice")
 
 # Budget defaults per profile; a spec's `profiles:` section overrides any of these keys.
@@ -284,8 +280,9 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     if not isinstance(pruner_cfg, Mapping) or "type" not in pruner_cfg:
         raise ConfigError("spec key 'pruner' must be a name or a mapping with 'type'")
     pruner = str(pruner_cfg["type"])
-    if pruner not in PRUNERS:
-        raise ConfigError(f"spec key 'pruner.type': {pruner!r} is unknown; choose {PRUNERS}")
+    from adrl.sweep.pruners import entry
+
+    entry(pruner)  # an unknown name fails here, listing the registered ones
     pruner_args = {k: v for k, v in pruner_cfg.items() if k != "type"}
 
     score_cfg = data.get("score") or {}
@@ -323,7 +320,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         env_kwargs=_env_kwargs(data.get("env_kwargs")),
     )
     check_trials(spec)
-    from adrl.sweep.pruning import make_pruner
+    from adrl.sweep.pruners import make_pruner
 
     if race is not None:
         from adrl.results import eval_steps

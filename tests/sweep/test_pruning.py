@@ -9,11 +9,11 @@ from optuna.trial import TrialState
 from ray.tune.schedulers import TrialScheduler
 
 from adrl.errors import ConfigError
+from adrl.sweep.pruners import make_pruner
 from adrl.sweep.pruning import (
     OptunaPruningScheduler,
     StudySearch,
     TuneGridSampler,
-    make_pruner,
     report_value,
 )
 from adrl.sweep.spec import Budget
