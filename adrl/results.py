@@ -202,3 +202,19 @@ RACE_FILE = "race.json"
 def race_path(sweep_dir: str | Path) -> Path:
     """Where a sweep directory keeps the race's answers."""
     return Path(sweep_dir) / RACE_FILE
+
+
+def rank_candidates(iqm_by_aux: dict[int | None, float]) -> list[int | None]:
+    """The one ranking rule of Δτ candidates: highest IQM first, exact ties to the smaller Δτ.
+
+    The sweep's "best Δτ", the race's leader and the report's Δτ_best all rank by it.
+
+    Args:
+        iqm_by_aux: Δτ (None for algorithms without one, ranked after any Δτ on a tie) → the
+            IQM of its seeds' scores (non-finite values rank last).
+    """
+    def key(item: tuple[int | None, float]) -> tuple[float, float]:
+        aux, iqm = item
+        return (-iqm if np.isfinite(iqm) else np.inf, np.inf if aux is None else float(aux))
+
+    return [aux for aux, _ in sorted(iqm_by_aux.items(), key=key)]

@@ -36,6 +36,7 @@ from adrl.report.load import (
     reference_algos,
 )
 from adrl.results import group_key as results_group_key
+from adrl.results import rank_candidates
 
 
 @dataclass(frozen=True)
@@ -212,10 +213,11 @@ def _pick_best(
         problems.append(f"{group_label(key)}: no completed Δτ=0 run to compare against; "
                         "left out of best_aux_delay")
         return None
-    # Candidates are sorted by Δτ, so an exact IQM tie goes to the smaller (cheaper) Δτ.
-    order = np.argsort([-float(c["iqm"]) for c in scored], kind="stable")  # type: ignore[arg-type]
-    best = scored[int(order[0])]
-    runner = scored[int(order[1])] if len(scored) > 1 else None
+    # adrl.results' ranking rule: highest IQM, an exact tie to the smaller (cheaper) Δτ.
+    by_aux = {int(c["aux_delay"]): c for c in scored}  # type: ignore[call-overload]
+    order = rank_candidates({a: float(c["iqm"]) for a, c in by_aux.items()})  # type: ignore[arg-type]
+    best = by_aux[order[0]]
+    runner = by_aux[order[1]] if len(order) > 1 else None
     # Every candidate the data cannot tell apart from Δτ_best, not only the runner-up: a
     # Δτ_best tied with most of the grid is decided by the seeds, not by the task.
     tied_with = [c["aux_delay"] for c in scored

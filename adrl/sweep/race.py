@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from adrl.errors import ConfigError
-from adrl.results import interquartile_mean, seed_score
+from adrl.results import interquartile_mean, rank_candidates, seed_score
 
 # Candidates are keyed by Δτ (None for algorithms without an auxiliary task).
 Candidate = int | None
@@ -339,9 +339,9 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             if not standing:  # every candidate failed: nothing left to compare
                 leader = None
                 return result((), finished=True)
-            # The leader: highest IQM score at this rung; an exact tie goes to the smaller Δτ
-            # (the order of ``cands``), so the choice never depends on dict or thread order.
-            leader = max(standing, key=lambda c: (mean_score(c, at), -cands.index(c)))
+            # The leader: adrl.results' ranking rule (highest IQM, an exact tie to the smaller
+            # Δτ), so the choice never depends on dict or thread order.
+            leader = rank_candidates({c: mean_score(c, at) for c in standing})[0]
             final = k == len(rungs) - 1
             for c in live:
                 if c == leader:

@@ -40,6 +40,7 @@ from adrl.results import (
     group_key,
     interquartile_mean,
     race_path,
+    rank_candidates,
     read_table,
     results_path,
     seed_score,
@@ -701,11 +702,11 @@ def best_aux_delays(table: pd.DataFrame, provisional: bool = False,
             aux=("aux_delay", "first"),
             score=("return_mean", lambda r, k=k: seed_score(r.to_numpy(dtype=float), k)))
         # Highest IQM over the seeds' scores; an exact tie goes to the smaller Δτ.
-        scores = per_seed.groupby(level=0).agg(
-            aux=("aux", "first"),
-            score=("score", lambda r: interquartile_mean(r.to_numpy(dtype=float))))
-        aux = scores.sort_values(["score", "aux"], ascending=[False, True])["aux"].iloc[0]
-        out[group_key(env, delay, noise, algo)] = None if pd.isna(aux) else int(aux)
+        iqms: dict[int | None, float] = {}
+        for a, rows in per_seed.groupby("aux", dropna=False):
+            iqms[None if pd.isna(a) else int(a)] = float(  # type: ignore[arg-type]
+                interquartile_mean(rows["score"].to_numpy(dtype=float)))
+        out[group_key(env, delay, noise, algo)] = rank_candidates(iqms)[0]
     return out
 
 
