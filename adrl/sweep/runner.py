@@ -1,15 +1,19 @@
-"""Run a sweep: one Ray Tune experiment and one Optuna study per group; resume; results table.
+"""Run a sweep: per group a race (or one Tune experiment with an Optuna pruner); resume.
 
     spec → for each (env, Δ, p, algo) group:
-             StudySearch (OptunaSearch: grid over Δτ, or TPE with extra hyper-parameters)
-             + OptunaPruningScheduler (an Optuna pruner; Δτ=0 protected) or Ray's ASHA
-             → Tuner(train_candidate, 1 CPU per trial, ``workers`` concurrent)
-             → SweepMonitor: results table rows, live progress, trial states
-         → results.parquet (atomic) + optuna.journal + tune/<group>/
+      race (the default):  run_race(table) → pending segments → one Tune round of
+             train_segment (1 CPU each, ``workers`` concurrent, rung checkpoints) → table
+             → run_race(table) … → race.json + an Optuna study mirroring the table
+      otherwise:  StudySearch (OptunaSearch: grid over Δτ, or TPE with extra
+             hyper-parameters) + OptunaPruningScheduler (a registered pruner; Δτ=0 protected)
+             or Ray's ASHA → Tuner(train_candidate, 1 CPU per trial)
+    → SweepMonitor (adrl.sweep.monitor): results table rows, live progress, trial states
+    → results.parquet (atomic) + optuna.journal + tune/<group>/
 
-Re-running the same command on the same directory resumes: finished groups are skipped,
-finished trials are kept, interrupted trials restart from their last checkpoint (Tune's
-``Tuner.restore``). A different spec is refused before Ray starts.
+Re-running the same command on the same directory resumes: finished groups are skipped; a race
+replays its decisions from the table and trains only what is missing, from rung checkpoints;
+otherwise finished trials are kept and interrupted ones restart from their last checkpoint
+(Tune's ``Tuner.restore``). A different spec is refused before Ray starts.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ import contextlib
 import dataclasses
 import json
 import logging
-import math
 import os
 import sys
 import time
@@ -29,31 +32,17 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import pandas as pd
-from ray.tune import Callback
 
 from adrl.results import (
-    COLUMNS,
-    GROUP_KEYS,
-    default_window,
-    empty_table,
     eval_steps,
-    group_key,
-    interquartile_mean,
     race_path,
-    rank_candidates,
-    read_table,
     results_path,
-    seed_score,
-    write_table,
 )
 from adrl.sweep import store
+from adrl.sweep.monitor import MonitorProxy, SweepMonitor, best_aux_delays, candidate_id
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
-
-# Beyond adrl.results.COLUMNS (kept by conform): Tune's trial id (a race's candidate id), and
-# the env constructor arguments as JSON ("{}" for none), so toy settings are recorded per row.
-EXTRA_COLUMNS = {"tune_trial_id": "string", "env_kwargs": "string"}
 
 
 class SweepInterrupted(RuntimeError):
@@ -440,11 +429,6 @@ def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: A
                 user_attrs=attrs))
 
 
-def candidate_id(aux: int | None) -> str:
-    """The results table's ``tune_trial_id`` of a race candidate (one id over its blocks)."""
-    return f"dt{'-' if aux is None else aux}"
-
-
 def _close_orphans(sweep_dir: Path, group: Group) -> None:
     """Mark Optuna trials left RUNNING by a killed driver (never known to Tune) as FAIL."""
     import optuna
@@ -456,286 +440,3 @@ def _close_orphans(sweep_dir: Path, group: Group) -> None:
         # does (tests/sweep/test_private_api.py watches it).
         study._storage.set_trial_user_attr(t._trial_id, "orphaned", True)
         study.tell(t.number, state=TrialState.FAIL)
-
-
-# ---------------------------------------------------------------------------- monitoring
-_ACTIVE: dict[str, SweepMonitor] = {}
-
-
-class SweepMonitor:
-    """Driver-side sink for every Tune result: table rows, trial states, progress lines."""
-
-    def __init__(self, spec: SweepSpec, sweep_dir: Path, plan: Plan, stream: TextIO,
-                 every_s: float):
-        from adrl.provenance import git_commit, package_versions
-
-        self.spec, self.sweep_dir, self.plan, self.stream = spec, sweep_dir, plan, stream
-        self.every_s = every_s
-        self.version = package_versions().get("adrl") or ""
-        self.commit = git_commit() or ""
-        self.rows: dict[tuple[str, int, int], dict[Any, Any]] = {}
-        self.states: dict[str, str] = {}
-        self.trial_stats: dict[str, dict[str, float]] = {}
-        self._hparams: dict[str, str] = {}
-        self.group: Group | None = None
-        self._last_write = self._last_print = 0.0
-        self._t0 = time.perf_counter()
-        self._steps0: int | None = None
-        self._race: tuple[Group, Any] | None = None  # the latest race state, for progress
-        path = results_path(sweep_dir)
-        if path.exists():
-            for row in read_table(path).to_dict("records"):
-                key = (str(row["tune_trial_id"]), int(row["seed"]), int(row["step"]))
-                self.rows[key] = row
-                self.states[str(row["tune_trial_id"])] = str(row["trial_state"])
-        _ACTIVE[str(sweep_dir)] = self
-
-    # ---------------------------------------------------------------- Tune events
-    def start_group(self, group: Group) -> None:
-        self.group = group
-
-    def on_result(self, trial: Any, result: dict[str, Any]) -> None:
-        if "seeds" not in result or self.group is None:
-            return
-        # A race segment reports its candidate (one id over its seed blocks, independent of
-        # Tune's random trial ids, so the table is the same on every run).
-        tid, step = str(result.get("candidate") or trial.trial_id), int(result[STEP])
-        records = json.loads(result["seeds"])
-        seeds = {int(rec["seed"]) for rec in records}
-        # A trial restarted from a checkpoint re-reports later steps: drop its stale rows.
-        for key in [k for k in self.rows if k[0] == tid and k[1] in seeds and k[2] > step]:
-            del self.rows[key]
-        aux = result["aux_delay"] if "candidate" in result else trial.config.get("aux_delay")
-        if tid not in self._hparams:  # resolving a TrialConfig builds env spaces: once per trial
-            extra = {} if "candidate" in result else \
-                {k: v for k, v in trial.config.items() if k != "aux_delay"}
-            self._hparams[tid] = json.dumps(dataclasses.asdict(self.spec.trial_config(
-                self.group, aux, self.spec.seeds[0], extra).hparams), sort_keys=True)
-        hp = self._hparams[tid]
-        for rec in records:
-            self.rows[(tid, int(rec["seed"]), step)] = {
-                "sweep": self.spec.name, "env": self.group.env, "delay": self.group.delay,
-                "aux_delay": aux, "noise": self.group.noise, "algo": self.group.algo,
-                "seed": int(rec["seed"]), "trial_id": f"{tid}-s{rec['seed']}", "step": step,
-                "return_mean": rec["return_mean"], "return_std": rec["return_std"],
-                "return_count": rec["return_count"], "total_steps": self.spec.budget.total_steps,
-                "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
-                "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
-                "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
-            }
-        self.trial_stats[trial.trial_id] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
-                                 "cpu_s": float(result.get("trial_cpu_s", math.nan)),
-                                 "env_steps": float(result.get("env_steps", 0))}
-        if "candidate" not in result:  # race states are set by the race, per seed block
-            self._set_state(tid, "RUNNING")
-        self.tick()
-
-    # ---------------------------------------------------------------- the race
-    def curves(self, group: Group) -> dict[Any, dict[int, dict[int, float]]]:
-        """The group's stored returns as the race reads them: Δτ → seed → step → return."""
-        out: dict[Any, dict[int, dict[int, float]]] = {}
-        for row in self.rows.values():
-            if (row["env"], row["delay"], row["noise"], row["algo"]) != (
-                    group.env, group.delay, group.noise, group.algo):
-                continue
-            aux = None if pd.isna(row["aux_delay"]) else int(row["aux_delay"])
-            out.setdefault(aux, {}).setdefault(int(row["seed"]), {})[int(row["step"])] = \
-                float(row["return_mean"])
-        return out
-
-    def set_race_states(self, group: Group, res: Any, settings: Any, seeds: tuple[int, ...],
-                        total_steps: int, failed: frozenset[Any]) -> None:
-        """Each (candidate, seed)'s rows take its seed block's state in the race."""
-        from adrl.sweep.race import seed_blocks
-
-        state_of: dict[tuple[str, int], str] = {}
-        for b, block in enumerate(seed_blocks(settings, seeds)):
-            for aux in group.aux_delays:
-                reached = res.block_reached.get((aux, b), 0)
-                if aux in failed:
-                    state = "FAILED"
-                elif reached >= total_steps:
-                    state = "COMPLETE"
-                elif aux in res.dropped or res.finished:
-                    state = "PRUNED"
-                else:
-                    state = "RUNNING"
-                for seed in block:
-                    state_of[(candidate_id(aux), seed)] = state
-        for (tid, seed, _), row in self.rows.items():
-            if (tid, seed) in state_of and row["env"] == group.env and \
-                    row["delay"] == group.delay and row["noise"] == group.noise and \
-                    row["algo"] == group.algo:
-                row["trial_state"] = state_of[(tid, seed)]
-        self._race = (group, res)
-
-    def on_end(self, trial: Any, failed: bool) -> None:
-        """A trial stopped: its state is whatever the Optuna study recorded (the truth)."""
-        if "work" in trial.config:  # a race segment: the race sets the states
-            self.flush()
-            return
-        state = self._optuna_states().get(trial.trial_id)
-        if state is None:
-            state = "FAILED" if failed else "RUNNING"
-        self._set_state(trial.trial_id, state)
-        self.flush()
-
-    def reconcile(self, group: Group) -> int:
-        """Set every trial's table state from the group's Optuna study.
-
-        Returns:
-            How many of the group's trials have finished (COMPLETE, PRUNED or FAILED).
-        """
-        self.group = group
-        states = self._optuna_states()
-        for tid, state in states.items():
-            self._set_state(tid, state)
-        return sum(state != "RUNNING" for state in states.values())
-
-    def _optuna_states(self) -> dict[str, str]:
-        """Tune trial id → table state, from the current group's study in the journal."""
-        import optuna
-
-        if self.group is None:
-            return {}
-        try:
-            study = optuna.load_study(study_name=self.group.key,
-                                      storage=store.open_storage(self.sweep_dir))
-        except KeyError:  # the study does not exist yet
-            return {}
-        names = {"COMPLETE": "COMPLETE", "PRUNED": "PRUNED", "FAIL": "FAILED"}
-        out = {}
-        for t in study.get_trials(deepcopy=False):
-            tid = t.user_attrs.get("tune_trial_id")
-            if tid is not None and not t.user_attrs.get("orphaned"):
-                out[str(tid)] = names.get(t.state.name, "RUNNING")
-        return out
-
-    # ---------------------------------------------------------------- output
-    def _set_state(self, tid: str, state: str) -> None:
-        self.states[tid] = state
-        for key, row in self.rows.items():
-            if key[0] == tid:
-                row["trial_state"] = state
-
-    def table(self) -> pd.DataFrame:
-        if not self.rows:
-            return empty_table().assign(**{c: pd.Series(dtype=t) for c, t in EXTRA_COLUMNS.items()})
-        df = pd.DataFrame(list(self.rows.values()))
-        if "env_kwargs" not in df:  # rows of a table written before the column existed
-            df["env_kwargs"] = "{}"
-        df["env_kwargs"] = df["env_kwargs"].fillna("{}")
-        df = df.sort_values(["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id",
-                             "seed", "step"], kind="stable", na_position="first")
-        return df[[*COLUMNS, *EXTRA_COLUMNS]].astype(EXTRA_COLUMNS).reset_index(drop=True)
-
-    def flush(self) -> None:
-        write_table(self.table(), results_path(self.sweep_dir))
-        self._last_write = time.perf_counter()
-
-    def tick(self) -> None:
-        # Written at every result, before Tune registers the result's checkpoint: a driver
-        # killed at any moment leaves a table holding every step a resume will not redo.
-        self.flush()
-        now = time.perf_counter()
-        if now - self._last_print >= self.every_s:
-            self._last_print = now
-            print(self.progress_line(), file=self.stream, flush=True)
-
-    def progress_line(self) -> str:
-        counts = {s: 0 for s in ("RUNNING", "COMPLETE", "PRUNED", "FAILED")}
-        for state in self.states.values():
-            counts[state] = counts.get(state, 0) + 1
-        steps = sum(int(r["step"]) for r in self._latest_rows())
-        if self._steps0 is None:
-            self._steps0 = steps
-        elapsed = time.perf_counter() - self._t0
-        rate = (steps - self._steps0) / max(elapsed, 1e-9)
-        left = max(self.plan.env_steps - steps, 0)
-        eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
-        if self._race is not None:
-            group, res = self._race
-            dropped = ", ".join(str(c) for c in res.dropped) or "none"
-            return (f"[sweep] race {group.key}: {len(res.plausible)} of "
-                    f"{len(group.aux_delays)} candidates in (dropped: {dropped}), "
-                    f"{sum(res.env_steps.values()):,} env steps = {res.spend:.0%} of the full "
-                    f"grid so far; leader Δτ={res.best}; {len(res.pending)} segment(s) in this "
-                    f"round; ETA ≤ {eta}")
-        best = best_aux_delays(self.table(), provisional=True, window=self.spec.window)
-        best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
-        done = counts["COMPLETE"] + counts["PRUNED"] + counts["FAILED"]
-        return (f"[sweep] trials {done}/{self.plan.trials} done (complete {counts['COMPLETE']}, "
-                f"pruned {counts['PRUNED']}, failed {counts['FAILED']}), running "
-                f"{counts['RUNNING']}; best so far {best_s}; ETA ≤ {eta}")
-
-    def _latest_rows(self) -> list[dict[str, Any]]:
-        latest: dict[tuple[str, int], dict[str, Any]] = {}
-        for (tid, seed, step), row in self.rows.items():
-            if (tid, seed) not in latest or step > latest[(tid, seed)]["step"]:
-                latest[(tid, seed)] = row
-        return list(latest.values())
-
-
-def best_aux_delays(table: pd.DataFrame, provisional: bool = False,
-                    window: int | None = None) -> dict[str, Any]:
-    """Per group: the Δτ whose seeds' scores have the highest IQM (the report's rule).
-
-    A seed's score is :func:`adrl.results.seed_score` (the mean of its last ``window``
-    evaluations; None: those in the last 10 % of the budget). Only COMPLETE candidates count
-    (pruned ones stopped early). With ``provisional`` a group without a completed candidate
-    reports its current leader on what it has.
-    """
-    out: dict[str, Any] = {}
-    if table.empty:
-        return out
-    for key, g in table.groupby(list(GROUP_KEYS), sort=False):
-        env, delay, noise, algo = (str(key[0]), int(key[1]), float(key[2]),  # type: ignore[call-overload, arg-type]
-                                   str(key[3]))
-        done = g[g["trial_state"] == "COMPLETE"]
-        pool = done if not done.empty else (g if provisional else done)
-        pool = pool[pool["return_mean"].notna()]
-        if pool.empty:
-            continue
-        interval = int(pool["step"].min())
-        k = window or default_window(int(pool["total_steps"].iloc[0]), max(1, interval))
-        per_seed = pool.sort_values("step").groupby(["tune_trial_id", "seed"]).agg(
-            aux=("aux_delay", "first"),
-            score=("return_mean", lambda r, k=k: seed_score(r.to_numpy(dtype=float), k)))
-        # Highest IQM over the seeds' scores; an exact tie goes to the smaller Δτ.
-        iqms: dict[int | None, float] = {}
-        for a, rows in per_seed.groupby("aux", dropna=False):
-            iqms[None if pd.isna(a) else int(a)] = float(  # type: ignore[arg-type]
-                interquartile_mean(rows["score"].to_numpy(dtype=float)))
-        out[group_key(env, delay, noise, algo)] = rank_candidates(iqms)[0]
-    return out
-
-
-class MonitorProxy(Callback):
-    """Tune callback forwarding to the live :class:`SweepMonitor` of a sweep directory.
-
-    Tune pickles its callbacks with the experiment; after a resume the unpickled proxy finds
-    the new process's monitor by the sweep directory instead of carrying stale state.
-    """
-
-    def __init__(self, key: str):
-        self.key = key
-
-    def _monitor(self) -> SweepMonitor | None:
-        return _ACTIVE.get(self.key)
-
-    def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict,
-                        **info: Any) -> None:
-        m = self._monitor()
-        if m is not None:
-            m.on_result(trial, result)
-
-    def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        m = self._monitor()
-        if m is not None:
-            m.on_end(trial, failed=False)
-
-    def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        m = self._monitor()
-        if m is not None:
-            m.on_end(trial, failed=True)
-

@@ -1,4 +1,4 @@
-"""The sweep's "best Δτ" uses the report's rule (IQM of the seeds' final returns)."""
+"""adrl.sweep.monitor: the sweep's "best Δτ" uses the report's rules (window score, IQM, ties)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pandas as pd
 
 from adrl.report.load import paper_references, trial_summary
 from adrl.report.tables import analyze
-from adrl.sweep.runner import best_aux_delays
+from adrl.sweep.monitor import best_aux_delays
 from tests.report.report_synth import BUDGET, ramp, trial_rows
 
 
