@@ -36,6 +36,7 @@ from adrl.sweep import store
 from adrl.sweep.plan import Plan
 from adrl.sweep.pruning import STEP
 from adrl.sweep.spec import Group, SweepSpec
+from adrl.sweep.trainable import candidate_params
 
 # Beyond adrl.results.COLUMNS (kept by conform): Tune's trial id (a race's candidate id), and
 # the env constructor arguments as JSON ("{}" for none), so toy settings are recorded per row.
@@ -93,10 +94,8 @@ class SweepMonitor:
         # A trial restarted from a checkpoint re-reports later steps: drop its stale rows.
         for key in [k for k in self.rows if k[0] == tid and k[1] in seeds and k[2] > step]:
             del self.rows[key]
-        aux = result["aux_delay"] if "candidate" in result else trial.config.get("aux_delay")
+        aux, extra = candidate_params(trial.config)
         if tid not in self._hparams:  # resolving a TrialConfig builds env spaces: once per trial
-            extra = {} if "candidate" in result else \
-                {k: v for k, v in trial.config.items() if k != "aux_delay"}
             self._hparams[tid] = json.dumps(dataclasses.asdict(self.spec.trial_config(
                 self.group, aux, self.spec.seeds[0], extra).hparams), sort_keys=True)
         hp = self._hparams[tid]

@@ -35,7 +35,14 @@ __all__ = ["candidate_params", "eval_steps", "segment_checkpoint", "train_candid
 
 
 def candidate_params(config: Mapping[str, Any]) -> tuple[int | None, dict[str, Any]]:
-    """Split a Tune config into (Δτ, searched hyper-parameter overrides)."""
+    """Split a Tune config into (Δτ, searched hyper-parameter overrides).
+
+    The one place that knows both config shapes: a candidate trial's ``{"aux_delay": …,
+    <searched keys>}`` and a race segment's ``{"work": {"aux_delay": …, …}}`` (a race searches
+    no hyper-parameters).
+    """
+    if "work" in config:
+        return config["work"]["aux_delay"], {}
     extra = {k: v for k, v in config.items() if k != "aux_delay"}
     return config.get("aux_delay"), extra
 
@@ -196,9 +203,10 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, group: Group,
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     work = config["work"]
-    aux, seeds = work["aux_delay"], tuple(int(s) for s in work["seeds"])
+    aux, extra = candidate_params(config)
+    seeds = tuple(int(s) for s in work["seeds"])
     start, stop = int(work["start"]), int(work["stop"])
-    configs = [spec.trial_config(group, aux, seed) for seed in seeds]
+    configs = [spec.trial_config(group, aux, seed, extra) for seed in seeds]
     root = Path(ckpt_root)
     resume = [segment_checkpoint(root, aux, s, start) if start > 0 else None for s in seeds]
     for seed, path in zip(seeds, resume, strict=True):

@@ -104,3 +104,9 @@ def test_a_seed_that_raises_fails_the_trial(tmp_path, monkeypatch):
     with pytest.raises(DivergenceError, match="diverged"):
         train_candidate({"aux_delay": 0}, spec=spec, group=spec.groups[0])
     assert cap.reports == []  # no half-seeded score ever reaches the pruner
+
+
+def test_candidate_params_of_a_race_segment():
+    work = {"aux_delay": 3, "block": 1, "seeds": [3, 4], "start": 100, "stop": 200}
+    assert candidate_params({"work": work}) == (3, {})
+    assert candidate_params({"aux_delay": 2, "lr": 0.1}) == (2, {"lr": 0.1})
