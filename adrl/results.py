@@ -23,6 +23,16 @@ evaluation of a trial (long format):
     adrl_version  string    provenance
     git_commit    string    provenance (may be empty)
 
+Optional columns (``OPTIONAL_COLUMNS``; the sweep writes them, :func:`conform` keeps them):
+
+    tune_trial_id string    the sweep's candidate id (a race candidate: ``dt<Δτ>`` over its
+                            seed blocks; otherwise Tune's trial id)
+    env_kwargs    string    JSON of the env constructor arguments (``"{}"`` for none)
+    <diagnostic>  float64   one column per training diagnostic an agent's ``metrics()``
+                            names (losses, α, α^τ, Q means, ε, lr, disagree, aux_taken, …),
+                            empty where it did not report it; a name the schema already
+                            uses gets the prefix ``metric_`` (:func:`diagnostic_columns`)
+
 A (env, delay, noise, algo) tuple is a *group*: Δτ candidates are only compared within one.
 Writes are atomic (temp file + rename), so a crash never leaves a corrupt table. The same
 sweep directory holds the Optuna journal (``JOURNAL_FILE``), whose PRUNED/COMPLETE states the
@@ -45,6 +55,8 @@ RESULTS_FILE = "results.parquet"
 JOURNAL_FILE = "optuna.journal"
 TRIAL_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAILED")
 GROUP_KEYS = ("env", "delay", "noise", "algo")
+
+OPTIONAL_COLUMNS: dict[str, str] = {"tune_trial_id": "string", "env_kwargs": "string"}
 
 COLUMNS: dict[str, str] = {
     "sweep": "string",
@@ -218,3 +230,14 @@ def rank_candidates(iqm_by_aux: dict[int | None, float]) -> list[int | None]:
         return (-iqm if np.isfinite(iqm) else np.inf, np.inf if aux is None else float(aux))
 
     return [aux for aux, _ in sorted(iqm_by_aux.items(), key=key)]
+
+
+def metric_column(name: str) -> str:
+    """The column of an agent diagnostic: its own name, ``metric_<name>`` if the schema has it."""
+    return f"metric_{name}" if name in COLUMNS or name in OPTIONAL_COLUMNS else name
+
+
+def diagnostic_columns(df: pd.DataFrame) -> list[str]:
+    """The diagnostic columns of a results table: every column beyond the schema's."""
+    known = {*COLUMNS, *OPTIONAL_COLUMNS}
+    return [c for c in df.columns if c not in known]

@@ -277,21 +277,38 @@ def _set_torch_threads(n: int) -> None:
 
 
 class CsvEvalSink:
-    """Appends each evaluation to ``evals.csv`` (header once, flushed per row)."""
+    """Writes ``evals.csv``: EVAL_COLUMNS, then one column per training diagnostic.
+
+    Diagnostics are named as the agent's ``metrics()`` names them, in order of first
+    appearance; a value an agent did not report at an evaluation is left empty. An agent may
+    start reporting a diagnostic late (a loss once learning starts), so the file is rewritten
+    whole at every evaluation (atomically: a temp file renamed over it) with the union of the
+    columns; evaluations are few, so this costs nothing next to training.
+    """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self._file: TextIO = self.path.open("w", newline="")
-        self._writer = csv.DictWriter(self._file, fieldnames=EVAL_COLUMNS)
-        self._writer.writeheader()
-        self._file.flush()
+        self.rows: list[dict[str, Any]] = []
+        self.columns: list[str] = list(EVAL_COLUMNS)
+        self._write()
 
     def __call__(self, record: EvalRecord, trial: Trial) -> None:
-        self._writer.writerow(record.row())
-        self._file.flush()
+        for name in record.metrics:
+            if name not in self.columns:
+                self.columns.append(name)
+        self.rows.append({**record.row(), **record.metrics})
+        self._write()
+
+    def _write(self) -> None:
+        tmp = self.path.with_name(f".{self.path.name}.tmp{os.getpid()}")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.columns, restval="")
+            writer.writeheader()
+            writer.writerows(self.rows)
+        os.replace(tmp, self.path)
 
     def close(self) -> None:
-        self._file.close()
+        return None
 
 
 class Progress:
@@ -384,7 +401,8 @@ def train_in_dir(config: TrialConfig, out: str | Path, *,
     """Run one trial into the run directory ``out`` (what ``adrl train`` writes).
 
     Checks ``out`` (:func:`check_run_dir`), writes ``config.json`` (:func:`run_metadata`),
-    streams ``evals.csv`` and saves ``checkpoint/`` after the final evaluation.
+    streams ``evals.csv`` (returns and every training diagnostic) and TensorBoard scalars
+    (``tb/``, :mod:`adrl.tb`), and saves ``checkpoint/`` after the final evaluation.
 
     Returns:
         The trial's evaluation records.
@@ -394,10 +412,15 @@ def train_in_dir(config: TrialConfig, out: str | Path, *,
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(run_metadata(config), indent=2) + "\n")
     sink = CsvEvalSink(out / "evals.csv")
+    from adrl.tb import TB_DIR, ScalarWriter
+
+    shutil.rmtree(out / TB_DIR, ignore_errors=True)  # a re-run writes the whole curve again
+    board = ScalarWriter(out / TB_DIR)
     checkpoint = out / "checkpoint"
 
     def on_eval(record: EvalRecord, trial: Trial) -> None:
         sink(record, trial)
+        board.write(record.step, record.return_mean, record.return_std, record.metrics)
         if record.step == config.total_steps:
             trial.save(checkpoint)
 
@@ -405,6 +428,7 @@ def train_in_dir(config: TrialConfig, out: str | Path, *,
         return run_trial(config, on_eval, progress=progress)
     finally:
         sink.close()
+        board.close()
 
 
 def _resolved(config: TrialConfig) -> dict[str, Any]:

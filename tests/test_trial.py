@@ -69,3 +69,77 @@ def test_restore_refuses_other_config(tmp_path) -> None:
     trial.save(tmp_path / "c")
     with pytest.raises(ValueError, match="different config"):
         Trial.restore(config(total_steps=200, seed=9), tmp_path / "c")
+
+
+def test_train_in_dir_writes_every_diagnostic_to_evals_csv_and_tensorboard(tmp_path) -> None:
+    import csv
+
+    from adrl.tb import read_scalars
+    from adrl.trial import EVAL_COLUMNS, train_in_dir
+
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
+                      total_steps=600, eval_interval=200, eval_episodes=1)
+    records = train_in_dir(cfg, tmp_path / "run")
+    rows = list(csv.DictReader((tmp_path / "run" / "evals.csv").open()))
+    header = list(rows[0])
+    assert header[:len(EVAL_COLUMNS)] == list(EVAL_COLUMNS)
+    names = list(records[-1].metrics)
+    assert names and set(names) <= set(header)  # td_abs, q_states, epsilon, ...
+    for row, rec in zip(rows, records, strict=True):
+        for name, value in rec.metrics.items():
+            assert float(row[name]) == pytest.approx(value)
+    board = read_scalars(tmp_path / "run" / "tb")
+    assert [s for s, _ in board["eval/return_mean"]] == [200, 400, 600]
+    assert [v for _, v in board["eval/return_mean"]] == pytest.approx(
+        [r.return_mean for r in records], rel=1e-6)
+    for name in names:
+        assert [v for _, v in board[f"train/{name}"]] == pytest.approx(
+            [r.metrics[name] for r in records], rel=1e-6, abs=1e-6)
+
+
+def test_a_diagnostic_appearing_late_gets_its_column_and_earlier_rows_stay_empty(
+        tmp_path) -> None:
+    import csv
+
+    from adrl.trial import CsvEvalSink, EvalRecord
+
+    sink = CsvEvalSink(tmp_path / "evals.csv")
+    sink(EvalRecord(1, 0.0, 0.0, 1, 0.0, 0.0, {"eps": 1.0}), None)  # type: ignore[arg-type]
+    sink(EvalRecord(2, 1.0, 0.0, 1, 0.0, 0.0, {"eps": 0.5, "loss": 2.0}), None)  # type: ignore[arg-type]
+    rows = list(csv.DictReader((tmp_path / "evals.csv").open()))
+    assert [r["loss"] for r in rows] == ["", "2.0"] and [r["eps"] for r in rows] == ["1.0", "0.5"]
+
+
+def test_a_nan_diagnostic_raises_before_anything_is_written(tmp_path) -> None:
+    import csv
+
+    from adrl.errors import DivergenceError
+    from adrl.trial import train_in_dir
+
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
+                      total_steps=600, eval_interval=200, eval_episodes=1)
+    real = Trial.__init__
+
+    def poisoned(self: Trial, config: TrialConfig) -> None:
+        real(self, config)
+        calls = {"n": 0}
+        metrics = self.agent.metrics
+
+        def bad() -> dict[str, float]:
+            calls["n"] += 1
+            out = dict(metrics())
+            if calls["n"] >= 2:  # the second evaluation diverges
+                out["td_abs"] = float("nan")
+            return out
+        self.agent.metrics = bad  # type: ignore[method-assign]
+
+    import unittest.mock
+
+    with unittest.mock.patch.object(Trial, "__init__", poisoned), \
+            pytest.raises(DivergenceError, match="td_abs"):
+        train_in_dir(cfg, tmp_path / "run")
+    rows = list(csv.DictReader((tmp_path / "run" / "evals.csv").open()))
+    assert [int(r["step"]) for r in rows] == [200]  # the diverged evaluation never got in
+    from adrl.tb import read_scalars
+
+    assert [s for s, _ in read_scalars(tmp_path / "run" / "tb")["eval/return_mean"]] == [200]

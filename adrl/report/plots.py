@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from adrl.report import stats
 from adrl.report.load import GROUP, GroupKey, Reference, group_key
 from adrl.report.tables import Analysis, group_label
+from adrl.results import diagnostic_columns
 
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 DPI = 110
@@ -211,9 +212,54 @@ def all_plots(
         ref = refs.get(key)
         paths.append(learning_curves(g, key, ref, out / f"curves_{slug(*key)}.png"))
         paths.append(sample_efficiency(g, key, ref, out / f"efficiency_{slug(*key)}.png"))
+        diag = diagnostics(g, key, out / f"diagnostics_{slug(*key)}.png")
+        if diag is not None:
+            paths.append(diag)
     if len(a.best_aux_delay):
         paths.append(best_vs_delay(a, out / "best_aux_delay_vs_delay.png"))
     per = a.per_aux_delay[a.per_aux_delay["n_seeds"] > 0]
     for hkey, g in per.groupby(["env", "noise", "algo", "total_steps"], sort=True):
         paths.append(heatmap(g, tuple(hkey), out / f"heatmap_{slug(*hkey)}.png"))
     return paths
+
+
+def diagnostics(table: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path | None:
+    """Small multiples: each training diagnostic against env steps, one line per Δτ.
+
+    Mean over the group's seeds (all states: a diagnostic of a pruned seed is still what it
+    logged), shaded ± one std. None when the table holds no diagnostic column.
+
+    Args:
+        table: the results table rows of this group.
+        key: the group (env, Δ, p, algo, budget).
+        path: PNG to write.
+    """
+    names = [c for c in diagnostic_columns(table) if table[c].notna().any()]
+    if not names:
+        return None
+    cols = min(3, len(names))
+    rows = (len(names) + cols - 1) // cols
+    fig = Figure(figsize=(4.0 * cols, 2.8 * rows))
+    colors = matplotlib.colormaps["viridis"]
+    auxes = sorted(int(a) for a in table["aux_delay"].dropna().unique())
+    for k, name in enumerate(names):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        for i, aux in enumerate(auxes):
+            color = colors(i / max(1, len(auxes) - 1) * 0.9)
+            by_step = table[table["aux_delay"] == aux].groupby("step")[name]
+            mean = by_step.mean()
+            if mean.notna().any():
+                std = by_step.std(ddof=0).fillna(0.0).to_numpy()
+                steps = np.asarray(mean.index, dtype=float)
+                ax.plot(steps, mean.to_numpy(), color=color, lw=1.5, label=f"Δτ={aux}")
+                ax.fill_between(steps, mean.to_numpy() - std, mean.to_numpy() + std,
+                                color=color, alpha=0.2, lw=0)
+        ax.set_title(name, fontsize=9)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, fontsize=7, loc="upper right")
+    fig.suptitle(f"Training diagnostics — {group_label(key)} (mean ± std over seeds)",
+                 fontsize=10)
+    return _save(fig, path)

@@ -22,10 +22,13 @@ from ray.tune import Callback
 from adrl.results import (
     COLUMNS,
     GROUP_KEYS,
+    OPTIONAL_COLUMNS,
     default_window,
+    diagnostic_columns,
     empty_table,
     group_key,
     interquartile_mean,
+    metric_column,
     rank_candidates,
     read_table,
     results_path,
@@ -38,9 +41,9 @@ from adrl.sweep.pruning import STEP
 from adrl.sweep.spec import Group, SweepSpec
 from adrl.sweep.trainable import candidate_params
 
-# Beyond adrl.results.COLUMNS (kept by conform): Tune's trial id (a race's candidate id), and
-# the env constructor arguments as JSON ("{}" for none), so toy settings are recorded per row.
-EXTRA_COLUMNS = {"tune_trial_id": "string", "env_kwargs": "string"}
+# Beyond adrl.results.COLUMNS (documented there; kept by conform): the candidate id and the
+# env constructor arguments; diagnostics follow them.
+EXTRA_COLUMNS = OPTIONAL_COLUMNS
 
 
 def candidate_id(aux: int | None) -> str:
@@ -71,9 +74,15 @@ class SweepMonitor:
         self._t0 = time.perf_counter()
         self._steps0: int | None = None
         self._race: tuple[Group, Any] | None = None  # the latest race state, for progress
+        # Diagnostic columns in order of first appearance, and one TensorBoard writer per
+        # (group, candidate, seed): <sweep>/tb/<group>/dt<Δτ>-s<seed>/.
+        self.metric_columns: dict[str, None] = {}
+        self._boards: dict[tuple[str, str, int], Any] = {}
         path = results_path(sweep_dir)
         if path.exists():
-            for row in read_table(path).to_dict("records"):
+            old = read_table(path)
+            self.metric_columns.update(dict.fromkeys(diagnostic_columns(old)))
+            for row in old.to_dict("records"):
                 key = (str(row["tune_trial_id"]), int(row["seed"]), int(row["step"]))
                 self.rows[key] = row
                 self.states[str(row["tune_trial_id"])] = str(row["trial_state"])
@@ -100,6 +109,10 @@ class SweepMonitor:
                 self.group, aux, self.spec.seeds[0], extra).hparams), sort_keys=True)
         hp = self._hparams[tid]
         for rec in records:
+            diag = {metric_column(k): float(v) for k, v in rec.get("metrics", {}).items()}
+            self.metric_columns.update(dict.fromkeys(diag))
+            self._board(tid, aux, int(rec["seed"])).write(
+                step, rec["return_mean"], rec["return_std"], rec.get("metrics", {}))
             self.rows[(tid, int(rec["seed"]), step)] = {
                 "sweep": self.spec.name, "env": self.group.env, "delay": self.group.delay,
                 "aux_delay": aux, "noise": self.group.noise, "algo": self.group.algo,
@@ -109,6 +122,7 @@ class SweepMonitor:
                 "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
                 "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
                 "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
+                **diag,
             }
         self.trial_stats[trial.trial_id] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
                                  "cpu_s": float(result.get("trial_cpu_s", math.nan)),
@@ -116,6 +130,22 @@ class SweepMonitor:
         if "candidate" not in result:  # race states are set by the race, per seed block
             self._set_state(tid, "RUNNING")
         self.tick()
+
+    def _board(self, tid: str, aux: Any, seed: int) -> Any:
+        from adrl.tb import TB_DIR, ScalarWriter
+
+        assert self.group is not None
+        key = (self.group.key, tid, seed)
+        if key not in self._boards:
+            run = f"dt{'-' if aux is None else aux}-s{seed}"
+            self._boards[key] = ScalarWriter(self.sweep_dir / TB_DIR / self.group.key / run)
+        return self._boards[key]
+
+    def close(self) -> None:
+        """Close the TensorBoard writers (the table is flushed by :meth:`flush`)."""
+        for board in self._boards.values():
+            board.close()
+        self._boards.clear()
 
     # ---------------------------------------------------------------- the race
     def curves(self, group: Group) -> dict[Any, dict[int, dict[int, float]]]:
@@ -214,7 +244,13 @@ class SweepMonitor:
         df["env_kwargs"] = df["env_kwargs"].fillna("{}")
         df = df.sort_values(["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id",
                              "seed", "step"], kind="stable", na_position="first")
-        return df[[*COLUMNS, *EXTRA_COLUMNS]].astype(EXTRA_COLUMNS).reset_index(drop=True)
+        metrics = list(self.metric_columns)
+        for c in metrics:
+            if c not in df:
+                df[c] = float("nan")
+        out = df[[*COLUMNS, *EXTRA_COLUMNS, *metrics]].astype(
+            {**EXTRA_COLUMNS, **dict.fromkeys(metrics, "float64")})
+        return out.reset_index(drop=True)
 
     def flush(self) -> None:
         write_table(self.table(), results_path(self.sweep_dir))

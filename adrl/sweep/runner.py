@@ -103,28 +103,31 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
     t0 = time.perf_counter()
     monitor = SweepMonitor(spec, sweep_dir, plan, stream, progress_every_s)
     answers: dict[str, dict[str, Any]] = {}
-    with ray_session(sweep_dir, workers, address, verbose) as n_cpus:
-        n_workers = workers or n_cpus
-        for group in spec.groups:
-            done_mark = store.tune_root(sweep_dir) / group.key / store.DONE_MARK
-            if done_mark.exists():
-                print(f"[sweep] {group.key}: already finished, kept", file=stream)
-                continue
-            if spec.race is not None:
-                answers[group.key] = _run_race_group(spec, group, sweep_dir, n_workers,
-                                                     monitor, verbose)
+    try:
+        with ray_session(sweep_dir, workers, address, verbose) as n_cpus:
+            n_workers = workers or n_cpus
+            for group in spec.groups:
+                done_mark = store.tune_root(sweep_dir) / group.key / store.DONE_MARK
+                if done_mark.exists():
+                    print(f"[sweep] {group.key}: already finished, kept", file=stream)
+                    continue
+                if spec.race is not None:
+                    answers[group.key] = _run_race_group(spec, group, sweep_dir, n_workers,
+                                                         monitor, verbose)
+                    monitor.flush()
+                    done_mark.write_text("done\n")
+                    continue
+                _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
+                finished = monitor.reconcile(group)
                 monitor.flush()
+                if finished < spec.num_samples:  # Tune returned early: Ctrl-C
+                    raise SweepInterrupted(
+                        f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
+                        "command to resume")
+                _close_orphans(sweep_dir, group)
                 done_mark.write_text("done\n")
-                continue
-            _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
-            finished = monitor.reconcile(group)
-            monitor.flush()
-            if finished < spec.num_samples:  # Tune returned early: Ctrl-C
-                raise SweepInterrupted(
-                    f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
-                    "command to resume")
-            _close_orphans(sweep_dir, group)
-            done_mark.write_text("done\n")
+    finally:
+        monitor.close()  # TensorBoard writers
     monitor.flush()
     table = monitor.table()
     best = best_aux_delays(table, window=spec.window)
@@ -237,6 +240,8 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
             space=_search_space(spec, group), metric=METRIC, mode="max",
             sampler=_sampler(spec, group), study_name=group.key,
             storage=store.open_storage(sweep_dir), total_steps=spec.budget.total_steps)
+        for k, v in study_attrs(spec, group).items():  # optuna-dashboard shows what it is
+            searcher.study.set_user_attr(k, v)
         pruner = make_pruner(spec.pruner, spec.pruner_args, spec.budget)
         kind = entry(spec.pruner).kind
         scheduler: Any
@@ -338,7 +343,7 @@ def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int
         store.prune_checkpoints(ckpt_root)
     answer = race_answer(group, res, settings)
     write_answer(sweep_dir, group.key, answer)
-    _write_race_study(sweep_dir, group, monitor.table(), res, settings, spec.seeds)
+    _write_race_study(sweep_dir, group, monitor.table(), res, spec)
     store.drop_checkpoints(ckpt_root)  # the race is decided: no segment will start again
     return answer
 
@@ -380,8 +385,16 @@ def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def study_attrs(spec: SweepSpec, group: Group) -> dict[str, Any]:
+    """What a group's Optuna study carries as user attrs (optuna-dashboard shows them)."""
+    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
+            "total_steps": spec.budget.total_steps, "profile": spec.budget.profile,
+            "pruner": spec.pruner, "sweep": spec.name,
+            "env_kwargs": dict(spec.env_kwargs)}
+
+
 def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
-                      settings: Any, seeds: tuple[int, ...]) -> None:
+                      spec: SweepSpec) -> None:
     """Mirror the finished race into the group's Optuna study (public API only).
 
     One Optuna trial per (candidate, seed block): its intermediate values are the block's
@@ -399,8 +412,8 @@ def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: A
     with contextlib.suppress(KeyError):
         optuna.delete_study(study_name=group.key, storage=storage)
     study = optuna.create_study(study_name=group.key, storage=storage, direction="maximize")
-    study.set_user_attr("group", {"env": group.env, "delay": group.delay,
-                                  "noise": group.noise, "algo": group.algo})
+    for k, v in study_attrs(spec, group).items():
+        study.set_user_attr(k, v)
     rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
                  & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
     dist: dict[str, BaseDistribution] = {
@@ -408,7 +421,7 @@ def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: A
     total = int(rows["total_steps"].max()) if not rows.empty else 0
     for aux in group.aux_delays:
         tid = candidate_id(aux)
-        for b, block in enumerate(seed_blocks(settings, seeds)):
+        for b, block in enumerate(seed_blocks(spec.race, spec.seeds)):
             part = rows[(rows["tune_trial_id"] == tid) & rows["seed"].isin(block)]
             if part.empty:
                 continue

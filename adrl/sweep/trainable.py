@@ -167,7 +167,8 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
     returns = np.array([r.return_mean for r in records], dtype=np.float64)
     per_seed = [
         {"seed": seed, "return_mean": r.return_mean, "return_std": r.return_std,
-         "return_count": r.return_count, "wall_s": r.wall_s, "env_steps_per_s": r.env_steps_per_s}
+         "return_count": r.return_count, "wall_s": r.wall_s, "env_steps_per_s": r.env_steps_per_s,
+         "metrics": dict(r.metrics)}
         for seed, r in zip(seeds, records, strict=True)
     ]
     return {

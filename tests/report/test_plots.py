@@ -123,3 +123,28 @@ def test_all_plots_writes_two_figures_per_ad_group_plus_summaries(golden, tmp_pa
         "heatmap_Hopper-v4_0.0_ad-sac_4000.png", "heatmap_toy-stochastic_0.1_ad-ql_4000.png"]
     assert all(p.read_bytes()[:8] == PNG for p in paths)
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == names
+
+
+def test_diagnostics_small_multiples_one_panel_per_diagnostic_mean_over_seeds(
+        golden, figures, tmp_path):
+    table, _, _ = golden
+    g = _group(table).copy()
+    # two diagnostics: "loss" = 10·Δτ + seed at every step, "eps" only reported by Δτ = 1
+    g["loss"] = 10.0 * g["aux_delay"].astype(float) + g["seed"].astype(float)
+    g["eps"] = np.where(g["aux_delay"] == 1, 0.5, np.nan)
+    key = ("toy-stochastic", 4, 0.1, "ad-ql", BUDGET)
+    path = plots.diagnostics(g, key, tmp_path / "d.png")
+    assert path is not None and path.read_bytes()[:8] == PNG
+    fig = figures["d.png"]
+    axes = fig.axes  # type: ignore[attr-defined]
+    assert [ax.get_title() for ax in axes] == ["loss", "eps"]
+    lines = {ln.get_label(): ln.get_ydata() for ln in axes[0].get_lines()}
+    for aux in sorted(g["aux_delay"].dropna().unique()):
+        rows = g[g["aux_delay"] == aux]
+        # at each step: 10·Δτ + the mean id of the seeds that evaluated there (a pruned
+        # trial's seed drops out after it stopped)
+        want = [10.0 * aux + np.mean(sorted(set(rows[rows["step"] == s]["seed"])))
+                for s in sorted(rows["step"].unique())]
+        np.testing.assert_allclose(lines[f"Δτ={int(aux)}"], want)
+    assert [ln.get_label() for ln in axes[1].get_lines()] == ["Δτ=1"]
+    assert plots.diagnostics(_group(table), key, tmp_path / "none.png") is None  # no column

@@ -9,9 +9,10 @@ import pandas as pd
 import pytest
 
 from adrl.errors import ConfigError
-from adrl.results import COLUMNS, read_table
+from adrl.results import diagnostic_columns, read_table
 from adrl.sweep.runner import run_sweep
 from adrl.sweep.spec import parse_spec
+from adrl.tb import read_scalars
 from tests.sweep.conftest import (
     check_race_storage_agrees_with_table,
     check_storage_agrees_with_table,
@@ -28,7 +29,7 @@ TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays":
        "pruner": {"type": "race", "rungs": [0.34, 1.0], "confidence": 0.6, "seeds_min": 2,
                   "seeds_step": 2},
        "env_kwargs": {"q": 0.1}}  # the toy's default, recorded in every row
-VALUES = [c for c in COLUMNS if c not in ("wall_s", "git_commit")]  # not timing / checkout
+NOT_VALUES = ("wall_s", "git_commit")  # timing and checkout, not results
 
 
 def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_local, tmp_path):
@@ -36,7 +37,9 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     one = run_sweep(spec, tmp_path / "w1", workers=1, probe=False, stream=io.StringIO())
     two = run_sweep(spec, tmp_path / "w2", workers=2, probe=False, stream=io.StringIO())
     t1, t2 = read_table(tmp_path / "w1"), read_table(tmp_path / "w2")
-    pd.testing.assert_frame_equal(t1[VALUES], t2[VALUES])
+    # every cell but wall-clock and checkout: returns, states, ids, diagnostics
+    pd.testing.assert_frame_equal(t1.drop(columns=list(NOT_VALUES)),
+                                  t2.drop(columns=list(NOT_VALUES)))
     assert one.answers == two.answers
     key = spec.groups[0].key
     answer = two.answers[key]
@@ -56,6 +59,21 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     assert sorted(t2[t2["aux_delay"] == 3]["seed"].unique()) == [0, 1]
     check_race_storage_agrees_with_table(tmp_path / "w2", t2, key, spec)
     assert (t2["env_kwargs"] == '{"q": 0.1}').all()
+    # AD-QL's diagnostics are columns of the table, and TensorBoard runs per (Δτ, seed)
+    assert {"td_abs", "td_abs_aux", "q_states", "epsilon"} <= set(diagnostic_columns(t2))
+    board = read_scalars(tmp_path / "w2" / "tb" / key / "dt4-s1")
+    rows = t2[(t2["aux_delay"] == 4) & (t2["seed"] == 1)].sort_values("step")
+    assert [s for s, _ in board["eval/return_mean"]] == rows["step"].tolist() == [200, 400]
+    assert [v for _, v in board["train/td_abs"]] == pytest.approx(rows["td_abs"].tolist())
+    runs = sorted(p.name for p in (tmp_path / "w2" / "tb" / key).iterdir())
+    assert len(runs) == t2.groupby(["aux_delay", "seed"]).ngroups == 16
+    import optuna
+
+    from adrl.sweep.store import open_storage
+
+    attrs = optuna.load_study(study_name=key, storage=open_storage(tmp_path / "w2")).user_attrs
+    assert attrs["env"] == "toy-tradeoff" and attrs["delay"] == 5 and attrs["total_steps"] == 600
+    assert attrs["pruner"] == "race" and attrs["env_kwargs"] == {"q": 0.1}
     assert two.best == {key: answer["best"]}
 
     log = io.StringIO()
