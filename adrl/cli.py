@@ -33,6 +33,8 @@ def _train(args: argparse.Namespace) -> int:
         torch_threads=args.torch_threads,
         hparams=parse_overrides(args.algo, args.set),
         env_kwargs=parse_env_kwargs(args.env_kwargs),
+        train_delay=args.train_delay,
+        eval_delay=args.eval_delay,
     )
     # Imported late: the trial runner pulls in torch, which --help and bad flags don't need.
     from adrl.trial import Progress, train_in_dir
@@ -76,6 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--quiet", action="store_true", help="no progress line")
     train.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
                        help="env constructor argument, e.g. q=0.3 for toy-tradeoff (repeatable)")
+    train.add_argument("--train-delay", choices=("constant", "random"), default="constant",
+                       help="random: act on the freshest arrived state (Δ w.p. 0.9, else "
+                            "uniform in [1, Δ])")
+    train.add_argument("--eval-delay", choices=("constant", "random"), default="constant",
+                       help="random: every evaluation also runs under random delays")
     train.set_defaults(func=_train)
 
     report = sub.add_parser("report", help="write SWEEP_DIR/report (tables, plots, index.html)",
@@ -114,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--pruner", default=None, help="override the spec's pruner type")
     sw.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
                     help="env constructor argument for every trial, e.g. q=0.3 (repeatable)")
+    sw.add_argument("--train-delay", choices=("constant", "random"), default=None)
+    sw.add_argument("--eval-delay", choices=("constant", "random"), default=None)
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="fixed hyper-parameter override (repeatable)")
     sw.add_argument("--workers", type=int, default=None,

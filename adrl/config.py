@@ -16,6 +16,9 @@ from adrl.algos import ALGOS
 from adrl.errors import ConfigError, int_at_least
 
 BEHAVIORS = ("paper", "delayed")
+# How the env delays observations (adrl.envs.RandomDelay: Δ with probability 0.9, else uniform
+# in [1, Δ], the paper's stochastic-delay setting after BPQL).
+DELAY_KINDS = ("constant", "random")
 
 
 def hyperparams_for(algo: str, overrides: Mapping[str, Any]) -> Any:
@@ -102,6 +105,10 @@ class TrialConfig:
         hparams: the algorithm's resolved ``Hyperparams`` (defaults + overrides), frozen.
         env_kwargs: keyword arguments of the env's constructor (``gym.make``), e.g. a toy's
             ``{"q": 0.3}``; checked by building the env once.
+        train_delay: "constant" (every state arrives Δ steps late) or "random" (the agent
+            acts on the freshest arrived state; it still learns from the replay's Δ views).
+        eval_delay: "constant", or "random": every evaluation also runs under random delays
+            (same start states), stored beside the constant-delay returns.
     """
 
     algo: str
@@ -118,6 +125,8 @@ class TrialConfig:
     torch_threads: int = 1
     hparams: Any = field(default=None, compare=True)
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    train_delay: str = "constant"
+    eval_delay: str = "constant"
 
     def __post_init__(self) -> None:
         from adrl.envs import env_spaces
@@ -135,6 +144,18 @@ class TrialConfig:
             raise ConfigError(f"noise={self.noise} must be in [0, 1]")
         if self.behavior not in BEHAVIORS:
             raise ConfigError(f"behavior={self.behavior!r} must be one of {list(BEHAVIORS)}")
+        for name in ("train_delay", "eval_delay"):
+            value = getattr(self, name)
+            if value not in DELAY_KINDS:
+                raise ConfigError(f"{name}={value!r} must be one of {list(DELAY_KINDS)}")
+            if value == "random" and (spec.delay_free or self.delay < 1):
+                raise ConfigError(f"{name}=random needs a delayed task (delay >= 1) and an "
+                                  f"algorithm that acts with the delay; algo={self.algo}, "
+                                  f"delay={self.delay}")
+        if self.train_delay == "random" and spec.tabular:
+            raise ConfigError(f"train_delay=random: algo={self.algo} is tabular and learns from "
+                              "the views it acts on; use a torch agent (they learn from the "
+                              "replay's Δ views) or evaluate with eval_delay=random")
         if spec.uses_aux_delay:
             if self.aux_delay is None:
                 raise ConfigError(f"aux_delay is required by algo={self.algo}")
@@ -186,6 +207,9 @@ class TrialConfig:
             del out["env_kwargs"]
         else:
             out["env_kwargs"] = dict(self.env_kwargs)
+        for name in ("train_delay", "eval_delay"):  # likewise for the default "constant"
+            if out[name] == "constant":
+                del out[name]
         return out
 
     @classmethod

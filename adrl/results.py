@@ -28,6 +28,9 @@ Optional columns (``OPTIONAL_COLUMNS``; the sweep writes them, :func:`conform` k
     tune_trial_id string    the sweep's candidate id (a race candidate: ``dt<Δτ>`` over its
                             seed blocks; otherwise Tune's trial id)
     env_kwargs    string    JSON of the env constructor arguments (``"{}"`` for none)
+    random_return_mean / random_return_std
+                  float64   the same evaluation under random delays (``eval_delay: random``:
+                            Δ with probability 0.9, else uniform in [1, Δ]); NaN otherwise
     <diagnostic>  float64   one column per training diagnostic an agent's ``metrics()``
                             names (losses, α, α^τ, Q means, ε, lr, disagree, aux_taken, …),
                             empty where it did not report it; a name the schema already
@@ -56,7 +59,9 @@ JOURNAL_FILE = "optuna.journal"
 TRIAL_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAILED")
 GROUP_KEYS = ("env", "delay", "noise", "algo")
 
-OPTIONAL_COLUMNS: dict[str, str] = {"tune_trial_id": "string", "env_kwargs": "string"}
+OPTIONAL_COLUMNS: dict[str, str] = {"tune_trial_id": "string", "env_kwargs": "string",
+                                     "random_return_mean": "float64",
+                                     "random_return_std": "float64"}
 
 COLUMNS: dict[str, str] = {
     "sweep": "string",

@@ -55,6 +55,8 @@ class EvalRecord:
         wall_s: seconds since the trial started (including earlier runs when resumed).
         env_steps_per_s: training env steps per second since the previous evaluation.
         metrics: the agent's latest training metrics (losses, α, ε, ...).
+        random_return_mean, random_return_std: the same evaluation under random delays
+            (``eval_delay="random"``; NaN otherwise).
     """
 
     step: int
@@ -64,11 +66,17 @@ class EvalRecord:
     wall_s: float
     env_steps_per_s: float
     metrics: dict[str, float] = field(default_factory=dict)
+    random_return_mean: float = math.nan
+    random_return_std: float = math.nan
 
     def row(self) -> dict[str, Any]:
-        """The CSV row (EVAL_COLUMNS)."""
+        """The CSV row: EVAL_COLUMNS, plus the random-delay returns when evaluated."""
         d = asdict(self)
-        return {k: d[k] for k in EVAL_COLUMNS}
+        out = {k: d[k] for k in EVAL_COLUMNS}
+        if math.isfinite(self.random_return_mean):
+            out.update(random_return_mean=self.random_return_mean,
+                       random_return_std=self.random_return_std)
+        return out
 
 
 EvalSink = Callable[[EvalRecord, "Trial"], None]
@@ -93,11 +101,16 @@ class Trial:
         self.spaces: EnvSpaces = env_spaces(config.env)
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
-        self.env: ObservationDelay = make_env(config.env, delay=self.delay, noise_p=config.noise,
-                                              **config.env_kwargs)
+        self.env: ObservationDelay = make_env(
+            config.env, delay=self.delay, noise_p=config.noise,
+            random_delay=config.train_delay == "random", **config.env_kwargs)
         self.eval_env: ObservationDelay = make_env(
             config.env, delay=self.delay, noise_p=config.noise, **config.env_kwargs
         )
+        # Evaluation under random delays too (same start states and noise draws per episode).
+        self.random_eval_env: ObservationDelay | None = make_env(
+            config.env, delay=self.delay, noise_p=config.noise, random_delay=True,
+            **config.env_kwargs) if config.eval_delay == "random" else None
         self.agent: Agent = spec.load().build(config, self.spaces)
         capacity = getattr(config.hparams, "buffer_size", 1024)
         # A buffer larger than the run (+ one end row per episode) would only reserve memory.
@@ -158,21 +171,54 @@ class Trial:
             progress.close()
         return self.records
 
-    def _evaluate(self, wall_s: float, rate: float) -> EvalRecord:
+    def _episodes(self, env: ObservationDelay) -> np.ndarray:
+        """(eval_episodes,) undiscounted returns of π on ``env``, episode j seeded by (seed, j)."""
         cfg = self.config
         returns = np.empty(cfg.eval_episodes)
         for j in range(cfg.eval_episodes):
-            x, _ = self.eval_env.reset(seed=derived_seed(cfg.seed, _EVAL_SEED_TAG, j))
+            x, _ = env.reset(seed=derived_seed(cfg.seed, _EVAL_SEED_TAG, j))
             total, done = 0.0, False
             while not done:
                 action = self.agent.act(x, None, explore=False)
-                x, reward, terminated, truncated, _ = self.eval_env.step(action)
+                x, reward, terminated, truncated, _ = env.step(action)
                 total += float(reward)
                 done = terminated or truncated
             returns[j] = total
+        return returns
+
+    def _side_episodes(self, env: ObservationDelay) -> np.ndarray:
+        """:meth:`_episodes` that leaves the agent's random streams as they were.
+
+        An agent may draw at evaluation (AD-QL breaks ties with its own generator; SAC with
+        ``eval_sample``), so a second evaluation would shift the draws of everything after it.
+        The random-delay evaluation is a side measurement: adding it must not change a single
+        constant-delay or training value, so every numpy / torch generator the agent holds is
+        put back afterwards.
+        """
+        import torch
+
+        gens = {k: g for k, g in vars(self.agent).items()
+                if isinstance(g, (np.random.Generator, torch.Generator))}
+        saved: dict[str, Any] = {
+            k: (g.bit_generator.state if isinstance(g, np.random.Generator) else g.get_state())
+            for k, g in gens.items()}
+        try:
+            return self._episodes(env)
+        finally:
+            for k, g in gens.items():
+                if isinstance(g, np.random.Generator):
+                    g.bit_generator.state = saved[k]
+                else:
+                    g.set_state(saved[k])
+
+    def _evaluate(self, wall_s: float, rate: float) -> EvalRecord:
+        cfg = self.config
+        returns = self._episodes(self.eval_env)
+        rand = (self._side_episodes(self.random_eval_env) if self.random_eval_env is not None
+                else np.zeros(0))
         metrics = {k: float(v) for k, v in self.agent.metrics().items()}
         bad = [k for k, v in metrics.items() if not math.isfinite(v)]
-        if bad or not np.isfinite(returns).all():
+        if bad or not np.isfinite(returns).all() or not np.isfinite(rand).all():
             raise DivergenceError(
                 f"{cfg.algo} diverged at step {self.step}: non-finite {bad or ['eval return']}"
             )
@@ -184,6 +230,8 @@ class Trial:
             wall_s=wall_s,
             env_steps_per_s=rate,
             metrics=metrics,
+            random_return_mean=float(rand.mean()) if rand.size else math.nan,
+            random_return_std=float(rand.std()) if rand.size else math.nan,
         )
 
     # ------------------------------------------------------------------ checkpoints
@@ -241,6 +289,8 @@ class Trial:
     def close(self) -> None:
         self.env.close()
         self.eval_env.close()
+        if self.random_eval_env is not None:
+            self.random_eval_env.close()
 
 
 def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
@@ -293,10 +343,11 @@ class CsvEvalSink:
         self._write()
 
     def __call__(self, record: EvalRecord, trial: Trial) -> None:
-        for name in record.metrics:
+        row = {**record.row(), **record.metrics}
+        for name in row:
             if name not in self.columns:
                 self.columns.append(name)
-        self.rows.append({**record.row(), **record.metrics})
+        self.rows.append(row)
         self._write()
 
     def _write(self) -> None:

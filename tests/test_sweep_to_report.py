@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from adrl.report import build_report
 
@@ -34,7 +35,8 @@ def test_report_from_a_real_smoke_sweep(tmp_path: Path) -> None:
     per = report.tables["per_aux_delay"].csv
     assert sorted(per["aux_delay"]) == [0, 3]
     table = pd.read_parquet(sweep / "results.parquet")
-    # The table's own final returns, averaged by hand, match the report's (raw-scale) scores;
+    # The table's own final returns, averaged by hand and normalized by the exact solver's
+    # references (random 45, optimal Δ=5-delayed 80.32: docs/tabular.md), match the report's;
     # a candidate the sweep's pruner stopped is counted as pruned (at its last step), unscored.
     last = table.sort_values("step").groupby("trial_id").tail(1)
     by_aux = last.groupby("aux_delay")["return_mean"].mean()
@@ -47,6 +49,9 @@ def test_report_from_a_real_smoke_sweep(tmp_path: Path) -> None:
             assert r["pruned_at"] == " ".join(map(str, steps))
         else:
             assert states == {"COMPLETE"}
-            assert r["scale"] == "raw" and abs(r["score_mean"] - by_aux[r["aux_delay"]]) < 1e-9
+            want = (by_aux[r["aux_delay"]] - 45.0) / (80.32 - 45.0)
+            assert r["scale"] == "normalized" and r["score_mean"] == pytest.approx(want, abs=1e-6)
     assert report.html is not None and "toy" in report.html.read_text()
-    assert len(report.plots) == 4
+    # curves, sample efficiency, training diagnostics, Δτ_best vs Δ, heat map
+    assert len(report.plots) == 5
+    assert any(p.name.startswith("diagnostics_") for p in report.plots)

@@ -143,3 +143,61 @@ def test_a_nan_diagnostic_raises_before_anything_is_written(tmp_path) -> None:
     from adrl.tb import read_scalars
 
     assert [s for s, _ in read_scalars(tmp_path / "run" / "tb")["eval/return_mean"]] == [200]
+
+
+def test_random_delay_evaluation_is_stored_beside_the_constant_one(tmp_path) -> None:
+    import csv
+
+    from adrl.envs import RandomDelay
+    from adrl.errors import ConfigError
+    from adrl.trial import train_in_dir
+
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=4, aux_delay=2, seed=0,
+                      total_steps=400, eval_interval=200, eval_episodes=3, eval_delay="random")
+    trial = Trial(cfg)
+    assert isinstance(trial.random_eval_env, RandomDelay)
+    assert not isinstance(trial.eval_env, RandomDelay) and not isinstance(trial.env, RandomDelay)
+    # Same start states and noise per episode: with every delay maximal (p_max = 1) the
+    # random-delay evaluation is the constant one, return for return.
+    trial.random_eval_env.p_max = 1.0  # type: ignore[union-attr]
+    side = trial._side_episodes(trial.random_eval_env)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(side, trial._episodes(trial.eval_env))
+    records = train_in_dir(cfg, tmp_path / "run")
+    assert all(np.isfinite(r.random_return_mean) for r in records)
+    rows = list(csv.DictReader((tmp_path / "run" / "evals.csv").open()))
+    assert [float(r["random_return_mean"]) for r in rows] == pytest.approx(
+        [r.random_return_mean for r in records])
+    plain = run_trial(cfg.replace(eval_delay="constant"))
+    assert all(np.isnan(r.random_return_mean) for r in plain)
+    assert [r.return_mean for r in plain] == [r.return_mean for r in records]
+    with pytest.raises(ConfigError, match="eval_delay=random needs a delayed task"):
+        TrialConfig(algo="dqn", env="Acrobot-v1", delay=4, seed=0, total_steps=2000,
+                    eval_delay="random")
+    with pytest.raises(ConfigError, match="train_delay='sometimes' must be one of"):
+        cfg.replace(train_delay="sometimes")
+
+
+def test_random_delay_training_acts_without_an_unarrived_aux_view() -> None:
+    from adrl.envs import RandomDelay
+    from adrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="is tabular"):
+        TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=4, aux_delay=2, seed=0,
+                    total_steps=300, train_delay="random")
+    cfg = TrialConfig(algo="ad-dqn", env="Acrobot-v1", delay=4, aux_delay=2, seed=0,
+                      total_steps=300, eval_interval=300, eval_episodes=1, train_delay="random",
+                      hparams={"learning_starts": 100})
+    trial = Trial(cfg)
+    assert isinstance(trial.env, RandomDelay)
+    seen: list[bool] = []
+    act = trial.agent.act
+
+    def spy(x, x_aux, *, explore):
+        if explore:
+            seen.append(x_aux is None)
+        return act(x, x_aux, explore=explore)
+
+    trial.agent.act = spy  # type: ignore[method-assign]
+    trial.run()
+    # x^τ exists only once s_{t-Δτ} has arrived: sometimes it has not (p = 0.1 per state)
+    assert len(seen) == 300 and 0 < sum(seen) < 300

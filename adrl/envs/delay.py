@@ -210,6 +210,19 @@ class RandomDelay(ObservationDelay):
         info["obs_delay"] = self.obs_delay
         return obs, reward, terminated, truncated, info
 
+    def view(self, k: int) -> np.ndarray | None:  # type: ignore[override]
+        """The delay-k view x^τ_t (S + k·A,) if s_{t-k} has arrived by t, else None.
+
+        The constant wrapper's view would read s_{t-k} whether or not it has arrived — a leak
+        of information the agent does not have. Here it exists only when d_{t-k} ≤ k; callers
+        act without it otherwise (an AD agent then uses the delayed policy π alone).
+        """
+        if not 0 <= k <= self.delay:
+            raise ValueError(f"view delay k={k} must be in [0, {self.delay}]")
+        if self._delays[-(k + 1)] > k:
+            return None
+        return super().view(k)
+
     def _observation(self) -> np.ndarray:
         ages = np.arange(self.delay + 1)  # age k of _delays[-(k+1)]
         arrived = self._delays[::-1] <= ages

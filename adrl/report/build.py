@@ -63,6 +63,7 @@ TITLES = {
     "per_aux_delay": "Every Δτ candidate",
     "normalized_scores": "Normalized scores (methods × envs)",
     "references": "Normalization references",
+    "robustness": "Robustness to random delays",
 }
 NOTES = {
     "best_aux_delay": "A seed's score is the mean of its last evaluations (the sweep's score "
@@ -76,6 +77,10 @@ NOTES = {
     "at which they stopped.",
     "normalized_scores": "Ret_nor = (Ret − Ret_rand)/(Ret_df − Ret_rand), mean ± std over seeds; "
     "AD algorithms at their Δτ_best. Each row names its reference and its budget.",
+    "robustness": "Every COMPLETE seed evaluated both ways (eval_delay: random): under the "
+    "constant delay Δ and under random delays (Δ with probability 0.9, else uniform in [1, Δ], "
+    "the paper's stochastic-delay setting). Mean ± std over seeds of the final score; `change` "
+    "is random − constant.",
     "references": "`measured@T`: this sweep's random and delay-free runs at budget T. "
     "`paper@1000000`: the paper's published 1M-step references (adrl/data).",
 }

@@ -150,6 +150,8 @@ def trial_summary(table: pd.DataFrame, window: int | None = None
             "trial_state": state,
             "last_step": int(last["step"]),
             "final": seed_score(rets, n_last),
+            # the same rule on the random-delay evaluations (eval_delay: random), else NaN
+            "final_random": _random_score(g, n_last),
             "auc": stats.area_under_curve(steps, rets),
             "n_evals": len(g),
             **({"env_kwargs": last["env_kwargs"]} if "env_kwargs" in g else {}),
@@ -157,9 +159,18 @@ def trial_summary(table: pd.DataFrame, window: int | None = None
     trials = pd.DataFrame(rows)
     if trials.empty:
         trials = pd.DataFrame(columns=[*GROUP, "aux_delay", "seed", "trial_id", "trial_state",
-                                       "last_step", "final", "auc", "n_evals"])
+                                       "last_step", "final", "final_random", "auc", "n_evals"])
     trials = trials.astype({k: COLUMNS[k] for k in (*GROUP, "aux_delay")})
     return trials, problems
+
+
+def _random_score(rows: pd.DataFrame, window: int) -> float:
+    """A trial's score under random delays (its random-delay evaluations), NaN if none."""
+    if "random_return_mean" not in rows:
+        return float("nan")
+    rand = rows["random_return_mean"].to_numpy(dtype=float)
+    rand = rand[np.isfinite(rand)]
+    return seed_score(rand, window) if rand.size else float("nan")
 
 
 @dataclass(frozen=True)

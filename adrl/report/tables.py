@@ -38,6 +38,9 @@ from adrl.report.load import (
 from adrl.results import group_key as results_group_key
 from adrl.results import rank_candidates
 
+ROBUSTNESS_COLUMNS = [*GROUP, "aux_delay", "n_seeds", "constant_mean", "constant_std",
+                      "random_mean", "random_std", "change", "scale"]
+
 
 @dataclass(frozen=True)
 class Analysis:
@@ -64,6 +67,8 @@ class Analysis:
     confidence: float = 0.95
     answers: dict[str, Any] = field(default_factory=dict)
     window: int | None = None
+    robustness: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
+        columns=ROBUSTNESS_COLUMNS))
 
 
 def _key_seed(seed: int, key: Sequence[object]) -> np.random.Generator:
@@ -178,8 +183,56 @@ def analyze(
         for k, r in sorted(refs.items()) if r is not None
     ]
     references = pd.DataFrame(ref_rows, columns=REFERENCE_COLUMNS)
+    robust = _robustness(trials, scaled, ref_for)
     return Analysis(per, best_df, normalized, references, sorted(set(problems), key=problems.index),
-                    selection, confidence)
+                    selection, confidence, robustness=robust)
+
+
+def _robustness(
+    trials: pd.DataFrame,
+    scaled: Callable[[pd.DataFrame, Reference | None], np.ndarray],
+    ref_for: Callable[[str, float, int, int], Reference | None],
+) -> pd.DataFrame:
+    """Constant- vs random-delay evaluation per (group, Δτ): COMPLETE seeds evaluated both ways.
+
+    Scores are the final (window) scores, normalized like the other tables when the group has
+    a reference; ``change`` = random − constant (negative: random delays cost that much).
+    """
+    if "final_random" not in trials:
+        return pd.DataFrame(columns=ROBUSTNESS_COLUMNS)
+    done = trials[(trials["trial_state"] == "COMPLETE") & trials["final_random"].notna()]
+    rows = []
+    for raw_key, g in done.groupby([*GROUP, "aux_delay"], sort=True, dropna=False):
+        key = group_key(raw_key[:-1])
+        ref = ref_for(key[0], key[2], key[4], key[1])
+        const = scaled(g, ref)
+        rand = scaled(g.assign(final=g["final_random"]), ref)
+        c_mean, c_std = stats.mean_std(const)
+        r_mean, r_std = stats.mean_std(rand)
+        rows.append({**dict(zip(GROUP, key, strict=True)),
+                     "aux_delay": raw_key[-1], "n_seeds": len(g),
+                     "constant_mean": c_mean, "constant_std": c_std,
+                     "random_mean": r_mean, "random_std": r_std,
+                     "change": r_mean - c_mean,
+                     "scale": "raw" if ref is None else "normalized"})
+    return pd.DataFrame(rows, columns=ROBUSTNESS_COLUMNS)
+
+
+def render_robustness(a: Analysis) -> Rendered:
+    """``robustness``: each method and Δτ evaluated under constant and random delays."""
+    headers = ["env", "Δ", "p", "algo", "budget", "Δτ", "seeds", "constant delay",
+               "random delay", "change", "scale"]
+    tex = ["env", r"$\Delta$", "$p$", "algo", "budget", r"$\Delta^\tau$", "seeds", "constant",
+           "random", "change", "scale"]
+    rows = []
+    for _, r in a.robustness.iterrows():
+        aux = DASH if pd.isna(r["aux_delay"]) else str(int(r["aux_delay"]))
+        rows.append([str(r["env"]), str(r["delay"]), _noise(r["noise"]), str(r["algo"]),
+                     str(r["total_steps"]), aux, str(r["n_seeds"]),
+                     fmt_pm(r["constant_mean"], r["constant_std"]),
+                     fmt_pm(r["random_mean"], r["random_std"]), fmt(r["change"]),
+                     str(r["scale"])])
+    return Rendered("robustness", headers, tex, rows, a.robustness)
 
 
 PER_AUX_COLUMNS = [*GROUP, "aux_delay", "score_mean", "score_std", "iqm", "iqm_lo", "iqm_hi",
@@ -462,4 +515,5 @@ RENDERERS: dict[str, Callable[[Analysis], Rendered]] = {
     "per_aux_delay": render_per_aux,
     "normalized_scores": render_normalized,
     "references": render_references,
+    "robustness": render_robustness,
 }

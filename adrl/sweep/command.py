@@ -73,6 +73,8 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
         "aux_delays": parse_aux_delays(args.aux_delays) if args.aux_delays else None,
         "seeds": _seeds(args.seeds) if args.seeds else None,
         "name": args.name,
+        "train_delay": getattr(args, "train_delay", None),
+        "eval_delay": getattr(args, "eval_delay", None),
     }
     if args.pruner:
         out["pruner"] = {"type": args.pruner}

@@ -122,6 +122,8 @@ class SweepMonitor:
                 "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
                 "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
                 "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
+                "random_return_mean": float(rec.get("random_return_mean", math.nan)),
+                "random_return_std": float(rec.get("random_return_std", math.nan)),
                 **diag,
             }
         self.trial_stats[trial.trial_id] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
@@ -242,6 +244,9 @@ class SweepMonitor:
         if "env_kwargs" not in df:  # rows of a table written before the column existed
             df["env_kwargs"] = "{}"
         df["env_kwargs"] = df["env_kwargs"].fillna("{}")
+        for c in ("random_return_mean", "random_return_std"):
+            if c not in df:
+                df[c] = math.nan
         df = df.sort_values(["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id",
                              "seed", "step"], kind="stable", na_position="first")
         metrics = list(self.metric_columns)

@@ -6,10 +6,10 @@ its other keys are the factory's arguments) and the sweep's Tune glue
 (``adrl.sweep.pruning.OptunaPruningScheduler``) asks it at every evaluation. docs/pruners.md
 walks through an example.
 
-Every entry says whether its decisions are *timing-independent*: only the race (decisions on
-whole rungs, see ``adrl.sweep.race``) and ``none`` are. The Optuna pruners decide when a trial
-reports, on whatever its peers have reported by then, so worker count and machine load can
-change what they prune.
+Every entry says whether its decisions are *timing-independent*: the race (decisions on whole
+rungs, see ``adrl.sweep.race``), ``none`` and ``threshold`` (a rule on the trial's own values)
+are. The other Optuna pruners decide when a trial reports, on whatever its peers have reported
+by then, so worker count and machine load can change what they prune.
 """
 
 from __future__ import annotations
@@ -42,6 +42,10 @@ class PrunerEntry:
             steps (e.g. ``n_warmup_steps``); None if ``warmup`` does not apply.
         timing_independent: decisions are a pure function of (spec, seeds).
         summary: one line for docs and errors.
+        compares_peers: the verdict depends on other trials' values (median, peer, ...), so
+            the glue judges a candidate at step s only once the reference has reported s.
+            A rule on the trial's own values alone (threshold) is judged at once, which makes
+            its outcome independent of timing too.
     """
 
     name: str
@@ -50,13 +54,15 @@ class PrunerEntry:
     warmup_arg: str | None
     timing_independent: bool
     summary: str
+    compares_peers: bool = True
 
 
 REGISTRY: dict[str, PrunerEntry] = {}
 
 
 def register(name: str, *, kind: str = "optuna", warmup_arg: str | None = None,
-             timing_independent: bool = False, summary: str = "") -> Callable[[Factory], Factory]:
+             timing_independent: bool = False, summary: str = "",
+             compares_peers: bool = True) -> Callable[[Factory], Factory]:
     """Decorator: register ``factory`` under ``name`` (a name is registered once)."""
     if kind not in KINDS:
         raise ValueError(f"kind={kind!r} must be one of {KINDS}")
@@ -65,7 +71,7 @@ def register(name: str, *, kind: str = "optuna", warmup_arg: str | None = None,
         if name in REGISTRY:
             raise ValueError(f"pruner {name!r} is registered twice")
         REGISTRY[name] = PrunerEntry(name, kind, factory if kind == "optuna" else None,
-                                     warmup_arg, timing_independent, summary)
+                                     warmup_arg, timing_independent, summary, compares_peers)
         return factory
     return add
 
@@ -169,7 +175,8 @@ def _hyperband(args: dict[str, Any], budget: Any) -> optuna.pruners.BasePruner:
     return optuna.pruners.HyperbandPruner(**args)
 
 
-@register("threshold", summary="Optuna ThresholdPruner (lower/upper bounds)")
+@register("threshold", summary="Optuna ThresholdPruner (lower/upper bounds)",
+          timing_independent=True, compares_peers=False)
 def _threshold(args: dict[str, Any], budget: Any) -> optuna.pruners.BasePruner:
     return optuna.pruners.ThresholdPruner(**args)
 

@@ -156,15 +156,19 @@ class OptunaPruningScheduler(FIFOScheduler):
         total_steps: the budget; a trial is never pruned at its final evaluation.
         protect: ``(config key, value)`` of trials that always run to completion
             (default: the Δτ=0 reference).
+        wait_for_reference: judge step s only once the reference has reported s (pruners
+            that compare with peers); False for rules on a trial's own values alone.
     """
 
     def __init__(self, searcher: StudySearch, pruner: optuna.pruners.BasePruner,
-                 total_steps: int, protect: tuple[str, Any] = ("aux_delay", 0)):
+                 total_steps: int, protect: tuple[str, Any] = ("aux_delay", 0),
+                 wait_for_reference: bool = True):
         super().__init__()
         self.searcher = searcher
         self.pruner = pruner
         self.total_steps = total_steps
         self.protect = protect
+        self.wait_for_reference = wait_for_reference
         self.pruned: dict[str, int] = {}  # tune trial id → step at which it was pruned
         self.pending: dict[str, list[int]] = {}  # steps waiting for the reference to report
 
@@ -202,7 +206,7 @@ class OptunaPruningScheduler(FIFOScheduler):
         if step >= self.total_steps:
             return TrialScheduler.CONTINUE  # a finished candidate is never pruned
         for i, s in enumerate(steps):
-            if not self._reference_reached(study, s):
+            if self.wait_for_reference and not self._reference_reached(study, s):
                 self.pending[key] = steps[i:]
                 break
             view = copy.copy(frozen)

@@ -257,7 +257,9 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
         elif pruner is None or kind == "none":
             scheduler = None
         else:
-            scheduler = OptunaPruningScheduler(searcher, pruner, spec.budget.total_steps)
+            scheduler = OptunaPruningScheduler(
+                searcher, pruner, spec.budget.total_steps,
+                wait_for_reference=entry(spec.pruner).compares_peers)
         tuner = tune.Tuner(
             trainable,
             tune_config=tune.TuneConfig(search_alg=searcher, scheduler=scheduler,

@@ -15,6 +15,8 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
               hparams: {learning_starts: 500}}   # budget-tied overrides win over `hparams`
     hparams: {lr: 0.001}      # fixed overrides of the algo's Hyperparams
     env_kwargs: {q: 0.3}      # env constructor arguments (e.g. a toy's parameters)
+    eval_delay: random        # also evaluate under random delays (constant | random)
+    train_delay: constant     # act on randomly delayed observations while training
     search:                   # optional: extra hyper-parameters searched by TPE
       lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
     num_samples: 12           # candidates per group when `search` is given
@@ -60,7 +62,7 @@ _PROFILE_KEYS = ("total_steps", "eval_interval", "eval_episodes", "seeds")
 _TOP_KEYS = {
     "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
-    "checkpoint_every", "description", "score", "env_kwargs",
+    "checkpoint_every", "description", "score", "env_kwargs", "train_delay", "eval_delay",
 }
 _REQUIRED = ("algo", "envs", "delays")
 
@@ -131,6 +133,7 @@ class SweepSpec:
             :func:`adrl.results.default_window`).
         race: the race's settings when ``pruner`` is ``race``.
         env_kwargs: env constructor arguments of every trial (e.g. a toy's ``q``).
+        train_delay, eval_delay: "constant" or "random" (TrialConfig's fields).
     """
 
     name: str
@@ -150,6 +153,8 @@ class SweepSpec:
     score_window: int | None = None
     race: Any = None  # adrl.sweep.race.RaceSettings
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    train_delay: str = "constant"
+    eval_delay: str = "constant"
 
     @property
     def window(self) -> int:
@@ -170,7 +175,8 @@ class SweepSpec:
             noise=group.noise, seed=seed, total_steps=self.budget.total_steps,
             eval_interval=self.budget.eval_interval, eval_episodes=self.budget.eval_episodes,
             behavior=self.behavior, hparams={**self.hparams, **(extra or {})},
-            env_kwargs=dict(self.env_kwargs),
+            env_kwargs=dict(self.env_kwargs), train_delay=self.train_delay,
+            eval_delay=self.eval_delay,
         )
 
     def identity(self) -> dict[str, Any]:
@@ -318,6 +324,8 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         score_window=window,
         race=race,
         env_kwargs=_env_kwargs(data.get("env_kwargs")),
+        train_delay=str(data.get("train_delay", "constant")),
+        eval_delay=str(data.get("eval_delay", "constant")),
     )
     check_trials(spec)
     from adrl.sweep.pruners import make_pruner

@@ -168,7 +168,8 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
     per_seed = [
         {"seed": seed, "return_mean": r.return_mean, "return_std": r.return_std,
          "return_count": r.return_count, "wall_s": r.wall_s, "env_steps_per_s": r.env_steps_per_s,
-         "metrics": dict(r.metrics)}
+         "metrics": dict(r.metrics), "random_return_mean": r.random_return_mean,
+         "random_return_std": r.random_return_std}
         for seed, r in zip(seeds, records, strict=True)
     ]
     return {

@@ -120,3 +120,34 @@ def test_random_delay_with_p_max_one_is_constant_delay() -> None:
         np.testing.assert_array_equal(xc, xr)
         xc, *_ = const.step(t % 3)
         xr, *_ = rand.step(t % 3)
+
+
+def test_random_delay_view_exists_only_once_its_state_has_arrived() -> None:
+    # Brute force: replay the wrapper's own delay draws (the same generator and rule), so
+    # s_j's arrival time j + d_j is known; view(k) at t must exist iff s_{t-k} has arrived,
+    # and then equal the constant wrapper's view of the same trajectory.
+    seed, delay, p_max = 4, 5, 0.5
+    rand = RandomDelay(CounterEnv(length=200, discrete=True), max_delay=delay, p_max=p_max)
+    const = ObservationDelay(CounterEnv(length=200, discrete=True), delay)
+    rand.reset(seed=seed)
+    const.reset(seed=seed)
+    rng = np.random.default_rng([seed, 0xDE1A7])
+    d = [0]  # s_0 is known at reset
+    missing = 0
+    for t in range(1, 120):
+        a = t % 3
+        rand.step(a)
+        const.step(a)
+        d.append(delay if rng.random() < p_max else int(rng.integers(1, delay + 1)))
+        for k in range(delay + 1):
+            j = t - k
+            arrived = j <= 0 or j + d[j] <= t
+            view = rand.view(k)
+            if arrived:
+                assert view is not None, (t, k)
+                np.testing.assert_array_equal(view, const.view(k))
+            else:
+                assert view is None, (t, k)
+                missing += 1
+    assert missing > 50  # the leak the constant view would have had is common here
+    assert rand.view(delay) is not None  # the maximal age has always arrived

@@ -134,3 +134,26 @@ def test_renderers_markdown_and_booktabs(golden: Analysis) -> None:
     assert tex_cell("a_b & 5% ±") == r"a\_b \& 5\% $\pm$"
     assert to_markdown(type(t)("x", ["a"], ["a"], [["p|q"]], pd.DataFrame())) == \
         "| a |\n|---|\n| p\\|q |\n"
+
+
+def test_robustness_table_compares_constant_and_random_delay_scores() -> None:
+    from adrl.report.tables import analyze, render_robustness
+
+    rows = []
+    for seed, (c, r) in enumerate([(60.0, 50.0), (70.0, 54.0)]):
+        for row in trial_rows("toy-tradeoff", 5, 0.0, "ad-ql", 3, seed, [c / 2, c]):
+            rows.append({**row, "random_return_mean": row["return_mean"] * r / c})
+    trials, _ = trial_summary(pd.DataFrame(rows).astype({"aux_delay": "Int64"}), window=1)
+    a = analyze(trials, paper_references(), n_boot=50)
+    rob = a.robustness
+    assert len(rob) == 1 and int(rob["n_seeds"].iloc[0]) == 2
+    # normalized by the exact solver: (x − 45) / (80.32 − 45)
+    span = 80.32 - 45.0
+    assert rob["constant_mean"].iloc[0] == pytest.approx((65.0 - 45.0) / span, abs=1e-3)
+    assert rob["random_mean"].iloc[0] == pytest.approx((52.0 - 45.0) / span, abs=1e-3)
+    assert rob["change"].iloc[0] == pytest.approx(-13.0 / span, abs=1e-3)
+    t = render_robustness(a)
+    assert t.rows[0][5] == "3" and t.rows[0][-1] == "normalized"
+    plain = analyze(trial_summary(pd.DataFrame(rows).drop(columns="random_return_mean").astype(
+        {"aux_delay": "Int64"}))[0], paper_references(), n_boot=50)
+    assert plain.robustness.empty  # no random-delay evaluation: no section

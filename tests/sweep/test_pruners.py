@@ -21,7 +21,9 @@ BASE = {"algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3], "profile": "sm
 
 def test_registry_names_kinds_and_timing():
     assert pruners.names()[0] == "race"
-    assert {n for n, e in pruners.REGISTRY.items() if e.timing_independent} == {"race", "none"}
+    timing = {n for n, e in pruners.REGISTRY.items() if e.timing_independent}
+    assert timing == {"race", "none", "threshold"}
+    assert not pruners.entry("threshold").compares_peers and pruners.entry("peer").compares_peers
     assert pruners.entry("asha").kind == "ray" and pruners.entry("median").kind == "optuna"
     assert isinstance(pruners.make_pruner("median", {}, BUDGET), optuna.pruners.MedianPruner)
     assert pruners.make_pruner("race", {}, BUDGET) is None

@@ -186,3 +186,18 @@ def test_make_pruner_rejects_bad_arguments():
         make_pruner("hyperband", {"bogus": 1}, BUDGET)
     with pytest.raises(ConfigError, match="pruner"):
         make_pruner("asha", {"bogus": 1}, BUDGET)
+
+
+def test_a_rule_on_own_values_is_judged_without_waiting_for_the_reference():
+    # The reference has reported nothing yet. A peer-comparing scheduler defers the
+    # candidate's step 100; one built for the threshold rule (compares_peers=False) judges it
+    # at once, so its verdict cannot depend on how far the reference got.
+    dist = {"aux_delay": CategoricalDistribution([0, 1, 2])}
+    for wait, want in ((True, CONT), (False, STOP)):
+        study = _study()
+        study.enqueue_trial({"aux_delay": 0})
+        study.ask(dist)  # the reference, running, no value yet
+        cand = study.ask()
+        sched = OptunaPruningScheduler(None, make_pruner("threshold", {"lower": 1.0}, BUDGET),  # type: ignore[arg-type]
+                                       300, wait_for_reference=wait)
+        assert sched.decide(study, cand._trial_id, {"aux_delay": 2}, 0.5, 100) == want
