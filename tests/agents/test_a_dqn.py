@@ -3,22 +3,24 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from adrl.agents import a_dqn
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import run_trial
+from tests.agents import dqn_testing as dt
 
 torch.set_num_threads(1)  # as the trial runner does; two threads crawl on a busy machine
 SMALL = {"hidden": (32, 32), "batch_size": 32, "learning_starts": 100, "buffer_size": 2000,
          "target_update_freq": 50}
 
 
-def config(total_steps: int = 1500, seed: int = 0) -> TrialConfig:
+def config(total_steps: int = 1500, seed: int = 0, **hparams: object) -> TrialConfig:
     return TrialConfig(algo="a-dqn", env="Acrobot-v1", delay=10, seed=seed,
                        total_steps=total_steps, eval_interval=750, eval_episodes=1,
-                       hparams=SMALL)
+                       hparams={**SMALL, **hparams})
 
 
 def test_acts_on_the_augmented_state() -> None:
@@ -33,12 +35,22 @@ def test_acts_on_the_augmented_state() -> None:
 
 
 def test_smoke_acrobot_delay_10() -> None:
-    records = run_trial(config())
+    from adrl.trial import Trial
+
+    trial = Trial(config(**dt.SMOKE_LR))
+    records = trial.run()
     assert [r.step for r in records] == [750, 1500]
-    assert all(-500.0 <= r.return_mean <= 0.0 for r in records)
     m = records[-1].metrics
     assert {"loss", "q_mean", "epsilon", "lr"} <= set(m)
-    assert m["epsilon"] < 1.0 and m["loss"] >= 0.0
+    assert m["epsilon"] == pytest.approx(1.0 - 0.95 * 1500 / 200_000)  # the linear schedule
+    assert m["lr"] == 1e-3
+    # Every reward is −1: Q must have come down from its ≈ 0 start (by well over one reward)
+    # without passing the floor −1/(1 − γ). Gradient ascent, or a target with the
+    # bootstrap's sign flipped, stays above −1.
+    x = trial.replay.sample(512, delay=10, rng=np.random.default_rng(0)).obs
+    assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(trial.agent.q.net, x) < -1.0  # type: ignore[attr-defined]
+    assert dt.ACROBOT_Q_FLOOR < m["q_mean"] < -1.0
+    assert 0.0 < m["loss"] < 100.0
 
 
 def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -55,3 +67,67 @@ def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped
     assert resumed.agent.step == 300  # type: ignore[attr-defined]
     records = resumed.run()
     assert [r.step for r in records] == [300, 600]
+
+
+# ----------------------------------------------------------------------------- values by hand
+@pytest.mark.parametrize(("algo", "delay"), [("a-dqn", 2), ("dqn", 0)])
+def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str, delay: int
+                                                                       ) -> None:
+    """y = r + γ(1 − term)·max_a Q̂(x', a); one Adam step on mean (Q(x, a) − y)². ``dqn`` is
+    the same update on the delay-free view s_t (it asks the replay for Δ = 0)."""
+    cfg = TrialConfig(algo=algo, env="Acrobot-v1", delay=2, seed=0, total_steps=dt.TOTAL_STEPS,
+                      hparams=dt.HPARAMS)
+    agent = a_dqn.build(cfg, dt.SPACES)
+    d = dt.SPACES.obs_dim(delay)
+    p = {"q": dt.draw_params(d, 1), "q_target": dt.draw_params(d, 2)}
+    dt.write_params(agent.q.net, p["q"])
+    dt.write_params(agent.q.target, p["q_target"])
+    p = {k: dt.as_f32(v) for k, v in p.items()}
+    replay = dt.FakeReplay({delay: dt.views(d, 10)}, dt.ACTION, dt.REWARD, dt.DISCOUNT,
+                           dt.TERMINATED)
+    x, x1 = (v.astype(np.float64) for v in replay.views[delay])
+    r, a = dt.REWARD.astype(np.float64), dt.ACTION
+    cont = dt.GAMMA * (1.0 - dt.TERMINATED.astype(np.float64))
+    rows = np.arange(len(a))
+    y = r + cont * dt.forward(p["q_target"], x1).max(1)
+    dt.assert_each_differs(y, {
+        "online net in the target": r + cont * dt.forward(p["q"], x1).max(1),
+        "current view in the target": r + cont * dt.forward(p["q_target"], x).max(1),
+        "online net picks a' (double DQN)":
+            r + cont * dt.forward(p["q_target"], x1)[rows, dt.forward(p["q"], x1).argmax(1)],
+        "the stored action instead of the max": r + cont * dt.forward(p["q_target"], x1)[rows, a],
+        "no termination mask": r + dt.GAMMA * dt.forward(p["q_target"], x1).max(1),
+        "γ² instead of γ": r + cont * dt.GAMMA * dt.forward(p["q_target"], x1).max(1),
+        "sign of the bootstrap": r - cont * dt.forward(p["q_target"], x1).max(1),
+    })
+    loss, q_mean, grad = dt.td_loss_and_grad(p["q"], x, a, y)
+    grads = dt.capture_grads(agent.q.optimizer, agent.q.net)
+
+    agent.update(replay, dt.STEP)  # type: ignore[arg-type]
+
+    assert replay.calls == [{"batch_size": 6, "delay": delay, "aux_delay": None, "n_step": 1,
+                             "gamma": dt.GAMMA}]
+    m = agent.metrics()
+    assert m["loss"] == pytest.approx(loss, rel=1e-5)
+    assert m["q_mean"] == pytest.approx(q_mean, rel=1e-5)
+    assert m["lr"] == pytest.approx(dt.LR_AT_STEP)
+    assert len(grads) == 1
+    dt.assert_params_close(grads[0], grad, atol=1e-5)
+    assert agent.q.optimizer.param_groups[0]["lr"] == pytest.approx(dt.LR_AT_STEP)
+    dt.assert_params_close(dt.read_params(agent.q.net),
+                           dt.adam_first_step(p["q"], grad, dt.LR_AT_STEP))
+    dt.assert_params_close(dt.read_params(agent.q.target), p["q_target"], atol=0.0)
+
+
+def test_no_update_before_learning_starts_or_off_the_train_frequency() -> None:
+    cfg = TrialConfig(algo="a-dqn", env="Acrobot-v1", delay=2, seed=0,
+                      total_steps=dt.TOTAL_STEPS, hparams=dt.HPARAMS)
+    agent = a_dqn.build(cfg, dt.SPACES)
+    d = dt.SPACES.obs_dim(2)
+    replay = dt.FakeReplay({2: dt.views(d, 10)}, dt.ACTION, dt.REWARD, dt.DISCOUNT,
+                           dt.TERMINATED)
+    before = dt.read_params(agent.q.net)
+    for step in (5, 9, 11, 14):  # 5 < learning_starts = 10; 11, 14 are not multiples of 5
+        agent.update(replay, step)  # type: ignore[arg-type]
+    assert replay.calls == []
+    dt.assert_params_close(dt.read_params(agent.q.net), before, atol=0.0)

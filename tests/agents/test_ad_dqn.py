@@ -11,9 +11,9 @@ import torch
 from adrl.agents import ad_dqn
 from adrl.agents import dqn_parts as dp
 from adrl.config import TrialConfig
-from adrl.envs import env_spaces, make_env
-from adrl.replay import TrajectoryReplay
+from adrl.envs import env_spaces
 from adrl.trial import run_trial
+from tests.agents import dqn_testing as dt
 
 torch.set_num_threads(1)  # as the trial runner does; two threads crawl on a busy machine
 ENV = "Acrobot-v1"
@@ -26,25 +26,6 @@ def config(total_steps: int = 400, aux_delay: int = 0, behavior: str = "paper",
     return TrialConfig(algo="ad-dqn", env=ENV, delay=10, aux_delay=aux_delay, seed=seed,
                        total_steps=total_steps, behavior=behavior, eval_interval=total_steps,
                        eval_episodes=1, hparams={**SMALL, **hparams})
-
-
-def filled_replay(steps: int, delay: int = 10) -> TrajectoryReplay:
-    """A replay of random Acrobot steps."""
-    spaces = env_spaces(ENV)
-    env = make_env(ENV, delay=delay)
-    replay = TrajectoryReplay(4 * steps, spaces, max_delay=delay)
-    rng = np.random.default_rng(0)
-    _, info = env.reset(seed=0)
-    state = info["state"]
-    for _ in range(steps):
-        a = int(rng.integers(3))
-        _, r, term, trunc, info = env.step(a)
-        replay.add(state, a, float(r), term, trunc, info["state"])
-        state = info["state"]
-        if term or trunc:
-            _, info = env.reset(seed=1)
-            state = info["state"]
-    return replay
 
 
 def test_update_schedule_coin_and_target_copies(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -61,7 +42,7 @@ def test_update_schedule_coin_and_target_copies(monkeypatch: pytest.MonkeyPatch)
         return real_fit(q, obs, action, target)
 
     monkeypatch.setattr(ad_dqn, "fit", spy)
-    replay = filled_replay(600)
+    replay = dt.filled_replay(600)
     for step in range(1, 601):
         agent.update(replay, step)
     # Steps 100, 105, ..., 600: 101 batches, each trains exactly one net.
@@ -111,12 +92,23 @@ def test_exploration_follows_epsilon() -> None:
 
 @pytest.mark.parametrize("aux_delay", [0, 5])
 def test_smoke_acrobot_delay_10(aux_delay: int) -> None:
-    cfg = config(total_steps=1500, aux_delay=aux_delay)
-    cfg = cfg.replace(eval_interval=750)
-    records = run_trial(cfg)
+    from adrl.trial import Trial
+
+    cfg = config(total_steps=1500, aux_delay=aux_delay, **dt.SMOKE_LR)
+    trial = Trial(cfg.replace(eval_interval=750))
+    records = trial.run()
     assert [r.step for r in records] == [750, 1500]
-    assert all(-500.0 <= r.return_mean <= 0.0 for r in records)
-    assert {"loss", "aux_loss", "disagree"} <= set(records[-1].metrics)
+    m = records[-1].metrics
+    assert {"loss", "aux_loss", "disagree"} <= set(m)
+    # Every reward is −1: both Q (bootstrapping on Q^τ) and Q^τ must have come down from
+    # their ≈ 0 start without passing −1/(1 − γ) (dqn_testing.SMOKE_LR).
+    b = trial.replay.sample(512, delay=10, aux_delay=aux_delay, rng=np.random.default_rng(0))
+    agent = trial.agent
+    assert isinstance(agent, ad_dqn.ADDQNAgent) and b.aux_obs is not None
+    assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(agent.q.net, b.obs) < -1.0
+    assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(agent.q_aux.net, b.aux_obs) < -1.0
+    assert dt.ACROBOT_Q_FLOOR < min(m["q_mean"], m["aux_q_mean"])
+    assert max(m["q_mean"], m["aux_q_mean"]) < -1.0
 
 
 def test_reproducible_with_a_seed() -> None:
@@ -129,7 +121,7 @@ def test_reproducible_with_a_seed() -> None:
 
 def test_state_dict_resumes_exactly() -> None:
     spaces = env_spaces(ENV)
-    replay = filled_replay(300)
+    replay = dt.filled_replay(300)
     a = ad_dqn.build(config(), spaces)
     for step in range(1, 201):
         a.update(replay, step)
@@ -144,3 +136,133 @@ def test_state_dict_resumes_exactly() -> None:
     x = np.ones(36, np.float32)
     assert [a.act(x, None, explore=True) for _ in range(20)] == [
         b.act(x, None, explore=True) for _ in range(20)]
+
+
+# ----------------------------------------------------------------------------- values by hand
+# One update on a hand-built batch (tests/agents/dqn_testing.py): x (Δ = 2, 7 inputs),
+# x' , x^τ (Δτ = 1, 4 inputs) and x^τ' all differ, as do the rewards; the four nets (Q, Q̂,
+# Q^τ, Q̂^τ) carry different hand-set weights, so every mix-up of view or net changes a target.
+def _value_agent(monkeypatch: pytest.MonkeyPatch, train_aux: bool
+                 ) -> tuple[ad_dqn.ADDQNAgent, dict[str, dt.Params], dt.FakeReplay]:
+    # The coin: P(train Q^τ) = 1 or 0 makes the branch certain.
+    monkeypatch.setattr(ad_dqn, "AUX_UPDATE_PROB", 1.0 if train_aux else 0.0)
+    cfg = TrialConfig(algo="ad-dqn", env=ENV, delay=2, aux_delay=1, seed=0,
+                      total_steps=dt.TOTAL_STEPS, hparams=dt.HPARAMS)
+    agent = ad_dqn.build(cfg, dt.SPACES)
+    d, d_aux = dt.SPACES.obs_dim(2), dt.SPACES.obs_dim(1)
+    params = {"q": dt.draw_params(d, 1), "q_target": dt.draw_params(d, 2),
+              "aux": dt.draw_params(d_aux, 3), "aux_target": dt.draw_params(d_aux, 4)}
+    for name, net in (("q", agent.q.net), ("q_target", agent.q.target),
+                      ("aux", agent.q_aux.net), ("aux_target", agent.q_aux.target)):
+        dt.write_params(net, params[name])
+    params = {k: dt.as_f32(v) for k, v in params.items()}
+    replay = dt.FakeReplay({2: dt.views(d, 10), 1: dt.views(d_aux, 11)}, dt.ACTION, dt.REWARD,
+                           dt.DISCOUNT, dt.TERMINATED)
+    return agent, params, replay
+
+
+def _f64(x: np.ndarray) -> np.ndarray:
+    return x.astype(np.float64)
+
+
+def test_q_update_by_hand_bootstraps_on_the_aux_target_net_at_the_next_aux_view(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """y = r + γ(1 − term)·Q̂^τ(x^τ', argmax_a Q̂(x', a)); one Adam step on mean (Q(x, a) − y)²."""
+    agent, p, replay = _value_agent(monkeypatch, train_aux=False)
+    (x, x1), (xa, xa1) = (tuple(map(_f64, replay.views[k])) for k in (2, 1))
+    r, a = _f64(dt.REWARD), dt.ACTION
+    cont = dt.GAMMA * (1.0 - _f64(dt.TERMINATED))
+    rows = np.arange(len(a))
+
+    def target(q_pick: dt.Params, x_pick: np.ndarray, q_value: dt.Params, x_value: np.ndarray,
+               bootstrap: np.ndarray = cont) -> np.ndarray:
+        a_next = dt.forward(q_pick, x_pick).argmax(1)
+        return r + bootstrap * dt.forward(q_value, x_value)[rows, a_next]
+
+    y = target(p["q_target"], x1, p["aux_target"], xa1)
+    dt.assert_each_differs(y, {
+        "online nets in the target": target(p["q"], x1, p["aux"], xa1),
+        "current views in the target": target(p["q_target"], x, p["aux_target"], xa),
+        "online nets and current views (the issue's copy)": target(p["q"], x, p["aux"], xa),
+        "online Q picks a' (double-DQN style)": target(p["q"], x1, p["aux_target"], xa1),
+        "online Q^τ values a'": target(p["q_target"], x1, p["aux"], xa1),
+        "Q̂ values its own a' (plain DQN on x)": target(p["q_target"], x1, p["q_target"], x1),
+        "max of Q̂^τ instead of Q̂'s argmax": r + cont * dt.forward(p["aux_target"], xa1).max(1),
+        "no termination mask": target(p["q_target"], x1, p["aux_target"], xa1,
+                                      np.full(6, dt.GAMMA)),
+        "γ² instead of γ": target(p["q_target"], x1, p["aux_target"], xa1, cont * dt.GAMMA),
+        "sign of the bootstrap": target(p["q_target"], x1, p["aux_target"], xa1, -cont),
+    })
+    loss, q_mean, grad = dt.td_loss_and_grad(p["q"], x, a, y)
+    grads = dt.capture_grads(agent.q.optimizer, agent.q.net)
+    aux_steps = dt.capture_grads(agent.q_aux.optimizer, agent.q_aux.net)
+
+    agent.update(replay, dt.STEP)  # type: ignore[arg-type]
+
+    assert replay.calls == [{"batch_size": 6, "delay": 2, "aux_delay": 1, "n_step": 1,
+                             "gamma": dt.GAMMA}]
+    m = agent.metrics()
+    assert m["loss"] == pytest.approx(loss, rel=1e-5)
+    assert m["q_mean"] == pytest.approx(q_mean, rel=1e-5)
+    assert "aux_loss" not in m and aux_steps == []  # Q^τ took no step
+    assert len(grads) == 1
+    dt.assert_params_close(grads[0], grad, atol=1e-5)
+    assert agent.q.optimizer.param_groups[0]["lr"] == pytest.approx(dt.LR_AT_STEP)
+    # One Adam step down the gradient (the first: θ − lr·g/(|g| + ε)) ...
+    dt.assert_params_close(dt.read_params(agent.q.net),
+                           dt.adam_first_step(p["q"], grad, dt.LR_AT_STEP))
+    # ... and nothing else moved.
+    for name, net in (("q_target", agent.q.target), ("aux", agent.q_aux.net),
+                      ("aux_target", agent.q_aux.target)):
+        dt.assert_params_close(dt.read_params(net), p[name], atol=0.0)
+
+
+def test_aux_update_by_hand_is_dqn_on_the_aux_views(monkeypatch: pytest.MonkeyPatch) -> None:
+    """y^τ = r + γ(1 − term)·max_a Q̂^τ(x^τ', a); one Adam step on mean (Q^τ(x^τ, a) − y^τ)²."""
+    agent, p, replay = _value_agent(monkeypatch, train_aux=True)
+    (_x, x1), (xa, xa1) = (tuple(map(_f64, replay.views[k])) for k in (2, 1))
+    r, a = _f64(dt.REWARD), dt.ACTION
+    cont = dt.GAMMA * (1.0 - _f64(dt.TERMINATED))
+    rows = np.arange(len(a))
+    y = r + cont * dt.forward(p["aux_target"], xa1).max(1)
+    a_delayed = dt.forward(p["q_target"], x1).argmax(1)
+    dt.assert_each_differs(y, {
+        "online Q^τ in the target": r + cont * dt.forward(p["aux"], xa1).max(1),
+        "current aux view in the target": r + cont * dt.forward(p["aux_target"], xa).max(1),
+        "Q̂'s action (the Δ target) instead of the max":
+            r + cont * dt.forward(p["aux_target"], xa1)[rows, a_delayed],
+        "no termination mask": r + dt.GAMMA * dt.forward(p["aux_target"], xa1).max(1),
+        "γ² instead of γ": r + cont * dt.GAMMA * dt.forward(p["aux_target"], xa1).max(1),
+    })
+    loss, q_mean, grad = dt.td_loss_and_grad(p["aux"], xa, a, y)
+    grads = dt.capture_grads(agent.q_aux.optimizer, agent.q_aux.net)
+    q_steps = dt.capture_grads(agent.q.optimizer, agent.q.net)
+
+    agent.update(replay, dt.STEP)  # type: ignore[arg-type]
+
+    # The aux batch is built at Δτ alone: obs = x^τ_t, next_obs = x^τ_{t+1}.
+    assert replay.calls == [{"batch_size": 6, "delay": 1, "aux_delay": None, "n_step": 1,
+                             "gamma": dt.GAMMA}]
+    m = agent.metrics()
+    assert m["aux_loss"] == pytest.approx(loss, rel=1e-5)
+    assert m["aux_q_mean"] == pytest.approx(q_mean, rel=1e-5)
+    assert "loss" not in m and q_steps == []
+    assert len(grads) == 1
+    dt.assert_params_close(grads[0], grad, atol=1e-5)
+    assert agent.q_aux.optimizer.param_groups[0]["lr"] == pytest.approx(dt.LR_AT_STEP)
+    dt.assert_params_close(dt.read_params(agent.q_aux.net),
+                           dt.adam_first_step(p["aux"], grad, dt.LR_AT_STEP))
+    for name, net in (("q", agent.q.net), ("q_target", agent.q.target),
+                      ("aux_target", agent.q_aux.target)):
+        dt.assert_params_close(dt.read_params(net), p[name], atol=0.0)
+
+
+def test_target_copies_follow_the_update_at_a_copy_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    """At a step that is both a train and a copy step, the copy takes the *updated* nets."""
+    agent, p, replay = _value_agent(monkeypatch, train_aux=False)
+    agent.hp = dp.Hyperparams(**{**dt.HPARAMS, "target_update_freq": dt.STEP})
+    agent.update(replay, dt.STEP)  # type: ignore[arg-type]
+    moved = dt.read_params(agent.q.net)
+    assert np.max(np.abs(moved["W2"] - p["q"]["W2"])) > 1e-3
+    dt.assert_params_close(dt.read_params(agent.q.target), moved, atol=0.0)
+    dt.assert_params_close(dt.read_params(agent.q_aux.target), p["aux"], atol=0.0)

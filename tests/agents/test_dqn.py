@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import torch
 
 from adrl.agents import a_dqn as dqn  # `--algo dqn` is a-dqn with Δ forced to 0
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
-from adrl.trial import run_trial
+from adrl.trial import Trial
+from tests.agents import dqn_testing as dt
 
 torch.set_num_threads(1)  # as the trial runner does; two threads crawl on a busy machine
 
@@ -19,7 +23,13 @@ def test_runs_delay_free_on_a_delayed_task() -> None:
     assert cfg.effective_delay == 0
     agent = dqn.build(cfg, env_spaces("Acrobot-v1"))
     assert agent.q.net[0].in_features == 6  # the true state s_t only
-    records = run_trial(cfg)
+    trial = Trial(cfg.replace(hparams={**dataclasses.asdict(cfg.hparams), **dt.SMOKE_LR}))
+    records = trial.run()
     assert [r.step for r in records] == [750, 1500]
-    assert all(-500.0 <= r.return_mean <= 0.0 for r in records)
     assert {"loss", "q_mean"} <= set(records[-1].metrics)
+    # The replay's Δ = 0 view is s_t; every reward is −1, so Q must have come down from its
+    # ≈ 0 start without passing −1/(1 − γ) (dqn_testing.SMOKE_LR).
+    s = trial.replay.sample(512, delay=0, rng=np.random.default_rng(0)).obs
+    assert s.shape == (512, 6)
+    assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(trial.agent.q.net, s) < -1.0  # type: ignore[attr-defined]
+    assert dt.ACROBOT_Q_FLOOR < records[-1].metrics["q_mean"] < -1.0

@@ -147,3 +147,74 @@ def test_tradeoff_learners_reach_the_fixed_point_ranking():
         trial.run()
         got[aux] = _exact_return(mdp, delay, trial.agent.q)
     assert min(got[3], got[4]) > max(got[0], got[1], got[2]), got
+
+
+def test_both_updates_by_hand_with_the_step_size_schedule():
+    """x, x', x^τ, x^τ' all differ and all hold rows; the entries have update histories.
+
+    Q(x, a)    += α_n [r + γ Q^τ(x^τ', argmax Q(x', ·)) − Q(x, a)],  α_n = lr / (1 + c(n−1))
+    Q^τ(x^τ, a) += α_m [r + γ max Q^τ(x^τ', ·) − Q^τ(x^τ, a)]       (its own count m)
+    """
+    ag = ADQLAgent(Hyperparams(lr=0.8, lr_decay=0.5), n_actions=3, delay=2, aux_delay=1,
+                   gamma=0.9, q_init=0.5, behavior="paper", seed=0)
+    ag.q.rows = {b"x": np.array([0.2, -0.4, 1.0]), b"x'": np.array([1.0, 3.0, 2.0])}
+    ag.q.counts = {b"x": np.array([0, 2, 0]), b"x'": np.array([1, 1, 1])}
+    ag.q_aux.rows = {b"t": np.array([-1.0, 2.0, 0.0]), b"t'": np.array([5.0, 4.0, 9.0])}
+    ag.q_aux.counts = {b"t": np.array([0, 0, 3]), b"t'": np.array([1, 1, 1])}
+    # Wrong readings of the Q target (right: 1.5 + 0.9·Q^τ(t', 1) = 5.1):
+    #   Q^τ picks a' (max Q^τ(t') = 9) → 9.6; Q values a' (Q(x', 1) = 3) → 4.2;
+    #   current views (Q^τ(t, argmax Q(x) = 2) = 0) → 1.5; the stored action (Q^τ(t', 1)) is
+    #   a' here, so a = 1 also checks that the row of a, not of a', is the one that moves.
+    ag.learn(Transition(b"x", b"t", 1, 1.5, 0.9, b"x'", b"t'"))
+    # Q: n = 3 → α = 0.8 / (1 + 0.5·2) = 0.4: −0.4 + 0.4·(5.1 + 0.4) = 1.8
+    # Q^τ: m = 1 → α = 0.8: target 1.5 + 0.9·9 = 9.6; 2 + 0.8·(9.6 − 2) = 8.08
+    np.testing.assert_allclose(ag.q.rows[b"x"], [0.2, 1.8, 1.0])
+    np.testing.assert_allclose(ag.q_aux.rows[b"t"], [-1.0, 8.08, 0.0])
+    assert ag.q.counts[b"x"].tolist() == [0, 3, 0] and ag.q_aux.counts[b"t"].tolist() == [0, 1, 3]
+    # The bootstrap rows are read, never written.
+    assert ag.q.rows[b"x'"].tolist() == [1.0, 3.0, 2.0]
+    assert ag.q_aux.rows[b"t'"].tolist() == [5.0, 4.0, 9.0]
+    assert set(ag.q.rows) == {b"x", b"x'"} and set(ag.q_aux.rows) == {b"t", b"t'"}
+    # Terminated (cont = 0), same entries again: targets are r alone, step sizes shrink.
+    ag.learn(Transition(b"x", b"t", 1, -2.0, 0.0, b"x'", b"t'"))
+    # Q: n = 4 → α = 0.8 / 2.5 = 0.32: 1.8 + 0.32·(−2 − 1.8) = 0.584
+    # Q^τ: m = 2 → α = 0.8 / 1.5: 8.08 + (0.8/1.5)·(−2 − 8.08) = 2.704
+    assert ag.q.rows[b"x"][1] == pytest.approx(0.584)
+    assert ag.q_aux.rows[b"t"][1] == pytest.approx(8.08 - 0.8 / 1.5 * 10.08)
+    assert ag.updates == 2
+
+
+def test_unvisited_bootstrap_rows_read_q_init():
+    """x', x^τ' never updated: a' is the argmax of a blank row (index 0), Q^τ(x^τ', ·) = q_init."""
+    ag = ADQLAgent(Hyperparams(lr=0.5, lr_decay=0.0), n_actions=2, delay=2, aux_delay=0,
+                   gamma=0.9, q_init=3.0, behavior="paper", seed=0)
+    ag.learn(Transition(b"x", b"t", 1, 1.0, 0.9, b"x'", b"t'"))
+    # target 1 + 0.9·3 = 3.7 for both tables, from q_init 3: 3 + 0.5·0.7 = 3.35
+    assert ag.q.rows[b"x"].tolist() == [3.0, pytest.approx(3.35)]
+    assert ag.q_aux.rows[b"t"].tolist() == [3.0, pytest.approx(3.35)]
+    assert b"x'" not in ag.q.rows and b"t'" not in ag.q_aux.rows
+
+
+@pytest.mark.parametrize(("algo", "aux"), [("a-ql", None), ("ad-ql", 1)])
+def test_table_updates_per_env_step(monkeypatch, algo, aux):
+    """Budget (docs/tabular.md): each env step's transition updates one entry of each table —
+    A-QL one update per step, AD-QL two (one in Q, one in Q^τ): Q gets as many as A-QL's Q."""
+    from adrl.tabular import qtable
+
+    counts: dict[int, int] = {}
+    real = qtable.QTable.td_update
+
+    def counting(self, *args):
+        counts[id(self)] = counts.get(id(self), 0) + 1
+        return real(self, *args)
+
+    monkeypatch.setattr(qtable.QTable, "td_update", counting)
+    steps = 600
+    cfg = TrialConfig(algo=algo, env="toy-tradeoff", delay=3, aux_delay=aux, seed=0,
+                      total_steps=steps, eval_interval=steps, eval_episodes=1)
+    trial = Trial(cfg)
+    trial.run()
+    tables = [trial.agent.q] + ([trial.agent.q_aux] if aux is not None else [])
+    assert [counts.get(id(t), 0) for t in tables] == [steps] * len(tables)
+    assert sum(counts.values()) == steps * len(tables)
+    assert trial.agent.updates == steps
