@@ -82,6 +82,9 @@ NOTES = {
     "the paper's stochastic-delay setting). Mean ± std over seeds of the final score; `change` "
     "is random − constant.",
     "references": "`measured@T`: this sweep's random and delay-free runs at budget T. "
+    "`solver@T`: a toy's exact references, the uniform-random and the optimal Δ-delayed "
+    "expected evaluation returns (in the Ret_df column), so 1.0 means the best any delayed "
+    "agent can do. "
     "`paper@1000000`: the paper's published 1M-step references (adrl/data).",
 }
 

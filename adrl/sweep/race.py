@@ -460,7 +460,7 @@ def answer_line(label: str, res: RaceResult, settings: RaceSettings) -> str:
         more = (f"; more than {MAX_SEEDS_ESTIMATE} seeds per candidate would be needed"
                 if res.seeds_needed > MAX_SEEDS_ESTIMATE else
                 f"; about {res.seeds_needed} seeds per candidate would separate them")
-    return (f"{label}: undecided — plausible: {plaus} at {conf}{eps} (highest mean: "
+    return (f"{label}: undecided — plausible: {plaus} at {conf}{eps} (highest score: "
             f"Δτ={_fmt(res.best)}; the data cannot separate them{more}; {spend})")
 
 
