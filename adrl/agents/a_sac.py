@@ -19,6 +19,7 @@ action at evaluation (a sample with ``eval_sample``). ``behavior`` makes no diff
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -47,7 +48,20 @@ from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-Hyperparams = SacHyperparams
+
+@dataclass(frozen=True)
+class Hyperparams(SacHyperparams):
+    """SAC's hyper-parameters: the shared SAC-family defaults (:class:`SacHyperparams`, the
+    paper's Appendix A) except ``n_step = 1``.
+
+    SAC is a 1-step method in its source (Haarnoja et al. 2018, "Soft Actor-Critic Algorithms
+    and Applications", arXiv:1812.05905: y = r + γ (min Q̂ − α log π)); the paper adds
+    multi-step returns to AD-SAC only ("we further improve AD-SAC with multi-step value
+    estimation"). ``--set n_step=3`` gives the controlled comparison with AD-SAC's target.
+    """
+
+    n_step: int = 1
+
 
 _SEED_TAG = 0xA5AC
 

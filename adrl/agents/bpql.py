@@ -16,6 +16,7 @@ during the warm-up), the mean action at evaluation (a sample with ``eval_sample`
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -44,7 +45,23 @@ from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-Hyperparams = SacHyperparams
+
+@dataclass(frozen=True)
+class Hyperparams(SacHyperparams):
+    """BPQL's hyper-parameters: the shared SAC-family defaults (:class:`SacHyperparams`, the
+    paper's Appendix A) except ``n_step = 1``.
+
+    BPQL is 1-step in its source (Kim et al. 2023, NeurIPS, and the authors' code
+    github.com/jangwonkim-cocel/BPQL, ``bpql.py``: y = r + γ (1 − d)(min Q̂(s') − α log π(x'))).
+    The paper adds multi-step returns to AD-SAC only. ``--set n_step=3`` gives the controlled
+    comparison with AD-SAC's target. (The authors' code differs elsewhere too — critic and α
+    learning rates 3e-4, α starting at 1, 10k random steps; docs/sac.md lists them — those we
+    keep at the shared values so that the baselines differ from AD-SAC only where the
+    algorithms do.)
+    """
+
+    n_step: int = 1
+
 
 _SEED_TAG = 0xB9C1
 

@@ -7,7 +7,8 @@ update top to bottom and calls these for the repeated math:
     TwinCritic              Q_1, Q_2 on (x, a)
     n_step_target           y = R^(n) + γ^m (1 − terminated) · V(x_{t+m})
     critic_loss / actor_loss / temperature_loss
-    SacHyperparams          the validated defaults of Appendix A (shared by the four algos)
+    SacHyperparams          the validated defaults of Appendix A (AD-SAC's; a-sac/sac and bpql
+                            subclass it with their authors' n_step = 1)
 
 Conventions: B is the batch size, D the input (view) size, A the action size. Actions live in
 the env's Box bounds; the tanh squash and the affine map to the bounds are inside the actor.
@@ -35,6 +36,9 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 class SacHyperparams:
     """Hyper-parameters of the SAC family (defaults: the paper's Appendix A, MuJoCo column).
 
+    AD-SAC uses these as they are; ``a_sac.Hyperparams`` (a-sac, sac) and ``bpql.Hyperparams``
+    change only ``n_step`` to 1, as in those algorithms' sources (docs/sac.md).
+
     Attributes:
         hidden: hidden layer widths of every actor and critic MLP (ReLU).
         batch_size: transitions per gradient step.
@@ -46,7 +50,8 @@ class SacHyperparams:
             code starts at 1.0; we follow the paper.
         autotune: tune α towards the target entropy −|A| (False keeps ``init_alpha``).
         tau: Polyak factor of the target critics, applied after every critic step.
-        n_step: n of the n-step TD target (cut at episode ends).
+        n_step: n of the n-step TD target (cut at episode ends); 3 here is AD-SAC's (the paper
+            adds multi-step returns to AD-SAC only).
         actor_every: actor (and α) steps happen every ``actor_every`` env steps, then
             ``actor_every`` of them in a row, so actor and critic take equally many steps.
         buffer_size: replay capacity in env steps.

@@ -1,20 +1,36 @@
-"""A-SAC: SAC on x_t — hand-checked target and loss, views, smoke."""
+"""A-SAC (and ``sac``, the same module at Δ = 0): one update by hand, views, smoke."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+import torch
 
 from adrl.agents import a_sac
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
 from tests.agents.sac_testing import (
+    ADAM_EPS,
     FakeReplay,
-    fix_sample,
-    hand_batch,
-    make_constant,
+    adam_first_step,
+    assert_both_sides_win,
+    assert_grads,
+    assert_params,
+    batch_tensors_by_hand,
+    fixed_noise,
+    grads,
+    hand_q,
+    hand_sample,
+    hand_set,
+    loss_and_grads,
+    params,
+    polyak,
     tiny_config,
+    value_batch,
+    value_config,
     widths_seen,
 )
 
@@ -25,28 +41,88 @@ def _agent(**kw):
     return a_sac.build(tiny_config("a-sac", delay=3, **kw), env_spaces("Pendulum-v1"))
 
 
-def test_td_target_hand_numbers():
-    # v = min(5, 3) − 0.2·2 = 2.6 → y = (1 + 0.9·2.6, 2) (second terminated); Q ≡ 0 → 2·mean(y²)
-    agent = _agent()
-    fix_sample(agent.actor, 0.0, 2.0)
-    make_constant(agent.critic_target, 5.0, 3.0)
-    make_constant(agent.critic, 0.0, 0.0)
-    replay = FakeReplay(hand_batch(S, A, delay=3, aux_delay=None))
-    agent.update(replay, 5)
-    assert agent.metrics()["critic_loss"] == pytest.approx(3.34**2 + 4.0, rel=1e-5)
-    assert "actor_loss" not in agent.metrics()
-    call = replay.calls[0]
-    assert (call["delay"], call.get("aux_delay"), call["n_step"]) == (3, None, 3)
+def _hand_update(algo, monkeypatch, **hp):
+    """One update of a hand-set agent on the value batch, and that batch as tensors."""
+    agent = a_sac.build(value_config(algo, delay=3, **hp), env_spaces("Pendulum-v1"))
+    hand_set(agent)
+    before = {name: params(getattr(agent, name)) for name in ("actor", "critic", "critic_target")}
+    log_alpha0 = agent.alpha.log_alpha.item()
+    batch = value_batch(S, A, agent.delay, None)
+    replay = FakeReplay(batch)
+    with fixed_noise(monkeypatch, agent.gen):
+        agent.update(replay, 4)
+    return agent, replay, before, log_alpha0, batch_tensors_by_hand(batch)
 
 
-def test_actor_loss_uses_min_of_twin_critics():
-    # 0.2·2 − min(5, 3) = −2.6
-    agent = _agent(actor_every=1, critic_lr=1e-12, actor_lr=1e-12)
-    fix_sample(agent.actor, 0.0, 2.0)
-    make_constant(agent.critic, 5.0, 3.0)
-    agent.update(FakeReplay(hand_batch(S, A, delay=3, aux_delay=None)), 5)
-    assert agent.metrics()["actor_loss"] == pytest.approx(-2.6, rel=1e-5)
-    assert agent.metrics()["alpha"] == pytest.approx(0.2)
+@pytest.mark.parametrize("algo", ["a-sac", "sac"])
+def test_one_update_by_hand(algo, monkeypatch):
+    """Target, critic loss and gradients, critic step, actor loss and gradients, actor step,
+    α step and Polyak update of one ``update`` (actor_every = 1), all computed by hand:
+
+        y = r^(n) + γ^m (1 − term) · (min_i Q̂_i(x_{t+m}, â') − α log π(â'|x_{t+m})),
+            â' ~ π(x_{t+m})
+        L_Q = Σ_i mean (Q_i(x_t, a_t) − y)²
+        L_π = mean[α log π(â|x_t) − min_i Q_i(x_t, â)]   (Q after its step),  â ~ π(x_t)
+        J(log α) = mean[−α (log π(â|x_t) − |A|)]
+    """
+    agent, replay, p0, log_alpha0, b = _hand_update(algo, monkeypatch)
+    hp = agent.hp
+    x, a, r, x2 = b["obs"], b["action"], b["reward"], b["next_obs"]
+    assert x.shape[-1] == S + agent.delay * A and agent.delay == (3 if algo == "a-sac" else 0)
+    alpha = hp.init_alpha
+    (call,) = replay.calls
+    assert (call["delay"], call.get("aux_delay"), call["n_step"], call["gamma"]) == (
+        agent.delay, None, hp.n_step, 0.9)
+
+    # Critic target from the *target* critics on x_{t+m}, the actor sampling on x_{t+m}.
+    a2, logp2 = hand_sample(p0["actor"], x2)
+    qt1, qt2 = (hand_q(p0["critic_target"], h, x2, a2) for h in ("q1", "q2"))
+    assert_both_sides_win(qt1, qt2, "target min")
+    y = r + b["discount"] * (1.0 - b["terminated"]) * (torch.minimum(qt1, qt2) - alpha * logp2)
+
+    def critic_loss(p):
+        return sum(((hand_q(p, h, x, a) - y) ** 2).mean() for h in ("q1", "q2"))
+
+    loss_q, g_q = loss_and_grads(p0["critic"], critic_loss)
+    assert agent.metrics()["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
+    assert_grads(grads(agent.critic), g_q, "critic")
+    q_after = adam_first_step(p0["critic"], g_q, hp.critic_lr)
+    assert_params(params(agent.critic), q_after, "critic")
+
+    # Actor step against the updated online critics on x_t.
+    a_new, _ = hand_sample(p0["actor"], x)
+    assert_both_sides_win(hand_q(q_after, "q1", x, a_new), hand_q(q_after, "q2", x, a_new),
+                          "actor min")
+
+    def actor_loss(p):
+        a_hat, logp = hand_sample(p, x)
+        q = torch.minimum(hand_q(q_after, "q1", x, a_hat), hand_q(q_after, "q2", x, a_hat))
+        return (alpha * logp - q).mean()
+
+    loss_pi, g_pi = loss_and_grads(p0["actor"], actor_loss)
+    assert agent.metrics()["actor_loss"] == pytest.approx(loss_pi, rel=1e-5)
+    assert_grads(grads(agent.actor), g_pi, "actor")
+    assert_params(params(agent.actor), adam_first_step(p0["actor"], g_pi, hp.actor_lr), "actor")
+
+    # Temperature: d J / d log α = −α · mean(log π + H̄) with H̄ = −|A|, one Adam step.
+    _, logp = hand_sample(p0["actor"], x)
+    g_alpha = -alpha * (logp - A).mean()
+    log_alpha1 = log_alpha0 - hp.alpha_lr * g_alpha / (g_alpha.abs() + ADAM_EPS)
+    assert agent.alpha.log_alpha.grad.item() == pytest.approx(g_alpha.item(), rel=1e-5)
+    assert agent.alpha.log_alpha.item() == pytest.approx(log_alpha1.item(), abs=1e-6)
+    assert agent.metrics()["alpha"] == pytest.approx(math.exp(log_alpha1.item()), rel=1e-5)
+
+    # Targets move a fraction τ towards the *updated* online critics.
+    assert_params(params(agent.critic_target), polyak(p0["critic_target"], q_after, hp.tau),
+                  "critic_target")
+
+
+def test_autotune_off_keeps_alpha_and_takes_no_temperature_step(monkeypatch):
+    agent, _, _, log_alpha0, _ = _hand_update("a-sac", monkeypatch, autotune=False,
+                                              init_alpha=0.35)
+    assert agent.alpha.log_alpha.item() == log_alpha0 == pytest.approx(math.log(0.35))
+    assert agent.alpha.log_alpha.grad is None and not agent.alpha_opt.state
+    assert agent.metrics()["alpha"] == pytest.approx(0.35)
 
 
 @pytest.mark.parametrize("delay", [1, 4])

@@ -1,9 +1,10 @@
-"""AD-SAC: TD target and policy losses on hand-built batches, views, behaviour rule, smoke."""
+"""AD-SAC: one update by hand (both actors, both temperatures), views, behaviour rule, smoke."""
 
 from __future__ import annotations
 
 import copy
 import json
+import math
 
 import numpy as np
 import pytest
@@ -15,11 +16,27 @@ from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
 from tests.agents.sac_testing import (
+    ADAM_EPS,
+    AUX_ALPHA0,
     FakeReplay,
+    FixedCoin,
+    adam_first_step,
+    assert_both_sides_win,
+    assert_grads,
+    assert_params,
+    batch_tensors_by_hand,
     fix_sample,
-    hand_batch,
-    make_constant,
+    fixed_noise,
+    grads,
+    hand_q,
+    hand_sample,
+    hand_set,
+    loss_and_grads,
+    params,
+    polyak,
     tiny_config,
+    value_batch,
+    value_config,
     widths_seen,
 )
 
@@ -31,54 +48,127 @@ def _agent(**kw):
     return ad_sac.build(config, env_spaces("Pendulum-v1"))
 
 
-@pytest.mark.parametrize(
-    ("q1", "q2", "expected"),
-    [
-        # v^τ = 5 − 0.2·1 = 4.8, v = 3 − 0.2·2 = 2.6 → min 2.6; y = (1 + 0.9·2.6, 2) = (3.34, 2)
-        # (the second transition terminated); Q ≡ 0 → loss = 2 · mean(y²) = 3.34² + 2².
-        (5.0, 3.0, 3.34**2 + 4.0),
-        # v^τ = 1 − 0.2 = 0.8 is now the min: y = (1 + 0.9·0.8, 2) = (1.72, 2).
-        (1.0, 3.0, 1.72**2 + 4.0),
-    ],
-)
-def test_td_target_takes_min_of_both_actors_soft_values(q1, q2, expected):
-    agent = _agent()
-    fix_sample(agent.aux_actor, 0.0, 1.0)  # log π^τ(â^τ|x^τ_{t+m}) = 1
-    fix_sample(agent.actor, 0.0, 2.0)  # log π(â|x_{t+m}) = 2
-    make_constant(agent.critic_target, q1, q2)
-    make_constant(agent.critic, 0.0, 0.0)
-    replay = FakeReplay(hand_batch(S, A, delay=3, aux_delay=1))
-    agent.update(replay, 5)  # step 5: first update, odd → critic only
-    assert agent.metrics()["critic_loss"] == pytest.approx(expected, rel=1e-5)
-    assert "actor_loss" not in agent.metrics() and "aux_actor_loss" not in agent.metrics()
-    call = replay.calls[0]
-    assert (call["delay"], call["aux_delay"], call["n_step"], call["gamma"]) == (3, 1, 3, 0.99)
+def _value_agent(**kw):
+    return ad_sac.build(value_config("ad-sac", delay=3, aux_delay=1, **kw),
+                        env_spaces("Pendulum-v1"))
 
 
-def test_policy_losses_use_min_of_both_critics():
-    # Q^τ_1 ≡ 5, Q^τ_2 ≡ 3: both actors must see min = 3 (the reference code's Q_1-twice would
-    # give 5). π loss = 0.2·2 − 3 = −2.6; π^τ loss = 0.2·1 − 3 = −2.8.
-    agent = _agent(actor_every=1, critic_lr=1e-12, actor_lr=1e-12)
-    fix_sample(agent.aux_actor, 0.0, 1.0)
-    fix_sample(agent.actor, 0.0, 2.0)
-    make_constant(agent.critic, 5.0, 3.0)
-    replay = FakeReplay(hand_batch(S, A, delay=3, aux_delay=1))
-    seen = {"actor_loss": set(), "aux_actor_loss": set()}
-    for step in range(5, 25):
-        agent.update(replay, step)
-        for key in seen:
-            if key in agent.metrics():
-                seen[key].add(round(agent.metrics()[key], 4))
-    assert seen == {"actor_loss": {-2.6}, "aux_actor_loss": {-2.8}}
-    assert agent.metrics()["alpha"] == pytest.approx(0.2)  # autotune off keeps α
+NETS = ("actor", "aux_actor", "critic", "critic_target")
+
+
+@pytest.mark.parametrize("coin", [0.2, 0.8])  # < 0.5: the policy step updates π^τ, else π
+def test_one_update_by_hand(coin, monkeypatch):
+    """One ``update`` (actor_every = 1) of a hand-set agent, every number computed by hand:
+
+        y = r^(n) + γ^m (1 − term) · min( Q̂^τ_1(x^τ_{t+m}, â^τ) − α^τ log π^τ(â^τ|x^τ_{t+m}),
+                                          Q̂^τ_2(x^τ_{t+m}, â)   − α   log π(â|x_{t+m}) )
+            with â^τ ~ π^τ(x^τ_{t+m}), â ~ π(x_{t+m});
+        L_Q = Σ_i mean (Q^τ_i(x^τ_t, a_t) − y)²;
+        then π^τ or π (the coin): mean[α^τ log π^τ(â|x^τ_t) − min_i Q^τ_i(x^τ_t, â)] or
+        mean[α log π(â|x_t) − min_i Q^τ_i(x^τ_t, â)] (critics after their step), and that
+        actor's own temperature; the other actor and temperature stay as they were;
+        then the Polyak step of the target critics.
+
+    α (0.2) and α^τ (0.7) start apart with autotune on; online and target critics differ.
+    """
+    agent = _value_agent()
+    hand_set(agent)
+    agent.rng = FixedCoin(coin)
+    hp = agent.hp
+    p0 = {name: params(getattr(agent, name)) for name in NETS}
+    log_alpha0, log_aux_alpha0 = agent.alpha.log_alpha.item(), agent.aux_alpha.log_alpha.item()
+    alpha, aux_alpha = math.exp(log_alpha0), math.exp(log_aux_alpha0)
+    assert alpha == pytest.approx(0.2) and aux_alpha == pytest.approx(AUX_ALPHA0)
+    batch = value_batch(S, A, 3, 1)
+    replay = FakeReplay(batch)
+    with fixed_noise(monkeypatch, agent.gen):
+        agent.update(replay, 4)
+    b = batch_tensors_by_hand(batch)
+    x, xa, a, r = b["obs"], b["aux_obs"], b["action"], b["reward"]
+    x2, xa2 = b["next_obs"], b["next_aux_obs"]
+    (call,) = replay.calls
+    assert (call["delay"], call["aux_delay"], call["n_step"], call["gamma"]) == (3, 1, 3, 0.9)
+
+    # Target: each actor's soft value at x_{t+m} / x^τ_{t+m}, from the *target* critics.
+    a2_aux, logp2_aux = hand_sample(p0["aux_actor"], xa2)
+    a2, logp2 = hand_sample(p0["actor"], x2)
+    v_aux = hand_q(p0["critic_target"], "q1", xa2, a2_aux) - aux_alpha * logp2_aux
+    v = hand_q(p0["critic_target"], "q2", xa2, a2) - alpha * logp2
+    assert_both_sides_win(v_aux, v, "target min")
+    y = r + b["discount"] * (1.0 - b["terminated"]) * torch.minimum(v_aux, v)
+
+    def critic_loss(p):
+        return sum(((hand_q(p, h, xa, a) - y) ** 2).mean() for h in ("q1", "q2"))
+
+    loss_q, g_q = loss_and_grads(p0["critic"], critic_loss)
+    assert agent.metrics()["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
+    assert_grads(grads(agent.critic), g_q, "critic")
+    q_after = adam_first_step(p0["critic"], g_q, hp.critic_lr)
+    assert_params(params(agent.critic), q_after, "critic")
+
+    # The policy step the coin chose, against the updated critics on x^τ_t.
+    aux_step = coin < 0.5
+    name, view, temp, log_temp0, lr_key = (
+        ("aux_actor", xa, aux_alpha, log_aux_alpha0, "aux_alpha") if aux_step
+        else ("actor", x, alpha, log_alpha0, "alpha"))
+    a_new, _ = hand_sample(p0[name], view)
+    assert_both_sides_win(hand_q(q_after, "q1", xa, a_new), hand_q(q_after, "q2", xa, a_new),
+                          "policy min")
+
+    def actor_loss(p):
+        a_hat, logp = hand_sample(p, view)
+        q = torch.minimum(hand_q(q_after, "q1", xa, a_hat), hand_q(q_after, "q2", xa, a_hat))
+        return (temp * logp - q).mean()
+
+    loss_pi, g_pi = loss_and_grads(p0[name], actor_loss)
+    metric = "aux_actor_loss" if aux_step else "actor_loss"
+    other_metric = "actor_loss" if aux_step else "aux_actor_loss"
+    assert agent.metrics()[metric] == pytest.approx(loss_pi, rel=1e-5)
+    assert other_metric not in agent.metrics()
+    assert_grads(grads(getattr(agent, name)), g_pi, name)
+    assert_params(params(getattr(agent, name)), adam_first_step(p0[name], g_pi, hp.actor_lr),
+                  name)
+    other = "actor" if aux_step else "aux_actor"
+    assert_params(params(getattr(agent, other)), p0[other], other, atol=0.0)
+    assert all(g is None for g in grads(getattr(agent, other)).values())
+
+    # That actor's temperature: d J / d log α = −α · mean(log π + H̄), H̄ = −|A|; the other
+    # temperature keeps its value.
+    _, logp = hand_sample(p0[name], view)
+    g_temp = -temp * (logp - A).mean()
+    log_temp1 = (log_temp0 - hp.alpha_lr * g_temp / (g_temp.abs() + ADAM_EPS)).item()
+    other_key, other_log0 = ("alpha", log_alpha0) if aux_step else ("aux_alpha", log_aux_alpha0)
+    assert getattr(agent, lr_key).log_alpha.grad.item() == pytest.approx(g_temp.item(), rel=1e-5)
+    assert getattr(agent, lr_key).log_alpha.item() == pytest.approx(log_temp1, abs=1e-6)
+    assert getattr(agent, other_key).log_alpha.item() == other_log0
+    assert getattr(agent, other_key).log_alpha.grad is None
+    assert agent.metrics()[lr_key] == pytest.approx(math.exp(log_temp1), rel=1e-5)
+    assert agent.metrics()[other_key] == pytest.approx(math.exp(other_log0), rel=1e-6)
+
+    assert_params(params(agent.critic_target), polyak(p0["critic_target"], q_after, hp.tau),
+                  "critic_target")
+
+
+def test_autotune_off_keeps_both_temperatures(monkeypatch):
+    agent = _value_agent(autotune=False, init_alpha=0.35)
+    hand_set(agent)  # α^τ = 0.7 by hand, α = 0.35
+    for coin in (0.2, 0.8):
+        agent.rng = FixedCoin(coin)
+        with fixed_noise(monkeypatch, agent.gen):
+            agent.update(FakeReplay(value_batch(S, A, 3, 1)), 4)
+    assert agent.alpha.log_alpha.item() == pytest.approx(math.log(0.35))
+    assert agent.aux_alpha.log_alpha.item() == pytest.approx(math.log(AUX_ALPHA0))
+    assert not agent.alpha_opt.state and not agent.aux_alpha_opt.state
+    assert agent.metrics()["alpha"] == pytest.approx(0.35)
+    assert agent.metrics()["aux_alpha"] == pytest.approx(AUX_ALPHA0)
 
 
 def test_critic_gets_no_gradient_from_the_policy_step():
     agent = _agent(actor_every=1)
-    replay = FakeReplay(hand_batch(S, A, delay=3, aux_delay=1))
+    replay = FakeReplay(value_batch(S, A, 3, 1))
     before = [p.detach().clone() for p in agent.critic.parameters()]
     agent.critic_opt.step = lambda *a, **k: None  # freeze the critic's own step
-    agent.update(replay, 5)
+    agent.update(replay, 6)
     for b, p in zip(before, agent.critic.parameters(), strict=True):
         assert torch.equal(b, p)
         assert p.requires_grad

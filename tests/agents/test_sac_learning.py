@@ -3,7 +3,8 @@
 The issue's check: on a ~20k-step budget, ``sac`` and ``ad-sac`` clearly beat ``random``, and
 ``ad-sac`` with Δτ = 0 beats ``a-sac`` on the mean over 3 seeds. To fit a shared 2-core machine
 the networks are (128, 128) with batch 128 (the paper's defaults are (256, 256), 256); every
-other hyper-parameter is the default (5k warm-up steps, n = 3, ...). The runs go two at a time.
+other hyper-parameter is each algorithm's default (5k warm-up steps; n = 3 for ad-sac, n = 1 for
+sac and a-sac as in their source, docs/sac.md). The runs go two at a time.
 Figures are printed (run with ``-s``) and written to ``$ADRL_LEARNING_OUT`` if set.
 """
 

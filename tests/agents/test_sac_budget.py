@@ -1,0 +1,120 @@
+"""SAC family: each algorithm's own defaults (n-step as its authors define it), ``--set
+n_step`` overrides, and the paper's budget rule — the same amount of gradient descent for every
+method, so π in AD-SAC gets half the actor steps of a baseline's actor (docs/sac.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from adrl.agents import a_sac, ad_sac, bpql
+from adrl.agents.sac_parts import SacHyperparams
+from adrl.algos import ALGOS
+from adrl.cli import main as cli_main
+from adrl.config import TrialConfig, parse_overrides
+from adrl.envs import env_spaces
+from tests.agents.sac_testing import FakeReplay, value_batch
+
+S, A = 3, 1  # Pendulum-v1
+SAC_ALGOS = ("ad-sac", "a-sac", "bpql", "sac")
+# The n of each algorithm's TD target in its source: the paper adds multi-step returns to
+# AD-SAC only; SAC (Haarnoja et al. 2018) and BPQL (Kim et al. 2023, the authors' code) are 1-step.
+AUTHORS_N_STEP = {"ad-sac": 3, "a-sac": 1, "sac": 1, "bpql": 1}
+
+
+@pytest.mark.parametrize("algo", SAC_ALGOS)
+def test_each_algorithm_has_its_authors_n_step_and_otherwise_the_shared_defaults(algo):
+    hp = ALGOS[algo].load().Hyperparams()
+    assert isinstance(hp, SacHyperparams) and hp.n_step == AUTHORS_N_STEP[algo]
+    shared = SacHyperparams()
+    for f in dataclasses.fields(SacHyperparams):
+        if f.name != "n_step":
+            assert getattr(hp, f.name) == getattr(shared, f.name), f.name
+    config = TrialConfig(algo=algo, env="Pendulum-v1", delay=3,
+                         aux_delay=0 if algo == "ad-sac" else None, seed=0, total_steps=6000)
+    assert config.hparams.n_step == AUTHORS_N_STEP[algo]
+
+
+@pytest.mark.parametrize("algo", SAC_ALGOS)
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_set_n_step_overrides_the_default_and_reaches_the_replay(algo, n):
+    overrides = parse_overrides(algo, [f"n_step={n}", "hidden=4", "learning_starts=10"])
+    config = TrialConfig(algo=algo, env="Pendulum-v1", delay=3,
+                         aux_delay=1 if algo == "ad-sac" else None, seed=0, total_steps=100,
+                         hparams=overrides)
+    assert config.hparams.n_step == n
+    agent = ALGOS[algo].load().build(config, env_spaces("Pendulum-v1"))
+    replay = FakeReplay(value_batch(S, A, agent.delay, 1 if algo == "ad-sac" else
+                                    (0 if algo == "bpql" else None)))
+    agent.update(replay, 10)
+    assert [c["n_step"] for c in replay.calls] == [n]
+
+
+def test_cli_set_n_step_is_recorded(tmp_path):
+    out = tmp_path / "run"
+    rc = cli_main(["train", "--algo", "bpql", "--env", "Pendulum-v1", "--delay", "2",
+                   "--steps", "30", "--eval-interval", "30", "--eval-episodes", "1", "--quiet",
+                   "--set", "n_step=3", "--set", "learning_starts=10", "--set", "batch_size=4",
+                   "--set", "hidden=4", "--out", str(out)])
+    assert rc == 0
+    hparams = json.loads((out / "config.json").read_text())["config"]["hparams"]
+    assert hparams["n_step"] == 3
+
+
+def _count_steps(agent, names):
+    counts = dict.fromkeys(names, 0)
+    for name in names:
+        opt = getattr(agent, name)
+        real = opt.step
+
+        def step(*args, _real=real, _name=name, **kwargs):
+            counts[_name] += 1
+            return _real(*args, **kwargs)
+
+        opt.step = step
+    return counts
+
+
+N_UPDATES = 100
+
+
+def _run(algo: str, module, names, aux: int | None, **hp):
+    config = TrialConfig(algo=algo, env="Pendulum-v1", delay=3, aux_delay=aux, seed=0,
+                         total_steps=1000,
+                         hparams={"hidden": (4,), "batch_size": 3, "learning_starts": 4, **hp})
+    agent = module.build(config, env_spaces("Pendulum-v1"))
+    counts = _count_steps(agent, names)
+    replay = FakeReplay(value_batch(S, A, agent.delay,
+                                    aux if algo != "bpql" else 0))
+    for step in range(0, 4 + N_UPDATES):  # 4 warm-up steps, then N_UPDATES updates
+        agent.update(replay, step)
+    assert len(replay.calls) == N_UPDATES
+    return counts
+
+
+@pytest.mark.parametrize("actor_every", [1, 2])
+def test_same_gradient_descent_for_every_method_and_half_the_actor_steps_for_pi(actor_every):
+    """Per env step after the warm-up: one critic step (both twins) for every method; one
+    policy step for every method — a baseline's actor takes them all, AD-SAC splits them by a
+    fair coin between π and π^τ, so π gets half; each temperature steps with its actor."""
+    ad = _run("ad-sac", ad_sac, ("critic_opt", "actor_opt", "aux_actor_opt", "alpha_opt",
+                                 "aux_alpha_opt"), 0, actor_every=actor_every)
+    baselines = {algo: _run(algo, module, ("critic_opt", "actor_opt", "alpha_opt"), None,
+                            actor_every=actor_every)
+                 for algo, module in (("a-sac", a_sac), ("sac", a_sac), ("bpql", bpql))}
+    n = N_UPDATES
+    for counts in baselines.values():
+        assert counts == {"critic_opt": n, "actor_opt": n, "alpha_opt": n}
+    assert ad["critic_opt"] == n
+    assert ad["actor_opt"] + ad["aux_actor_opt"] == n  # the same total of policy steps
+    assert 0.4 * n <= ad["actor_opt"] <= 0.6 * n  # π: about half a baseline actor's steps
+    assert ad["alpha_opt"] == ad["actor_opt"] and ad["aux_alpha_opt"] == ad["aux_actor_opt"]
+
+
+def test_autotune_off_takes_no_temperature_steps():
+    ad = _run("ad-sac", ad_sac, ("alpha_opt", "aux_alpha_opt", "actor_opt"), 0, autotune=False)
+    base = _run("bpql", bpql, ("alpha_opt", "actor_opt"), None, autotune=False)
+    assert ad["alpha_opt"] == ad["aux_alpha_opt"] == base["alpha_opt"] == 0
+    assert ad["actor_opt"] > 0 and base["actor_opt"] == N_UPDATES
