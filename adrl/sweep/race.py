@@ -15,14 +15,21 @@ How a race proceeds (``RaceSettings`` holds the knobs)::
       at the last rung a member whose difference is below ``epsilon`` with confidence is
       *settled* (within ε of the leader); the others are *contested*
     stage j ≥ 1: the leader and the contested candidates get block j (``seeds_step`` more
-      seeds) and are raced through the rungs again
-    stop: when no candidate is contested (decisive), one candidate is left, or the seed
-      blocks are spent (``seeds_max``; not decisive: the answer says how many seeds would do)
+      seeds), trained straight to the end of the budget, and are looked at there again
+    stop: when no candidate is contested (decisive), one candidate is left, no contested
+      comparison could close within ``seeds_max`` seeds at its current estimates (futility),
+      or the seed blocks are spent (not decisive: the answer says how many seeds would do)
+
+Why later blocks skip the early rungs: after stage 0 every contested candidate has been seen
+at the full budget, where the answer is asked; dropping one at a later block's mid-budget rung
+would overrule that with partial-budget data (a slow learner that is as good at the end, like
+toy-tradeoff's Δτ = 4, was dropped that way in the calibration bench). It also makes fewer
+looks, so each gets a larger share of α.
 
 A *look* is one (stage, rung) decision. Each comparison at a look is a one-sided paired t-test
-at level ``α / n_looks`` with ``α = 1 − confidence`` and ``n_looks = n_rungs × n_stages`` (the
-Bonferroni split over every look the race can take), so for any pair the chance that the race
-ever wrongly drops a candidate that is within ε of the leader is at most α.
+at level ``α / n_looks`` with ``α = 1 − confidence`` and ``n_looks = n_rungs + n_stages − 1``
+(the Bonferroni split over every look the race can take), so for any pair the chance that the
+race ever wrongly drops a candidate that is within ε of the leader is at most α.
 
 A seed's score at a rung is :func:`adrl.results.seed_score` (mean of its last ``window``
 evaluations up to the rung), the same rule the report uses at the end of the budget.
@@ -63,6 +70,9 @@ class RaceSettings:
         window: evaluations averaged into a seed's score (None: those in the last 10 % of
             the budget, at least 1).
         protect: the candidate never dropped before the last rung (the report's reference).
+        futility: give a contested candidate more seeds only while its comparison with the
+            leader could close within ``seeds_max`` paired seeds at the current estimates
+            (otherwise it stays plausible and the race stops spending on it).
     """
 
     rungs: tuple[float, ...] = (0.5, 1.0)
@@ -73,6 +83,7 @@ class RaceSettings:
     seeds_max: int = 3
     window: int | None = None
     protect: Candidate = 0
+    futility: bool = True
 
     def __post_init__(self) -> None:
         r = self.rungs
@@ -101,8 +112,13 @@ class RaceSettings:
         return 1 + math.ceil((self.seeds_max - self.seeds_min) / self.seeds_step)
 
     @property
+    def n_looks(self) -> int:
+        """Every look the race can take: each rung of stage 0, the last rung of later stages."""
+        return len(self.rungs) + self.n_stages - 1
+
+    @property
     def alpha_per_look(self) -> float:
-        return (1.0 - self.confidence) / (len(self.rungs) * self.n_stages)
+        return (1.0 - self.confidence) / self.n_looks
 
 
 def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None) -> RaceSettings:
@@ -117,7 +133,8 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
     Raises:
         ConfigError: naming ``pruner.<key>``.
     """
-    allowed = {"rungs", "confidence", "epsilon", "seeds_min", "seeds_step", "seeds_max"}
+    allowed = {"rungs", "confidence", "epsilon", "seeds_min", "seeds_step", "seeds_max",
+               "futility"}
     bad = sorted(set(args) - allowed)
     if bad:
         raise ConfigError(f"spec key 'pruner.{bad[0]}' is unknown for the race; "
@@ -148,7 +165,13 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         rungs=tuple(float(f) for f in rungs), confidence=number("confidence", 0.95),
         epsilon=number("epsilon", 0.0), seeds_min=seeds_min,
         seeds_step=integer("seeds_step", max(1, min(seeds_min, seeds_max - seeds_min) or 1)),
-        seeds_max=seeds_max, window=window)
+        seeds_max=seeds_max, window=window, futility=_flag(args.get("futility", True)))
+
+
+def _flag(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"spec key 'pruner.futility'={value!r} must be true or false")
+    return value
 
 
 # ---------------------------------------------------------------------------- schedule facts
@@ -286,6 +309,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
     assigned: dict[Candidate, list[int]] = {c: [] for c in cands}
     reached: dict[tuple[Candidate, int], int] = {}
     looks: list[Look] = []
+    latest: dict[Candidate, Look] = {}  # each candidate's latest comparison with a leader
     leader: Candidate = None if failed >= set(cands) else cands[0]
     contested: list[Candidate] = []
     members = [c for c in cands if c not in dropped]
@@ -315,8 +339,12 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         steps = {c: sum(reached.get((c, b), 0) * len(blocks[b]) for b in assigned[c])
                  for c in cands}
         scores = {c: mean_score(c, last) for c in cands if seeds_at(c, last)}
-        decisive = finished and bool(plausible) and (len(plausible) == 1 or not contested)
-        needed = None if (decisive or not finished) else _seeds_needed(looks, settings, alpha)
+        # Decisive: every plausible candidate but the leader was shown within ε of it (a
+        # candidate the race stopped spending on by futility is still open).
+        open_ = [c for c in plausible if c != leader and c not in settled]
+        decisive = finished and bool(plausible) and not open_
+        needed = None if (decisive or not finished) else _seeds_needed(
+            [latest[c] for c in open_ if c in latest], settings, alpha)
         return RaceResult(pending, finished, leader, plausible, decisive, dict(dropped), used,
                           steps, len(cands) * settings.seeds_max * total, dict(reached),
                           tuple(looks), needed, scores)
@@ -326,7 +354,10 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         for c in members:
             if block not in assigned[c]:
                 assigned[c].append(block)
+        # Stage 0 looks at every rung; later blocks train straight to the end (module doc).
         for k, at in enumerate(rungs):
+            if stage > 0 and k < len(rungs) - 1:
+                continue
             live = [c for c in members if c not in dropped]
             todo = [c for c in live if not all(has(c, s, at) for s in blocks[block])]
             if todo:
@@ -352,6 +383,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
                                 alpha, settings.epsilon, final,
                                 protected=(c == settings.protect and not final))
                 looks.append(look)
+                latest[c] = look
                 if look.verdict == "drop":
                     dropped[c] = (stage, at)
                 elif look.verdict == "settle":
@@ -362,7 +394,21 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             break
         if not contested:
             break
-        members = [c for c in cands if c in contested or c == leader]
+        if settings.futility:
+            # More seeds only where they can help: a comparison whose estimated paired-seed
+            # need (at its current difference and spread) exceeds seeds_max stays open, and
+            # its candidate stays plausible, but gets no more compute.
+            final_looks = {x.aux: x for x in looks if x.stage == stage
+                           and x.step == rungs[-1]}
+            hopeful = [c for c in contested if c in final_looks and
+                       (n := _needed(final_looks[c], settings.epsilon, alpha)) is not None
+                       and n <= settings.seeds_max]
+            if not hopeful:
+                break
+            contested_next = hopeful
+        else:
+            contested_next = contested
+        members = [c for c in cands if c in contested_next or c == leader]
     return result((), finished=True)
 
 
@@ -423,21 +469,21 @@ def seeds_for_margin(diff: float, sd: float, epsilon: float, alpha: float) -> in
     return MAX_SEEDS_ESTIMATE + 1
 
 
-def _seeds_needed(looks: Sequence[Look], settings: RaceSettings, alpha: float) -> int | None:
-    """Seeds that would settle every comparison still open at the race's last look."""
-    if not looks:
-        return None
-    last = looks[-1]
-    open_ = [x for x in looks if (x.stage, x.rung) == (last.stage, last.rung)
-             and x.verdict == "keep" and x.n >= 2]
+def _needed(look: Look, epsilon: float, alpha: float) -> int | None:
+    """Paired seeds that would close ``look``'s comparison at its difference and spread."""
     from scipy.stats import t as student_t
 
-    needs = []
-    for x in open_:
-        # Recover the sd from the bound's half width: hi − diff = t · sd / √n.
-        t = float(student_t.ppf(1.0 - alpha, x.n - 1))
-        sd = (x.hi - x.diff) * math.sqrt(x.n) / t if t > 0 else math.nan
-        needs.append(seeds_for_margin(x.diff, sd, settings.epsilon, alpha))
+    if look.n < 2 or not math.isfinite(look.diff):
+        return None
+    # Recover the sd from the bound's half width: hi − diff = t · sd / √n.
+    t = float(student_t.ppf(1.0 - alpha, look.n - 1))
+    sd = (look.hi - look.diff) * math.sqrt(look.n) / t if t > 0 else math.nan
+    return seeds_for_margin(look.diff, sd, epsilon, alpha)
+
+
+def _seeds_needed(looks: Sequence[Look], settings: RaceSettings, alpha: float) -> int | None:
+    """Paired seeds that would close every comparison still open (each candidate's latest)."""
+    needs = [_needed(x, settings.epsilon, alpha) for x in looks if x.n >= 2]
     if not needs or any(n is None for n in needs):
         return None
     return max(n for n in needs if n is not None)

@@ -41,7 +41,8 @@ def test_seed_blocks_stages_and_alpha_split():
     s = RaceSettings(rungs=(0.5, 1.0), confidence=0.95, seeds_min=3, seeds_step=2, seeds_max=10)
     assert seed_blocks(s, range(12)) == [(0, 1, 2), (3, 4), (5, 6), (7, 8), (9,)]
     assert s.n_stages == 5
-    assert s.alpha_per_look == pytest.approx(0.05 / 10)
+    # every rung of stage 0, then the last rung of each later block: 2 + 4 looks
+    assert s.n_looks == 6 and s.alpha_per_look == pytest.approx(0.05 / 6)
 
 
 def test_rungs_round_up_to_evaluations():
@@ -72,8 +73,9 @@ def test_parse_race_defaults():
 
 def test_clear_loser_dropped_at_the_first_rung_reference_only_at_the_last():
     s = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, seeds_min=2, seeds_step=2, seeds_max=4)
-    # 2 stages × 2 rungs = 4 looks: α per look 0.025, t_{0.975, 1} = 12.706.
-    # Δτ=1 vs the leader Δτ=2: diffs 5, 4.8 → mean 4.9, sd 0.1414, half 1.2706 → lo 3.63 > 0.
+    # 2 rungs + 1 later block = 3 looks: α per look 0.1/3, t_{1−0.1/3, 1} = tan(π(½ − 0.1/3))
+    # = 9.5144. Δτ=1 vs the leader Δτ=2: diffs 5, 4.8 → mean 4.9, sd 0.1414, half 0.9514 →
+    # lo 3.949 > 0.
     data = curves({0: [5.0, 5.2], 1: [5.0, 5.2], 2: [10.0, 10.0]})
     res = run_race(s, [0, 1, 2], range(4), STEPS, data)
     assert res.finished and res.pending == ()
@@ -83,7 +85,7 @@ def test_clear_loser_dropped_at_the_first_rung_reference_only_at_the_last():
     assert res.spend == pytest.approx(500 / (3 * 4 * 100))
     first = [x for x in res.looks if x.step == 50]
     assert [(x.aux, x.verdict) for x in first] == [(0, "protected"), (1, "drop")]
-    assert first[1].lo == pytest.approx(4.9 - 12.7062 * math.sqrt(0.02) / math.sqrt(2), abs=1e-3)
+    assert first[1].lo == pytest.approx(4.9 - 9.51436 * math.sqrt(0.02) / math.sqrt(2), abs=1e-4)
 
 
 def test_pending_work_is_what_the_next_look_lacks():
@@ -102,15 +104,16 @@ def test_pending_work_is_what_the_next_look_lacks():
 def test_contested_candidate_gets_a_second_block_then_settles_within_epsilon():
     s = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, epsilon=1.0, seeds_min=2, seeds_step=2,
                      seeds_max=4)
-    # diffs (leader Δτ=1 − Δτ=0) 0.2, 0, 0.2, 0. Stage 0: mean 0.1, sd 0.1414, half 1.2706 →
-    # hi 1.37 > ε: contested. Stage 1 (4 seeds): sd 0.11547, t_{0.975, 3} = 3.1824 →
-    # half 0.1837, hi 0.284 <= ε: settled — both plausible, and that is a decisive answer.
+    # diffs (leader − other) 0.2, 0, 0.2, 0; α per look 0.1/3. Stage 0: mean 0.1, sd 0.1414,
+    # half 9.5144 · 0.1 = 0.9514 → hi 1.051 > ε: contested. Stage 1 (4 seeds): sd 0.11547,
+    # t_{1−0.1/3, 3} = 2.8213 → half 0.1629, hi 0.263 <= ε: settled — both plausible, and
+    # that is a decisive answer. The second block trains straight to the end: no look at 50.
     # (Δτ 1 and 2 here: no protected reference.) Within ε is only claimed at the last rung.
     data = curves({1: [9.8, 10.0, 9.8, 10.0], 2: [10.0, 10.0, 10.0, 10.0]})
     res = run_race(s, [1, 2], range(4), STEPS, data)
     verdicts = [(x.stage, x.step, x.verdict) for x in res.looks]
-    assert verdicts == [(0, 50, "keep"), (0, 100, "keep"), (1, 50, "keep"), (1, 100, "settle")]
-    assert res.looks[-1].hi == pytest.approx(0.1 + 3.18245 * 0.11547 / 2, abs=1e-4)
+    assert verdicts == [(0, 50, "keep"), (0, 100, "keep"), (1, 100, "settle")]
+    assert res.looks[-1].hi == pytest.approx(0.1 + 2.82130 * 0.11547 / 2, abs=1e-4)
     assert res.plausible == (1, 2) and res.best == 2 and res.decisive
     assert res.seeds_used == {1: (0, 1, 2, 3), 2: (0, 1, 2, 3)}
     assert res.spend == 1.0 and res.seeds_needed is None
@@ -118,13 +121,13 @@ def test_contested_candidate_gets_a_second_block_then_settles_within_epsilon():
 
 def test_undecided_when_seeds_run_out_says_how_many_would_do():
     s = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, epsilon=0.0, seeds_min=2, seeds_step=2,
-                     seeds_max=4)
+                     seeds_max=4, futility=False)
     data = curves({0: [9.8, 10.0, 9.8, 10.0], 1: [10.0, 10.0, 10.0, 10.0]})
     res = run_race(s, [0, 1], range(4), STEPS, data)
     assert res.finished and not res.decisive and res.plausible == (0, 1)
-    # Need t_{0.975, n−1} · 0.11547 / √n < 0.1: n = 7 gives 0.107, n = 8 gives 0.0966.
-    assert res.seeds_needed == 8
-    assert seeds_for_margin(0.1, 0.11547, 0.0, 0.025) == 8
+    # Need t_{1−0.1/3, n−1} · 0.11547 / √n < 0.1: n = 6 gives 0.1101, n = 7 gives 0.0976.
+    assert res.seeds_needed == 7
+    assert seeds_for_margin(0.1, 0.11547, 0.0, 0.1 / 3) == 7
     assert seeds_for_margin(0.0, 1.0, 0.0, 0.025) is None  # a true tie at ε = 0: never
 
 
@@ -160,3 +163,55 @@ def test_when_every_candidate_failed_the_race_ends_undecided():
     data = curves({1: [1.0, 2.0]})
     res = run_race(s, [0, 1], range(4), STEPS, data, failed=frozenset({0}))
     assert res.plausible == (1,) and res.decisive and res.best == 1
+
+
+def test_a_later_block_never_drops_on_a_mid_budget_score():
+    # The calibration bench's case: Δτ=2 learns slowly (60 at mid-budget, 80 at the end), Δτ=1
+    # fast (70 → 79). At stage 0's last rung they are inseparable on 2 seeds; with 4 seeds at
+    # mid-budget Δτ=2 would look clearly worse. Later blocks are judged at the end only, so
+    # Δτ=2, the better candidate at the budget asked about, stays plausible.
+    steps = [10 * i for i in range(1, 11)]
+    noise = [0.0, 0.6, -0.4, 0.3]
+
+    def curve(mid: float, end: float) -> dict[int, float]:
+        return {t: (mid if t <= 50 else end) for t in steps}
+
+    data = {0: {s: curve(30 + noise[s], 30 + noise[s]) for s in range(4)},
+            1: {s: curve(70 + noise[s], 79 + 2 * noise[s]) for s in range(4)},
+            2: {s: curve(60 - noise[s], 80 - 2 * noise[s]) for s in range(4)}}
+    s = RaceSettings(rungs=(0.5, 1.0), epsilon=0.0, seeds_min=2, seeds_step=2, seeds_max=4)
+    res = run_race(s, [0, 1, 2], range(4), steps, data)
+    assert 2 in res.plausible and res.dropped.get(2) is None
+    assert all(x.step == 100 for x in res.looks if x.stage > 0)
+
+
+def test_futility_stops_spending_on_a_comparison_more_seeds_cannot_close():
+    # Stage 0 (2 seeds): diffs 0.2, 0 → mean 0.1, sd 0.1414. At ε = 0 and α 0.1/3 a paired
+    # test needs t_{1−α, n−1} · 0.1414 / √n < 0.1, i.e. 9–10 seeds (n = 8: 0.1085) — more than
+    # seeds_max = 4: the second block cannot decide it, so the race stops after stage 0.
+    s = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, epsilon=0.0, seeds_min=2, seeds_step=2,
+                     seeds_max=4)
+    data = curves({1: [9.8, 10.0, 9.8, 10.0], 2: [10.0, 10.0, 10.0, 10.0]})
+    res = run_race(s, [1, 2], range(4), STEPS, data)
+    assert res.finished and not res.decisive and res.plausible == (1, 2)
+    assert res.seeds_used == {1: (0, 1), 2: (0, 1)} and res.spend == pytest.approx(0.5)
+    assert res.seeds_needed is not None and res.seeds_needed > 8
+    # A comparison the next block can close gets it: diffs 0.2, 0.0 with ε = 1 close at n = 4.
+    s1 = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, epsilon=1.0, seeds_min=2,
+                      seeds_step=2, seeds_max=4)
+    res1 = run_race(s1, [1, 2], range(4), STEPS, data)
+    assert res1.seeds_used == {1: (0, 1, 2, 3), 2: (0, 1, 2, 3)} and res1.decisive
+
+
+def test_a_candidate_left_open_by_futility_keeps_the_answer_undecided():
+    # Δτ=2 leads (10 on every seed). Δτ=1 trails by 0.2, 0 → futile at ε = 0 (needs 9–10
+    # paired seeds > seeds_max 4), so it gets no second block; Δτ=3 trails by 2, 1.5 → the
+    # second block can close it (3 seeds would) and drops it. Δτ=1 was never shown within ε:
+    # plausible {1, 2}, not decisive, with the seeds the open comparison would need.
+    s = RaceSettings(rungs=(0.5, 1.0), confidence=0.9, epsilon=0.0, seeds_min=2, seeds_step=2,
+                     seeds_max=4)
+    data = curves({1: [9.8, 10.0, 9.8, 10.0], 2: [10.0] * 4, 3: [8.0, 8.5, 8.0, 8.5]})
+    res = run_race(s, [1, 2, 3], range(4), STEPS, data)
+    assert res.dropped == {3: (1, 100)} and res.plausible == (1, 2)
+    assert res.seeds_used[1] == (0, 1) and res.seeds_used[3] == (0, 1, 2, 3)
+    assert not res.decisive and res.seeds_needed is not None and res.seeds_needed > 8
