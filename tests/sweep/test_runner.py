@@ -44,14 +44,16 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     key = spec.groups[0].key
     answer = two.answers[key]
     # Block 0 (seeds 0, 1) runs to the rung at 400 (0.34 of 600, rounded up to an
-    # evaluation); Δτ=4 trails the leader there and is dropped; at 600 Δτ=3 is; the rest get
-    # block 1 (seeds 2, 3), after which Δτ=1 is dropped and 0, 2 stay plausible.
-    assert answer["dropped_at"] == {"4": 400, "3": 600, "1": 600}
-    assert answer["plausible"] == [0, 2] and answer["best"] in (0, 2)
-    assert answer["env_steps"] == {"0": 2400, "1": 2400, "2": 2400, "3": 1200, "4": 800}
-    assert answer["spend"] == pytest.approx(9200 / 12000)
-    assert answer["confidence"] == 0.6 and not answer["decisive"]
-    assert answer["line"].startswith("toy-tradeoff Δ=5: undecided — plausible: 0, 2 at 60 %")
+    # evaluation); Δτ=4 trails the leader there and is dropped; at 600 Δτ=3 and Δτ=0 are (the
+    # reference only at the last rung); Δτ=1 and 2 get block 1 (seeds 2, 3), trained straight
+    # to 600, after which Δτ=1 is dropped: Δτ=2 alone is plausible (at this 60 % confidence).
+    assert answer["dropped_at"] == {"4": 400, "3": 600, "0": 600, "1": 600}
+    assert answer["plausible"] == [2] and answer["best"] == 2 and answer["decisive"]
+    assert answer["env_steps"] == {"0": 1200, "1": 2400, "2": 2400, "3": 1200, "4": 800}
+    assert answer["spend"] == pytest.approx(8000 / 12000)
+    assert answer["confidence"] == 0.6 and answer["seeds_needed"] is None
+    assert answer["line"].startswith(
+        "toy-tradeoff Δ=5: use Δτ=2 (the only plausible candidate at 60 %")
     states = {k: set(v) for k, v in t2.groupby("aux_delay")["trial_state"]}
     assert states == {0: {"COMPLETE"}, 1: {"COMPLETE"}, 2: {"COMPLETE"}, 3: {"COMPLETE"},
                       4: {"PRUNED"}}
@@ -66,7 +68,7 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     assert [s for s, _ in board["eval/return_mean"]] == rows["step"].tolist() == [200, 400]
     assert [v for _, v in board["train/td_abs"]] == pytest.approx(rows["td_abs"].tolist())
     runs = sorted(p.name for p in (tmp_path / "w2" / "tb" / key).iterdir())
-    assert len(runs) == t2.groupby(["aux_delay", "seed"]).ngroups == 16
+    assert len(runs) == t2.groupby(["aux_delay", "seed"]).ngroups == 14
     import optuna
 
     from adrl.sweep.store import open_storage
