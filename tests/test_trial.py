@@ -201,3 +201,26 @@ def test_random_delay_training_acts_without_an_unarrived_aux_view() -> None:
     trial.run()
     # x^τ exists only once s_{t-Δτ} has arrived: sometimes it has not (p = 0.1 per state)
     assert len(seen) == 300 and 0 < sum(seen) < 300
+
+
+def test_ad_sac_acts_with_pi_alone_when_the_aux_view_has_not_arrived() -> None:
+    import torch
+
+    cfg = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=3, aux_delay=1, seed=0,
+                      total_steps=200, eval_interval=200, eval_episodes=1,
+                      hparams={"learning_starts": 10})
+    trial = Trial(cfg)
+    agent = trial.agent
+    agent.step = 50  # past the warm-up: the behaviour rule applies
+    x = np.linspace(-1, 1, trial.env.observation_space.shape[0]).astype(np.float32)
+    state = agent.gen.get_state()
+    with_none = agent.act(x, None, explore=True)
+    agent.gen.set_state(state)
+    agent.behavior = "delayed"
+    delayed = agent.act(x, None, explore=True)
+    np.testing.assert_array_equal(with_none, delayed)  # π's own sample, same noise
+    agent.gen.set_state(state)
+    agent.behavior = "paper"
+    x_aux = np.zeros(trial.env.view_space(1).shape[0], np.float32)
+    assert agent.act(x, x_aux, explore=True).shape == delayed.shape  # the rule still runs
+    assert torch.is_tensor(agent.gen.get_state())

@@ -104,7 +104,8 @@ class ADSAC:
 
         Args:
             x: (S + Δ·A,) x_t.
-            x_aux: (S + Δτ·A,) x^τ_t (needed when exploring with behavior "paper").
+            x_aux: (S + Δτ·A,) x^τ_t for the "paper" rule while exploring; None when it has
+                not arrived (random delays), then π acts alone.
             explore: training (warm-up, then the behaviour rule) vs evaluation (π alone).
         """
         xt = as_tensor(x).unsqueeze(0)  # (1, S + Δ·A)
@@ -114,9 +115,9 @@ class ADSAC:
         if self.step < self.hp.learning_starts:
             return uniform_action(self.rng, self.low, self.high)
         a, _ = self.actor.sample(xt, self.gen)  # (1, A)
-        if self.behavior == "delayed":
+        if self.behavior == "delayed" or x_aux is None:
+            # x^τ_t is None when it has not arrived (random delays): π alone, as "delayed".
             return to_env_action(a, self.low, self.high)
-        assert x_aux is not None, "behavior 'paper' needs x^τ_t"
         xa = as_tensor(x_aux).unsqueeze(0)  # (1, S + Δτ·A)
         a_aux, _ = self.aux_actor.sample(xa, self.gen)
         q = self.critic.min_q(xa.expand(2, -1), torch.cat([a, a_aux]))  # (2,)

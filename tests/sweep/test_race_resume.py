@@ -37,9 +37,10 @@ REPO = Path(__file__).resolve().parents[2]
 VALUES = [c for c in COLUMNS if c not in ("wall_s", "git_commit")]  # not timing / checkout
 KEY = ["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id", "seed", "step"]
 # 2 rungs; seed block 0 = seeds 0, 1, block 1 = seeds 2, 3. At 95 % nothing separates at these
-# budgets, so every non-leader stays contested and block 1 is raced too: 4 rounds.
+# budgets, so every non-leader stays contested and (futility off, so hopeless comparisons are
+# raced on) block 1 is trained too, straight to the end: 3 rounds.
 RACE = {"type": "race", "rungs": [0.5, 1.0], "confidence": 0.95, "seeds_min": 2,
-        "seeds_step": 2, "seeds_max": 4}
+        "seeds_step": 2, "seeds_max": 4, "futility": False}
 
 
 def _spec(name: str, algo: str, env: str, delay: int, aux: list[int], total: int,
@@ -113,8 +114,8 @@ def test_killed_race_resumes_to_the_uninterrupted_table(tmp_path, family):
         ref_answers = _answers(ref_dir)
         rounds = list((ref_dir / "tune").glob("*/round*"))
         assert len(rounds) >= 2, (rounds, ref_answers)
-        if family != "dqn":  # block 1 was raced too: 4 rounds
-            assert len(rounds) == 4 and set(ref["seed"]) == {0, 1, 2, 3}, ref_answers
+        if family != "dqn":  # block 1 was raced too: 3 rounds
+            assert len(rounds) == 3 and set(ref["seed"]) == {0, 1, 2, 3}, ref_answers
 
         # 2. the same race, killed once a segment of the second round has reported a step
         # between the rungs (mid-race, mid-segment: its rung checkpoint is not written yet)
