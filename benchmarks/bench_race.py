@@ -38,16 +38,20 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 FIXTURE = HERE / "fixtures" / "toy_tradeoff_d5_200k.parquet"
+# A second setting with another optimal set: Δ = 4, where the exact solver rates Δτ = 3 alone
+# optimal (100-step returns of the AD fixed points 71.14, 71.14, 74.71, 80.0 for Δτ 0..3).
+FIXTURE_D4 = HERE / "fixtures" / "toy_tradeoff_d4_150k.parquet"
+OPTIMAL_D4 = frozenset({3})
 SPEC = HERE.parent / "sweeps" / "toy.yaml"
 OPTIMAL = frozenset({3, 4})  # the exact solver's optimal Δτ on toy-tradeoff Δ=5
 COLUMNS = ["aux_delay", "seed", "step", "return_mean"]
 
 
 # ---------------------------------------------------------------------------- a. the full grid
-def _toy(total_steps: int, eval_interval: int, eval_episodes: int):
+def _toy(total_steps: int, eval_interval: int, eval_episodes: int, delay: int = 5):
     from adrl.sweep.spec import load_spec
 
-    spec = load_spec(SPEC, {"profile": "quick"})
+    spec = load_spec(SPEC, {"profile": "quick", "delays": [delay]})
     spec = replace(spec, budget=replace(spec.budget, total_steps=total_steps,
                                         eval_interval=eval_interval,
                                         eval_episodes=eval_episodes))
@@ -65,7 +69,7 @@ def throughput(steps: int = 20_000) -> float:
 
 
 def generate(out_parquet: str | Path, seeds: Sequence[int], total_steps: int = 200_000,
-             eval_interval: int = 10_000, eval_episodes: int = 10) -> Path:
+             eval_interval: int = 10_000, eval_episodes: int = 10, delay: int = 5) -> Path:
     """Train every Δτ × seed of the toy in this process; store a tidy parquet.
 
     Columns ``aux_delay, seed, step, return_mean``. Resumable: each finished (Δτ, seed) is
@@ -78,7 +82,7 @@ def generate(out_parquet: str | Path, seeds: Sequence[int], total_steps: int = 2
 
     out = Path(out_parquet)
     out.parent.mkdir(parents=True, exist_ok=True)
-    spec, group = _toy(total_steps, eval_interval, eval_episodes)
+    spec, group = _toy(total_steps, eval_interval, eval_episodes, delay)
     have = pd.read_parquet(out) if out.exists() else pd.DataFrame(columns=COLUMNS)
     done = set(zip(have["aux_delay"].astype(int), have["seed"].astype(int), strict=True))
     for seed in seeds:
@@ -318,7 +322,17 @@ def _row(name: str, kind: str, c: Calibration) -> str:
             f"{c.seeds_per_cand:>5.1f}  {'met' if meets(c) else '-'}")
 
 
-def main(fixture: str | Path = FIXTURE, n_sets: int = 200) -> bool:
+def main(n_sets: int = 200) -> bool:
+    """Both ground-truth settings; the targets must hold on each."""
+    ok = True
+    for fixture, optimal, delay in ((FIXTURE, OPTIMAL, 5), (FIXTURE_D4, OPTIMAL_D4, 4)):
+        ok = calibrate_fixture(fixture, optimal, delay, n_sets) and ok
+    return ok
+
+
+def calibrate_fixture(fixture: str | Path = FIXTURE, optimal: frozenset[int] = OPTIMAL,
+                      delay: int = 5, n_sets: int = 200) -> bool:
+    """Print the calibration table of one stored grid; whether the shipped race meets it."""
     if not Path(fixture).exists():
         print(f"no fixture at {fixture}: run `python benchmarks/bench_race.py generate` "
               "(≈ 30 min on one core); target missed")
@@ -331,31 +345,33 @@ def main(fixture: str | Path = FIXTURE, n_sets: int = 200) -> bool:
     base = shipped_settings()
     window = score_window(base, steps)
     pool_best = grid_winner(curves, cands, pool, steps, window)
-    print(f"fixture {Path(fixture).name}: AD-QL toy-tradeoff Δ=5, Δτ {cands}, {len(pool)} seeds, "
-          f"{steps[-1]} steps, eval every {steps[1] - steps[0]}; solver-optimal Δτ "
-          f"{sorted(OPTIMAL)}; full-pool IQM winner Δτ={pool_best}")
+    print(f"fixture {Path(fixture).name}: AD-QL toy-tradeoff Δ={delay}, Δτ {cands}, "
+          f"{len(pool)} seeds, {steps[-1]} steps, eval every {steps[1] - steps[0]}; "
+          f"solver-optimal Δτ {sorted(optimal)}; full-pool IQM winner Δτ={pool_best}")
     print(f"seed sets of {SEEDS_MAX}: 'disjoint' = {len(pool) // SEEDS_MAX} independent sets; "
           f"'random' = {n_sets} random subsets (overlapping, not independent)")
     print(f"{'setting':<45} {'sets':<8} {'runs':>4} {'pl∋opt':>7} {'pl⊇opt':>7} {'best':>6} "
           f"{'grid':>6} "
           f"{'decis':>6} {'|pl|':>5} {'spend':>6} {'min':>5} {'max':>5} {'seeds':>5}")
     t0 = time.perf_counter()
-    shipped = replay_calibration(data, base, n_sets, SEEDS_MAX)
+    shipped = replay_calibration(data, base, n_sets, SEEDS_MAX, optimal=optimal)
     name = (f"shipped: rungs {list(base.rungs)} ε={base.epsilon:g} seeds "
             f"{base.seeds_min}+{base.seeds_step}")
     for kind, cal in shipped.items():
         print(_row(name, kind, cal))
     for vname, settings in variants(base):
-        for kind, cal in replay_calibration(data, settings, n_sets, SEEDS_MAX).items():
+        for kind, cal in replay_calibration(data, settings, n_sets, SEEDS_MAX,
+                                            optimal=optimal).items():
             print(_row(vname, kind, cal))
-    print(f"(pl∋opt / pl⊇opt: plausible set holds one of / all of Δτ {sorted(OPTIMAL)}; "
+    print(f"(pl∋opt / pl⊇opt: plausible set holds one of / all of Δτ {sorted(optimal)}; "
           f"best/grid: the race's / the full grid's IQM pick is optimal; "
           f"spend: of the full grid at {SEEDS_MAX} seeds; "
           f"seeds: per candidate; {time.perf_counter() - t0:.0f} s)")
     ok = all(meets(c) for c in shipped.values())
     d, r = shipped["disjoint"], shipped["random"]
-    print(f"shipped race at seeds_max={SEEDS_MAX}: plausible ∋ optimal {d.plausible_opt:.0%} "
-          f"disjoint / {r.plausible_opt:.0%} random (target ≥ 95 %); best optimal "
+    print(f"Δ={delay}, shipped race at seeds_max={SEEDS_MAX}: plausible ∋ optimal "
+          f"{d.plausible_opt:.0%} disjoint / {r.plausible_opt:.0%} random (target ≥ 95 %); "
+          f"best optimal "
           f"{d.best_opt:.0%} / {r.best_opt:.0%} (target ≥ 80 %); mean spend {d.spend_mean:.0%} / "
           f"{r.spend_mean:.0%} (target ≤ 40 %, stretch ≤ 25 %: "
           f"{'met' if max(d.spend_mean, r.spend_mean) <= STRETCH_SPEND else 'missed'}) — "
@@ -372,11 +388,12 @@ def _cli(argv: list[str]) -> None:
     g.add_argument("--total-steps", type=int, default=200_000)
     g.add_argument("--eval-interval", type=int, default=10_000)
     g.add_argument("--eval-episodes", type=int, default=10)
+    g.add_argument("--delay", type=int, default=5)
     sub.add_parser("throughput", help="env steps/s of one short trial")
     args = ap.parse_args(argv)
     if args.cmd == "generate":
         generate(args.out, range(args.seeds), args.total_steps, args.eval_interval,
-                 args.eval_episodes)
+                 args.eval_episodes, args.delay)
     elif args.cmd == "throughput":
         print(f"{throughput():.0f} env steps/s")
     else:

@@ -1,4 +1,4 @@
-"""Seeded network initialisation is the same whether agents are built one by one or at once.
+"""adrl.agents.nets: seeded initialisation is the same built one by one or all at once.
 
 The sweep's trainable builds a candidate's seeds as threads of one process, all sharing torch's
 global generator; an unguarded ``manual_seed`` + build let two trials interleave their draws
