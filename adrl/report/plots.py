@@ -215,6 +215,9 @@ def all_plots(
         diag = diagnostics(g, key, out / f"diagnostics_{slug(*key)}.png")
         if diag is not None:
             paths.append(diag)
+    for raw_key, rows in a.robustness.groupby(list(GROUP), sort=True):
+        rkey = group_key(raw_key)
+        paths.append(robustness(rows, rkey, out / f"robustness_{slug(*rkey)}.png"))
     if len(a.best_aux_delay):
         paths.append(best_vs_delay(a, out / "best_aux_delay_vs_delay.png"))
     per = a.per_aux_delay[a.per_aux_delay["n_seeds"] > 0]
@@ -262,4 +265,30 @@ def diagnostics(table: pd.DataFrame, key: tuple[object, ...], path: Path) -> Pat
         fig.legend(handles, labels, fontsize=7, loc="upper right")
     fig.suptitle(f"Training diagnostics — {group_label(key)} (mean ± std over seeds)",
                  fontsize=10)
+    return _save(fig, path)
+
+
+def robustness(rows: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path:
+    """Constant- vs random-delay evaluation per Δτ of one group: paired bars ± one std.
+
+    Args:
+        rows: the group's rows of ``Analysis.robustness`` (one per Δτ).
+        key: the group (env, Δ, p, algo, budget).
+        path: PNG to write.
+    """
+    fig = Figure(figsize=(7.0, 4.0))
+    ax = fig.add_subplot()
+    rows = rows.sort_values("aux_delay", na_position="first")
+    labels = ["—" if pd.isna(a) else f"Δτ={int(a)}" for a in rows["aux_delay"]]
+    x = np.arange(len(rows), dtype=float)
+    for dx, (col, name) in zip((-0.2, 0.2), (("constant", "constant delay Δ"),
+                                              ("random", "random delays")), strict=True):
+        ax.bar(x + dx, rows[f"{col}_mean"].to_numpy(dtype=float), width=0.4,
+               yerr=rows[f"{col}_std"].to_numpy(dtype=float), capsize=3, label=name)
+    ax.set_xticks(x, labels)
+    scale = str(rows["scale"].iloc[0]) if len(rows) else "raw"
+    ax.set_ylabel("normalized score" if scale == "normalized" else "final return")
+    ax.set_title(f"Robustness to random delays — {group_label(key)}\nmean ± std over seeds")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
     return _save(fig, path)

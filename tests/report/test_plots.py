@@ -148,3 +148,26 @@ def test_diagnostics_small_multiples_one_panel_per_diagnostic_mean_over_seeds(
         np.testing.assert_allclose(lines[f"Δτ={int(aux)}"], want)
     assert [ln.get_label() for ln in axes[1].get_lines()] == ["Δτ=1"]
     assert plots.diagnostics(_group(table), key, tmp_path / "none.png") is None  # no column
+
+
+def test_robustness_bars_constant_beside_random_per_aux_delay(figures, tmp_path):
+    import pandas as pd
+
+    from adrl.report.tables import ROBUSTNESS_COLUMNS
+
+    key = ("toy-tradeoff", 5, 0.0, "ad-ql", BUDGET)
+    rows = pd.DataFrame([
+        {"env": "toy-tradeoff", "delay": 5, "noise": 0.0, "algo": "ad-ql",
+         "total_steps": BUDGET, "aux_delay": aux, "n_seeds": 3, "constant_mean": c,
+         "constant_std": 0.1, "random_mean": r, "random_std": 0.2, "change": r - c,
+         "scale": "normalized"} for aux, c, r in ((3, 0.9, 0.7), (0, 0.6, 0.55))],
+        columns=ROBUSTNESS_COLUMNS)
+    path = plots.robustness(rows, key, tmp_path / "r.png")
+    assert path.read_bytes()[:8] == PNG
+    ax = figures["r.png"].axes[0]  # type: ignore[attr-defined]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["Δτ=0", "Δτ=3"]
+    from matplotlib.container import BarContainer
+
+    constant, random = [c for c in ax.containers if isinstance(c, BarContainer)]
+    assert [b.get_height() for b in constant] == pytest.approx([0.6, 0.9])
+    assert [b.get_height() for b in random] == pytest.approx([0.55, 0.7])
