@@ -1,8 +1,9 @@
 """Slow: on toy-tradeoff (q=0.1, Δ=5) a converged sweep picks a Δτ the exact solver rates optimal.
 
 The solver rates the "paper" fixed points of Δτ ∈ {3, 4} optimal and Δτ=0 12% worse (see
-tests/tabular/test_solver.py); the sweep (sweeps/toy.yaml, profile quick: 200k steps × 3
-seeds, peer pruner judging after half the budget) must land on one of the optimal ones.
+tests/tabular/test_solver.py); the sweep (sweeps/toy.yaml, profile quick: 200k steps, the race
+with up to 6 seeds) must land on one of the optimal ones, keep an optimum in its plausible set
+and leave Δτ=0 (BPQL, 12 % worse) out of it.
 """
 
 from __future__ import annotations
@@ -32,5 +33,8 @@ def test_toy_tradeoff_sweep_picks_a_solver_optimal_aux_delay(tmp_path):
 
     spec = load_spec(REPO / "sweeps" / "toy.yaml", {"profile": "quick"})
     out = run_sweep(spec, tmp_path / "toy", workers=2, probe=False, stream=io.StringIO())
-    chosen = out.best[spec.groups[0].key]
+    key = spec.groups[0].key
+    chosen, answer = out.best[key], out.answers[key]
     assert chosen in optimal, (chosen, out.table.groupby("aux_delay")["return_mean"].max())
+    assert set(answer["plausible"]) & optimal and 0 not in answer["plausible"], answer["line"]
+    assert answer["spend"] < 1.0  # the race stopped spending somewhere
