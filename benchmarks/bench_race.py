@@ -28,8 +28,7 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
@@ -187,41 +186,6 @@ def seed_sets(pool: Sequence[int], seeds_max: int, n_sets: int, rng_seed: int
     return {"disjoint": disjoint, "random": rand}
 
 
-_T_TABLES: dict[float, np.ndarray] = {}  # level q → t quantiles for df = 1 … 10 000
-
-
-@contextmanager
-def fast_t_ppf() -> Iterator[None]:
-    """Tabulate Student's t quantiles while replaying (same values, vectorised).
-
-    ``seeds_for_margin`` scans n = 2 … 10 000 with one scalar ``scipy.stats.t.ppf`` call per
-    n (≈ 1.5 ms each), which makes an undecided replay take a second or more; here each
-    level q is computed once for every df in one array call and looked up after that.
-    """
-    from scipy import stats
-
-    from adrl.sweep.race import MAX_SEEDS_ESTIMATE
-
-    dist, original = stats.t, stats.t.ppf
-    dfs = np.arange(1, MAX_SEEDS_ESTIMATE + 1)
-    tables = _T_TABLES
-
-    def ppf(q, df, *args, **kwargs):
-        if type(df) is int and type(q) is float and 1 <= df <= MAX_SEEDS_ESTIMATE \
-                and not args and not kwargs:
-            table = tables.get(q)
-            if table is None:
-                table = tables[q] = original(q, dfs)
-            return table[df - 1]
-        return original(q, df, *args, **kwargs)
-
-    dist.ppf = ppf
-    try:
-        yield
-    finally:
-        del dist.ppf  # back to the class's method
-
-
 def calibrate(settings, curves, steps: Sequence[int], sets: Sequence[Sequence[int]],
               optimal: frozenset[int] = OPTIMAL) -> Calibration:
     """Race every seed set (``run_race`` on stored curves) and count what it decided."""
@@ -231,8 +195,7 @@ def calibrate(settings, curves, steps: Sequence[int], sets: Sequence[Sequence[in
     window = score_window(settings, steps)
     rows = []
     for seeds in sets:
-        with fast_t_ppf():
-            res = run_race(settings, cands, list(seeds), list(steps), curves)
+        res = run_race(settings, cands, list(seeds), list(steps), curves)
         if not res.finished:
             raise RuntimeError(f"the race on seeds {list(seeds)} wants data the fixture "
                                f"lacks: {res.pending[:1]}")

@@ -59,7 +59,7 @@ def settings(seeds_max: int = SEEDS_MAX):
 def main(fixture: Path = FIXTURE) -> bool:
     if str(HERE) not in sys.path:  # benchmarks/run.py loads this file by path
         sys.path.insert(0, str(HERE))
-    from bench_race import fast_t_ppf, grid_winner, load_curves
+    from bench_race import grid_winner, load_curves
 
     from adrl.report import stats
     from adrl.results import interquartile_mean, seed_score
@@ -87,11 +87,10 @@ def main(fixture: Path = FIXTURE) -> bool:
     sets = [sorted(rng.choice(pool, size=SEEDS_MAX, replace=False).tolist())
             for _ in range(N_SETS)]
     rows = []
-    with fast_t_ppf():
-        for seeds in sets:
-            res = run_race(race, cands, seeds, steps, curves)
-            rows.append((best in res.plausible, res.best == best, res.decisive, res.spend,
-                         len(res.plausible), set(tied) | {best} >= set(res.plausible)))
+    for seeds in sets:
+        res = run_race(race, cands, seeds, steps, curves)
+        rows.append((best in res.plausible, res.best == best, res.decisive, res.spend,
+                     len(res.plausible), set(tied) | {best} >= set(res.plausible)))
     a = np.array(rows, dtype=float)
     print(f"{N_SETS} random subsets of {SEEDS_MAX} seeds (overlapping, not independent): full "
           f"grid's Δτ_best in the plausible set {a[:, 0].mean():.0%}; race's best = it "

@@ -39,16 +39,13 @@ from adrl.sweep import store
 from adrl.sweep.plan import Plan
 from adrl.sweep.pruning import STEP
 from adrl.sweep.spec import Group, SweepSpec
-from adrl.sweep.trainable import candidate_params
+from adrl.sweep.trainable import candidate_id, candidate_params
 
 # Beyond adrl.results.COLUMNS (documented there; kept by conform): the candidate id and the
 # env constructor arguments; diagnostics follow them.
 EXTRA_COLUMNS = OPTIONAL_COLUMNS
 
 
-def candidate_id(aux: int | None) -> str:
-    """The results table's ``tune_trial_id`` of a race candidate (one id over its blocks)."""
-    return f"dt{'-' if aux is None else aux}"
 
 
 _ACTIVE: dict[str, SweepMonitor] = {}
@@ -139,7 +136,7 @@ class SweepMonitor:
         assert self.group is not None
         key = (self.group.key, tid, seed)
         if key not in self._boards:
-            run = f"dt{'-' if aux is None else aux}-s{seed}"
+            run = f"{candidate_id(aux)}-s{seed}"
             self._boards[key] = ScalarWriter(self.sweep_dir / TB_DIR / self.group.key / run)
         return self._boards[key]
 
@@ -162,13 +159,13 @@ class SweepMonitor:
                 float(row["return_mean"])
         return out
 
-    def set_race_states(self, group: Group, res: Any, settings: Any, seeds: tuple[int, ...],
-                        total_steps: int, failed: frozenset[Any]) -> None:
+    def set_race_states(self, group: Group, res: Any, failed: frozenset[Any]) -> None:
         """Each (candidate, seed)'s rows take its seed block's state in the race."""
         from adrl.sweep.race import seed_blocks
 
+        total_steps = self.spec.budget.total_steps
         state_of: dict[tuple[str, int], str] = {}
-        for b, block in enumerate(seed_blocks(settings, seeds)):
+        for b, block in enumerate(seed_blocks(self.spec.race, self.spec.seeds)):
             for aux in group.aux_delays:
                 reached = res.block_reached.get((aux, b), 0)
                 if aux in failed:

@@ -37,6 +37,7 @@ evaluations up to the rung), the same rule the report uses at the end of the bud
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -221,8 +222,9 @@ class Work:
 class Look:
     """One comparison at a look: candidate vs the leader, paired on ``n`` seeds.
 
-    ``diff`` is the mean of (leader − candidate) scores; ``lo``/``hi`` its one-sided bounds at
-    the look's level; ``verdict`` is "drop", "settle" (within ε), "keep" or "protected".
+    ``diff`` is the mean of (leader − candidate) scores and ``sd`` their standard deviation
+    (ddof = 1); ``lo``/``hi`` the one-sided bounds of ``diff`` at the look's level; ``verdict``
+    is "drop", "settle" (within ε), "keep" or "protected".
     """
 
     stage: int
@@ -235,6 +237,7 @@ class Look:
     lo: float
     hi: float
     verdict: str
+    sd: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -420,7 +423,7 @@ def _compare(stage: int, rung: int, at: int, c: Candidate, leader: Candidate,
     if n < 2:
         return Look(stage, rung, at, c, leader, n, math.nan, -math.inf, math.inf, "keep")
     lo, hi = paired_bounds(diffs, alpha)
-    d = float(np.mean(diffs))
+    d, sd = float(np.mean(diffs)), float(np.std(diffs, ddof=1))
     if protected:
         verdict = "protected"
     elif lo > epsilon:
@@ -429,7 +432,7 @@ def _compare(stage: int, rung: int, at: int, c: Candidate, leader: Candidate,
         verdict = "settle"
     else:
         verdict = "keep"
-    return Look(stage, rung, at, c, leader, n, d, lo, hi, verdict)
+    return Look(stage, rung, at, c, leader, n, d, lo, hi, verdict, sd)
 
 
 def paired_bounds(diffs: Sequence[float], alpha: float) -> tuple[float, float]:
@@ -456,29 +459,29 @@ def seeds_for_margin(diff: float, sd: float, epsilon: float, alpha: float) -> in
     diff > ε, else in "settle"). None when diff == ε (no number of seeds separates them);
     ``MAX_SEEDS_ESTIMATE + 1`` when more than that would be needed.
     """
-    from scipy.stats import t as student_t
-
     gap = abs(diff - epsilon)
     if gap == 0.0 or not math.isfinite(gap) or not math.isfinite(sd):
         return None
     if sd == 0.0:
         return 2
-    for n in range(2, MAX_SEEDS_ESTIMATE + 1):
-        if float(student_t.ppf(1.0 - alpha, n - 1)) * sd / math.sqrt(n) < gap:
-            return n
-    return MAX_SEEDS_ESTIMATE + 1
+    n = np.arange(2, MAX_SEEDS_ESTIMATE + 1)
+    ok = np.nonzero(_t_quantiles(alpha) * sd / np.sqrt(n) < gap)[0]
+    return int(n[ok[0]]) if ok.size else MAX_SEEDS_ESTIMATE + 1
+
+
+@functools.lru_cache(maxsize=32)
+def _t_quantiles(alpha: float) -> np.ndarray:
+    """t_{1−α, n−1} for n = 2 … MAX_SEEDS_ESTIMATE (a race uses one α: computed once)."""
+    from scipy.stats import t as student_t
+
+    return student_t.ppf(1.0 - alpha, np.arange(1, MAX_SEEDS_ESTIMATE))
 
 
 def _needed(look: Look, epsilon: float, alpha: float) -> int | None:
     """Paired seeds that would close ``look``'s comparison at its difference and spread."""
-    from scipy.stats import t as student_t
-
-    if look.n < 2 or not math.isfinite(look.diff):
+    if look.n < 2:
         return None
-    # Recover the sd from the bound's half width: hi − diff = t · sd / √n.
-    t = float(student_t.ppf(1.0 - alpha, look.n - 1))
-    sd = (look.hi - look.diff) * math.sqrt(look.n) / t if t > 0 else math.nan
-    return seeds_for_margin(look.diff, sd, epsilon, alpha)
+    return seeds_for_margin(look.diff, look.sd, epsilon, alpha)
 
 
 def _seeds_needed(looks: Sequence[Look], settings: RaceSettings, alpha: float) -> int | None:

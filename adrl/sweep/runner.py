@@ -39,10 +39,11 @@ from adrl.results import (
     results_path,
 )
 from adrl.sweep import store
-from adrl.sweep.monitor import MonitorProxy, SweepMonitor, best_aux_delays, candidate_id
+from adrl.sweep.monitor import MonitorProxy, SweepMonitor, best_aux_delays
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
+from adrl.sweep.trainable import candidate_id
 
 
 class SweepInterrupted(RuntimeError):
@@ -306,11 +307,19 @@ def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int
                              ckpt_root=str(ckpt_root)), {"cpu": 1})
     monitor.start_group(group)
     failed = store.read_failed(ckpt_root)
+    launched: set[Any] = set()  # the segments of the round just run
     while True:
         res = run_race(settings, group.aux_delays, spec.seeds, steps,
                        monitor.curves(group), frozenset(failed))
-        monitor.set_race_states(group, res, settings, spec.seeds, spec.budget.total_steps,
-                                frozenset(failed))
+        if launched:
+            # A segment of the round just run that is still pending did not finish and did not
+            # fail: Tune returned early (Ctrl-C). Its rung checkpoints stay for the re-run.
+            if set(res.pending) & {w for w in launched if w.aux not in failed}:
+                raise SweepInterrupted(
+                    f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
+                    "command to resume")
+            store.prune_checkpoints(ckpt_root)  # a round completed: older rungs are done with
+        monitor.set_race_states(group, res, frozenset(failed))
         monitor.flush()
         if res.finished:
             break
@@ -336,13 +345,7 @@ def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int
                 print(f"[sweep] {group.key}: Δτ={aux} failed after {spec.retries} retries "
                       f"({type(r.error).__name__}); it leaves the race", file=monitor.stream)
         store.write_failed(ckpt_root, failed)
-        after = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
-                         frozenset(failed))
-        if set(after.pending) & {w for w in res.pending if w.aux not in failed}:
-            raise SweepInterrupted(
-                f"sweep interrupted; state saved in {sweep_dir} — re-run the same command "
-                "to resume")
-        store.prune_checkpoints(ckpt_root)
+        launched = set(res.pending)
     answer = race_answer(group, res, settings)
     write_answer(sweep_dir, group.key, answer)
     _write_race_study(sweep_dir, group, monitor.table(), res, spec)

@@ -20,7 +20,7 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +30,8 @@ from adrl.results import eval_steps
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
 
-__all__ = ["candidate_params", "eval_steps", "segment_checkpoint", "train_candidate",
-           "train_segment"]
+__all__ = ["candidate_id", "candidate_params", "eval_steps", "segment_checkpoint",
+           "train_candidate", "train_segment"]
 
 
 def candidate_params(config: Mapping[str, Any]) -> tuple[int | None, dict[str, Any]]:
@@ -71,6 +71,54 @@ class _Lockstep:
             raise
 
 
+def candidate_id(aux: int | None) -> str:
+    """A candidate's id in the results table and on disk (one id over all its seed blocks)."""
+    return f"dt{'-' if aux is None else aux}"
+
+
+def _in_lockstep(n: int, names: list[str], run_seed: Callable[[int, Callable[[Any], None]], None],
+                 todo: list[int], report: Callable[[int, list[Any]], None]) -> None:
+    """Run ``run_seed(i, sink)`` for each of ``n`` seeds in its own thread, in lockstep.
+
+    Each seed hands every evaluation after its start to ``sink`` and waits there; once all
+    seeds have evaluated step s of ``todo``, ``report(s, records)`` runs (the seeds still held),
+    then they go on. An error in a seed thread surfaces here; a stop inside ``report``
+    (Tune ends a pruned session in ``tune.report``) releases the seed threads so none keeps
+    training in a reused actor.
+    """
+    lock = _Lockstep(n)
+
+    def seed_loop(i: int) -> None:
+        def sink(record: Any) -> None:
+            lock.records[i] = record
+            lock.wait(lock.arrive)
+            lock.wait(lock.leave)
+
+        try:
+            run_seed(i, sink)
+        except BaseException as err:  # surfaces in the reporting thread, which raises it
+            lock.fail(err)
+
+    threads = [threading.Thread(target=seed_loop, args=(i,), daemon=True, name=names[i])
+               for i in range(n)]
+    for t in threads:
+        t.start()
+    try:
+        for step in todo:
+            lock.wait(lock.arrive)  # every seed has evaluated `step` (and saved if due)
+            records = list(lock.records)
+            assert all(r.step == step for r in records), [r.step for r in records]
+            report(step, records)
+            lock.wait(lock.leave)
+    except BaseException as err:
+        lock.fail(err)
+        raise
+    for t in threads:
+        t.join()
+    if lock.error is not None:
+        raise lock.error
+
+
 def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) -> None:
     """Tune function trainable (see the module docstring)."""
     from ray import tune
@@ -95,67 +143,37 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
                 if s > start]
         if not todo:
             return
-        lock = _Lockstep(len(configs))
         stage = work / "stage"
 
-        def seed_loop(i: int) -> None:
+        def run_seed(i: int, sink: Callable[[Any], None]) -> None:
             def on_eval(record: Any, trial: Any) -> None:
                 if record.step <= start:
                     return
                 if _wants_checkpoint(record.step, todo, spec.checkpoint_every):
                     trial.save(stage / f"seed{spec.seeds[i]}")
-                lock.records[i] = record
-                lock.wait(lock.arrive)
-                lock.wait(lock.leave)
+                sink(record)
 
-            try:
-                run_trial(configs[i], on_eval, resume_from=resume_dirs[i])
-            except BaseException as err:  # surfaces in the reporting thread, which raises it
-                lock.fail(err)
+            run_trial(configs[i], on_eval, resume_from=resume_dirs[i])
 
-        threads = [threading.Thread(target=seed_loop, args=(i,), daemon=True,
-                                    name=f"adrl-seed{spec.seeds[i]}")
-                   for i in range(len(configs))]
-        for t in threads:
-            t.start()
-        try:
-            _report_loop(todo, lock, stage, work, spec, t0, cpu0)
-        except BaseException as err:
-            # Stopped (pruned: Tune ends the session inside tune.report) or failed: release
-            # the seed threads so none keeps training in a reused actor.
-            lock.fail(err)
-            raise
-        for t in threads:
-            t.join()
-        if lock.error is not None:
-            raise lock.error
+        def report(step: int, records: list[Any]) -> None:
+            metrics = _metrics(step, records, spec.seeds)
+            # Wall and CPU seconds of this trainable so far (benchmarks: overhead,
+            # utilisation); a resumed trial counts from its restart.
+            metrics["trial_wall_s"] = time.perf_counter() - t0
+            metrics["trial_cpu_s"] = time.process_time() - cpu0
+            if _wants_checkpoint(step, todo, spec.checkpoint_every):
+                (stage / "meta.json").write_text(json.dumps({"step": step}))
+                snapshot = work / f"ckpt{step}"
+                shutil.copytree(stage, snapshot)
+                tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(snapshot)))
+                shutil.rmtree(snapshot, ignore_errors=True)
+            else:
+                tune.report(metrics)
+
+        _in_lockstep(len(configs), [f"adrl-seed{s}" for s in spec.seeds], run_seed, todo,
+                     report)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
-
-def _report_loop(todo: list[int], lock: _Lockstep, stage: Path, work: Path, spec: SweepSpec,
-                 t0: float, cpu0: float) -> None:
-    """At every evaluation step: wait for all seeds, report the seed mean (+ checkpoint)."""
-    from ray import tune
-
-    for step in todo:
-        lock.wait(lock.arrive)  # every seed has evaluated `step` (and saved if due)
-        records = list(lock.records)
-        assert all(r.step == step for r in records), [r.step for r in records]
-        metrics = _metrics(step, records, spec.seeds)
-        # Wall and CPU seconds of this trainable so far (benchmarks: overhead, utilisation);
-        # a resumed trial counts from its restart.
-        metrics["trial_wall_s"] = time.perf_counter() - t0
-        metrics["trial_cpu_s"] = time.process_time() - cpu0
-        if _wants_checkpoint(step, todo, spec.checkpoint_every):
-            (stage / "meta.json").write_text(json.dumps({"step": step}))
-            snapshot = work / f"ckpt{step}"
-            shutil.copytree(stage, snapshot)
-            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(snapshot)))
-            shutil.rmtree(snapshot, ignore_errors=True)
-        else:
-            tune.report(metrics)
-        lock.wait(lock.leave)
 
 
 def _wants_checkpoint(step: int, todo: list[int], every: int) -> bool:
@@ -184,7 +202,7 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
 # ---------------------------------------------------------------------------- race segments
 def segment_checkpoint(root: Path, aux: int | None, seed: int, step: int) -> Path:
     """Where a race segment leaves a seed's trial state at a rung (``root``: the group's)."""
-    return Path(root) / f"dt{'-' if aux is None else aux}" / f"seed{seed}" / f"step{step}"
+    return Path(root) / candidate_id(aux) / f"seed{seed}" / f"step{step}"
 
 
 def train_segment(config: dict[str, Any], *, spec: SweepSpec, group: Group,
@@ -217,43 +235,23 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, group: Group,
                                     f"is missing: {path}")
     todo = [s for s in eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
             if start < s <= stop]
-    lock = _Lockstep(len(configs))
     final = stop >= spec.budget.total_steps
 
-    def seed_loop(i: int) -> None:
+    def run_seed(i: int, sink: Callable[[Any], None]) -> None:
         def on_eval(record: Any, trial: Any) -> None:
             if record.step <= start:
                 return
             if record.step == stop and not final:
                 trial.save(segment_checkpoint(root, aux, seeds[i], stop))
-            lock.records[i] = record
-            lock.wait(lock.arrive)
-            lock.wait(lock.leave)
+            sink(record)
 
-        try:
-            run_trial(configs[i], on_eval, resume_from=resume[i], stop_at=stop)
-        except BaseException as err:
-            lock.fail(err)
+        run_trial(configs[i], on_eval, resume_from=resume[i], stop_at=stop)
 
-    threads = [threading.Thread(target=seed_loop, args=(i,), daemon=True,
-                                name=f"adrl-seed{seeds[i]}") for i in range(len(configs))]
-    for t in threads:
-        t.start()
-    try:
-        for step in todo:
-            lock.wait(lock.arrive)
-            records = list(lock.records)
-            assert all(r.step == step for r in records), [r.step for r in records]
-            metrics = _metrics(step, records, seeds)
-            metrics.update(candidate=f"dt{'-' if aux is None else aux}", aux_delay=aux,
-                           block=int(work["block"]), trial_wall_s=time.perf_counter() - t0,
-                           trial_cpu_s=time.process_time() - cpu0)
-            tune.report(metrics)
-            lock.wait(lock.leave)
-    except BaseException as err:
-        lock.fail(err)
-        raise
-    for t in threads:
-        t.join()
-    if lock.error is not None:
-        raise lock.error
+    def report(step: int, records: list[Any]) -> None:
+        metrics = _metrics(step, records, seeds)
+        metrics.update(candidate=candidate_id(aux), aux_delay=aux, block=int(work["block"]),
+                       trial_wall_s=time.perf_counter() - t0,
+                       trial_cpu_s=time.process_time() - cpu0)
+        tune.report(metrics)
+
+    _in_lockstep(len(configs), [f"adrl-seed{s}" for s in seeds], run_seed, todo, report)

@@ -80,10 +80,6 @@ def test_counts_match_run_race_by_hand(bench, tmp_path):
         assert cal.spend_max == max(r.spend for r in results)
         assert cal.plausible_size == np.mean([len(r.plausible) for r in results])
         assert cal.all_opt == cal.plausible_opt  # one optimal candidate: ∋ and ⊇ agree
-        with bench.fast_t_ppf():  # the replay's tabulated t quantiles change no decision
-            fast = [run_race(settings, [0, 1, 2], x, steps, curves) for x in chosen]
-        assert [(r.plausible, r.best, r.seeds_needed, [x.hi for x in r.looks]) for r in fast] \
-            == [(r.plausible, r.best, r.seeds_needed, [x.hi for x in r.looks]) for r in results]
     # The replay uses the same draws as seed_sets for the same rng seed.
     out = bench.replay_calibration(fx, settings, n_sets=5, seeds_max=3, rng_seed=2,
                                    optimal=frozenset({1}))
