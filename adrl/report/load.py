@@ -254,16 +254,21 @@ def find_reference(
 
             from adrl.tabular.references import toy_references
 
-            kwargs: dict[str, Any] = {}
-            if "env_kwargs" in trials:
-                rows = trials[trials["env"] == env]["env_kwargs"].dropna().unique()
-                if len(rows) == 1:
-                    kwargs = json.loads(str(rows[0]))
-            ret_rand, ret_opt = toy_references(env, delay, noise, kwargs)
-            extra = f", {kwargs}" if kwargs else ""
-            return Reference(ret_rand, ret_opt, "solver", int(total_steps),
-                             f"exact solver: optimal Δ={delay}-delayed and uniform-random "
-                             f"evaluation returns (p={noise:g}{extra})")
+            settings = (sorted({str(k) for k in trials.loc[trials["env"] == env, "env_kwargs"]
+                                .dropna()}) if "env_kwargs" in trials else [])
+            # A table holding several settings of the toy has no single exact reference.
+            if len(settings) <= 1:
+                kwargs: dict[str, Any] = json.loads(settings[0]) if settings else {}
+                ret_rand, ret_opt = toy_references(env, delay, noise, kwargs)
+                extra = f", {kwargs}" if kwargs else ""
+                return Reference(ret_rand, ret_opt, "solver", int(total_steps),
+                                 f"exact solver: optimal Δ={delay}-delayed and uniform-random "
+                                 f"evaluation returns (p={noise:g}{extra})")
+    return _paper_reference(paper, env, noise)
+
+
+def _paper_reference(paper: pd.DataFrame, env: str, noise: float) -> Reference | None:
+    """The paper's row for ``env`` at ``noise`` (its 1M-step budget in the label), or None."""
     hit = paper[(paper["env"] == env) & np.isclose(paper["noise"], noise)]
     if len(hit):
         row = hit.iloc[0]

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from adrl.envs import LOCAL_ENVS
 from adrl.report import stats
 from adrl.report.load import (
     GROUP,
@@ -108,14 +109,10 @@ def analyze(
     refs: dict[tuple[object, ...], Reference | None] = {}
 
     def ref_for(env: str, noise: float, total: int, delay: int) -> Reference | None:
-        # Exact toy references depend on Δ; measured and paper ones do not (key them once).
-        k = (env, float(noise), int(total))
-        exact = find_reference(trials, paper, env, noise, total, delay=int(delay))
-        if exact is not None and exact.source == "solver":
-            refs[(*k, int(delay))] = exact
-            return exact
+        # A toy's exact references depend on Δ; measured and paper ones do not.
+        k = (env, float(noise), int(total), int(delay) if env in LOCAL_ENVS else None)
         if k not in refs:
-            refs[k] = find_reference(trials, paper, env, noise, total)
+            refs[k] = find_reference(trials, paper, env, noise, total, delay=int(delay))
         return refs[k]
 
     def scaled(rows: pd.DataFrame, ref: Reference | None) -> np.ndarray:
@@ -177,11 +174,10 @@ def analyze(
             problems.append(f"{gk[0]} p={gk[2]:g} (T={gk[4]}): normalized by the {r.label} "
                             "references, measured at a different budget than the trials")
     normalized = _normalized_long(trials, best_df, scaled, ref_for, problems)
-    ref_rows = [
-        {"env": k[0], "noise": k[1], "total_steps": k[2], "ret_rand": r.ret_rand,
-         "ret_df": r.ret_df, "reference": r.label, "detail": r.detail}
-        for k, r in sorted(refs.items()) if r is not None
-    ]
+    # One row per distinct reference (a toy's groups at several Δ may share a measured one).
+    ref_rows = list({
+        (k[0], k[1], k[2], r.ret_rand, r.ret_df, r.label, r.detail): None
+        for k, r in sorted(refs.items(), key=lambda kv: repr(kv[0])) if r is not None})
     references = pd.DataFrame(ref_rows, columns=REFERENCE_COLUMNS)
     robust = _robustness(trials, scaled, ref_for)
     return Analysis(per, best_df, normalized, references, sorted(set(problems), key=problems.index),

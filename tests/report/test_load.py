@@ -132,3 +132,13 @@ def test_toys_are_normalized_by_the_exact_solver() -> None:
     assert noisy is not None and clean is not None and noisy.ret_df < clean.ret_df
     assert clean.ret_df == pytest.approx(90.1)  # 1 + 0.9 · 99 for every Δ >= 1
     assert find_reference(trials, paper, "toy-tradeoff", 0.0, 4000) is None  # no Δ given
+
+
+def test_no_exact_toy_reference_for_a_table_mixing_toy_settings() -> None:
+    rows = [{**r, "env_kwargs": kw} for seed, kw in enumerate(('{"q": 0.1}', '{"q": 0.3}'))
+            for r in trial_rows("toy-tradeoff", 5, 0.0, "ad-ql", 3, seed, [50.0])]
+    trials, _ = trial_summary(pd.DataFrame(rows).astype({"aux_delay": "Int64"}))
+    assert find_reference(trials, paper_references(), "toy-tradeoff", 0.0, 4000, delay=5) is None
+    one, _ = trial_summary(pd.DataFrame(rows[:1]).astype({"aux_delay": "Int64"}))
+    ref = find_reference(one, paper_references(), "toy-tradeoff", 0.0, 4000, delay=5)
+    assert ref is not None and ref.ret_df == pytest.approx(80.32)  # q = 0.1
