@@ -292,3 +292,67 @@ def hand_set(agent: Any) -> None:
     if hasattr(agent, "aux_alpha"):
         with torch.no_grad():
             agent.aux_alpha.log_alpha.fill_(math.log(AUX_ALPHA0))
+
+
+def check_sac_update(agent: Any, p0: dict[str, dict[str, torch.Tensor]], b: dict[str, Any],
+                     log_alpha0: float, critic_in: torch.Tensor, next_critic_in: torch.Tensor,
+                     action_dim: int, adam_eps: float = 1e-8) -> None:
+    """One SAC-style ``update`` (one critic, one actor, one α step, Polyak) checked by hand.
+
+    Shared by A-SAC / SAC and BPQL, which differ only in what the critics read: the actor always
+    samples on x_t / x_{t+m} (``b["obs"]`` / ``b["next_obs"]``); the critics read ``critic_in``
+    at t and ``next_critic_in`` at t + m (x for A-SAC, the true state s for BPQL)::
+
+        y = r^(n) + γ^m (1 − term) · (min_i Q̂_i(c_{t+m}, â') − α log π(â'|x_{t+m})),
+        L_Q = Σ_i mean (Q_i(c_t, a_t) − y)²,  L_π = mean[α log π(â|x_t) − min_i Q_i(c_t, â)]
+        (Q after its step),  J(log α) = mean[−α (log π(â|x_t) − |A|)]
+    """
+    import math
+
+    hp = agent.hp
+    x, a, r, x2 = b["obs"], b["action"], b["reward"], b["next_obs"]
+    alpha = hp.init_alpha
+
+    # Critic target from the *target* critics, the next action sampled on x_{t+m}.
+    a2, logp2 = hand_sample(p0["actor"], x2)
+    qt1, qt2 = (hand_q(p0["critic_target"], h, next_critic_in, a2) for h in ("q1", "q2"))
+    assert_both_sides_win(qt1, qt2, "target min")
+    y = r + b["discount"] * (1.0 - b["terminated"]) * (torch.minimum(qt1, qt2) - alpha * logp2)
+
+    def critic_loss(p: dict[str, torch.Tensor]) -> torch.Tensor:
+        return sum(((hand_q(p, h, critic_in, a) - y) ** 2).mean()  # type: ignore[return-value]
+                   for h in ("q1", "q2"))
+
+    loss_q, g_q = loss_and_grads(p0["critic"], critic_loss)
+    assert agent.metrics()["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
+    assert_grads(grads(agent.critic), g_q, "critic")
+    q_after = adam_first_step(p0["critic"], g_q, hp.critic_lr)
+    assert_params(params(agent.critic), q_after, "critic")
+
+    # Actor step against the updated online critics.
+    a_new, _ = hand_sample(p0["actor"], x)
+    assert_both_sides_win(hand_q(q_after, "q1", critic_in, a_new),
+                          hand_q(q_after, "q2", critic_in, a_new), "actor min")
+
+    def actor_loss(p: dict[str, torch.Tensor]) -> torch.Tensor:
+        a_hat, logp = hand_sample(p, x)
+        q = torch.minimum(hand_q(q_after, "q1", critic_in, a_hat),
+                          hand_q(q_after, "q2", critic_in, a_hat))
+        return (alpha * logp - q).mean()
+
+    loss_pi, g_pi = loss_and_grads(p0["actor"], actor_loss)
+    assert agent.metrics()["actor_loss"] == pytest.approx(loss_pi, rel=1e-5)
+    assert_grads(grads(agent.actor), g_pi, "actor")
+    assert_params(params(agent.actor), adam_first_step(p0["actor"], g_pi, hp.actor_lr), "actor")
+
+    # Temperature: d J / d log α = −α · mean(log π + H̄) with H̄ = −|A|, one Adam step.
+    _, logp = hand_sample(p0["actor"], x)
+    g_alpha = -alpha * (logp - action_dim).mean()
+    log_alpha1 = log_alpha0 - hp.alpha_lr * g_alpha / (g_alpha.abs() + adam_eps)
+    assert agent.alpha.log_alpha.grad.item() == pytest.approx(g_alpha.item(), rel=1e-5)
+    assert agent.alpha.log_alpha.item() == pytest.approx(log_alpha1.item(), abs=1e-6)
+    assert agent.metrics()["alpha"] == pytest.approx(math.exp(log_alpha1.item()), rel=1e-5)
+
+    # Targets move a fraction τ towards the *updated* online critics.
+    assert_params(params(agent.critic_target), polyak(p0["critic_target"], q_after, hp.tau),
+                  "critic_target")

@@ -6,28 +6,18 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from adrl.agents import bpql
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
 from tests.agents.sac_testing import (
-    ADAM_EPS,
     FakeReplay,
-    adam_first_step,
-    assert_both_sides_win,
-    assert_grads,
-    assert_params,
     batch_tensors_by_hand,
+    check_sac_update,
     fixed_noise,
-    grads,
-    hand_q,
-    hand_sample,
     hand_set,
-    loss_and_grads,
     params,
-    polyak,
     tiny_config,
     value_batch,
     value_config,
@@ -66,55 +56,13 @@ def test_one_update_by_hand(monkeypatch):
     """
     agent, replay, p0, log_alpha0, b = _hand_update(monkeypatch)
     hp = agent.hp
-    x, s, a, r = b["obs"], b["aux_obs"], b["action"], b["reward"]
-    x2, s2 = b["next_obs"], b["next_aux_obs"]
+    x, s, s2 = b["obs"], b["aux_obs"], b["next_aux_obs"]
     assert x.shape[-1] == S + 3 * A and s.shape[-1] == S
-    alpha = hp.init_alpha
     (call,) = replay.calls
     assert (call["delay"], call["aux_delay"], call["n_step"], call["gamma"]) == (
         3, 0, hp.n_step, 0.9)
 
-    # Target critics on the true next state s_{t+m}; the next action from π on x_{t+m}.
-    a2, logp2 = hand_sample(p0["actor"], x2)
-    qt1, qt2 = (hand_q(p0["critic_target"], h, s2, a2) for h in ("q1", "q2"))
-    assert_both_sides_win(qt1, qt2, "target min")
-    y = r + b["discount"] * (1.0 - b["terminated"]) * (torch.minimum(qt1, qt2) - alpha * logp2)
-
-    def critic_loss(p):
-        return sum(((hand_q(p, h, s, a) - y) ** 2).mean() for h in ("q1", "q2"))
-
-    loss_q, g_q = loss_and_grads(p0["critic"], critic_loss)
-    assert agent.metrics()["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
-    assert_grads(grads(agent.critic), g_q, "critic")
-    q_after = adam_first_step(p0["critic"], g_q, hp.critic_lr)
-    assert_params(params(agent.critic), q_after, "critic")
-
-    # Actor on x_t, judged by the updated online critics on s_t.
-    a_new, _ = hand_sample(p0["actor"], x)
-    assert_both_sides_win(hand_q(q_after, "q1", s, a_new), hand_q(q_after, "q2", s, a_new),
-                          "actor min")
-
-    def actor_loss(p):
-        a_hat, logp = hand_sample(p, x)
-        q = torch.minimum(hand_q(q_after, "q1", s, a_hat), hand_q(q_after, "q2", s, a_hat))
-        return (alpha * logp - q).mean()
-
-    loss_pi, g_pi = loss_and_grads(p0["actor"], actor_loss)
-    assert agent.metrics()["actor_loss"] == pytest.approx(loss_pi, rel=1e-5)
-    assert_grads(grads(agent.actor), g_pi, "actor")
-    assert_params(params(agent.actor), adam_first_step(p0["actor"], g_pi, hp.actor_lr), "actor")
-
-    # Temperature: d J / d log α = −α · mean(log π + H̄) with H̄ = −|A|, one Adam step.
-    _, logp = hand_sample(p0["actor"], x)
-    g_alpha = -alpha * (logp - A).mean()
-    log_alpha1 = log_alpha0 - hp.alpha_lr * g_alpha / (g_alpha.abs() + ADAM_EPS)
-    assert agent.alpha.log_alpha.grad.item() == pytest.approx(g_alpha.item(), rel=1e-5)
-    assert agent.alpha.log_alpha.item() == pytest.approx(log_alpha1.item(), abs=1e-6)
-    assert agent.metrics()["alpha"] == pytest.approx(math.exp(log_alpha1.item()), rel=1e-5)
-
-    assert_params(params(agent.critic_target), polyak(p0["critic_target"], q_after, hp.tau),
-                  "critic_target")
-
+    check_sac_update(agent, p0, b, log_alpha0, s, s2, A)  # the critics read s_t, s_{t+m}
 
 def test_autotune_off_keeps_alpha_and_takes_no_temperature_step(monkeypatch):
     agent, _, _, log_alpha0, _ = _hand_update(monkeypatch, autotune=False, init_alpha=0.35)
