@@ -28,3 +28,5 @@ sampler: {type: auto, seed: 0}
 # margin in return units fits none of them; set one per task when sweeping a single env.
 pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 0.0}
 retries: 2
+# π(x_t) alone: in stochastic tasks the paper's rule biases π, more at small Δτ (docs/sac.md).
+behavior: delayed

@@ -22,3 +22,5 @@ sampler: {type: auto, seed: 0}
 # 67-seed grid (benchmarks/bench_race.py, docs/sweep.md "The race, calibrated").
 pruner: {type: race, rungs: [0.5, 0.75, 1.0], confidence: 0.95, epsilon: 2.0, seeds_step: 2}
 retries: 2
+# AD-QL's rule always keeps the Δ-greedy action (no bias); paper keeps the fixtures' seeds (docs/sac.md).
+behavior: paper

@@ -28,3 +28,5 @@ sampler: {type: auto, seed: 0}
 # returns span -500..-60).
 pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 5.0}
 retries: 2
+# Same run bit for bit as paper (AD-DQN's rule keeps Q(x_t)'s action), without x^τ_t (docs/sac.md).
+behavior: delayed
