@@ -18,13 +18,15 @@ def _train(args: argparse.Namespace) -> int:
     spec = ALGOS.get(args.algo)
     if aux_delay is None and spec is not None and spec.uses_aux_delay:
         aux_delay = 0
+    seeds = _parse_seeds(args.seeds) if args.seeds is not None else None
+    device = _check_device(args.device)
     config = TrialConfig(
         algo=args.algo,
         env=args.env,
         delay=args.delay,
         aux_delay=aux_delay,
         noise=args.noise,
-        seed=args.seed,
+        seed=seeds[0] if seeds else args.seed,
         total_steps=args.steps,
         eval_interval=args.eval_interval,
         eval_episodes=args.eval_episodes,
@@ -40,11 +42,40 @@ def _train(args: argparse.Namespace) -> int:
     from adrl.trial import Progress, train_in_dir
 
     out = Path(args.out)
-    records = train_in_dir(config, out, progress=None if args.quiet else Progress(args.steps))
-    last = records[-1]
-    print(f"final eval return {last.return_mean:.2f} ± {last.return_std:.2f} "
-          f"({last.return_count} episodes) at step {last.step}; results in {out}")
+    records = train_in_dir(config, out, progress=None if args.quiet else Progress(args.steps),
+                           seeds=seeds, device=device)
+    for seed, mine in zip(seeds or (config.seed,), records, strict=True):
+        last = mine[-1]
+        where = out if seeds is None else out / f"seed{seed}"
+        print(f"seed {seed}: final eval return {last.return_mean:.2f} ± {last.return_std:.2f} "
+              f"({last.return_count} episodes) at step {last.step}; results in {where}")
     return 0
+
+
+def _parse_seeds(text: str) -> tuple[int, ...]:
+    """``0,1,2`` or ``0..9`` → distinct seeds ≥ 0 (ConfigError naming --seeds otherwise)."""
+    try:
+        if ".." in text:
+            lo, hi = (int(p) for p in text.split(".."))
+            seeds = tuple(range(lo, hi + 1))
+        else:
+            seeds = tuple(int(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise ConfigError(f"--seeds={text!r} must be a list like 0,1,2 or a range 0..9") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ConfigError(f"--seeds={text!r} must name distinct seeds >= 0")
+    return seeds
+
+
+def _check_device(name: str) -> str:
+    """Refuse an unusable --device before any compute (CUDA asked for, none here)."""
+    from adrl.agents.nets import resolve_device
+
+    try:
+        resolve_device(name)
+    except ValueError as err:
+        raise ConfigError(f"--device: {err}") from None
+    return name
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="action-noise probability p in [0, 1]")
     train.add_argument("--steps", type=int, required=True, help="training env steps")
     train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--seeds", default=None,
+                       help="train a block of seeds as one batched agent (0,1,2 or 0..9); "
+                       "writes OUT/seed<s>/ per seed")
+    train.add_argument("--device", default="cpu",
+                       help="where the networks live: auto, cpu or cuda[:i] (default cpu)")
     train.add_argument("--out", required=True, help="output directory")
     train.add_argument("--eval-interval", type=int, default=5000)
     train.add_argument("--eval-episodes", type=int, default=5)

@@ -21,10 +21,10 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, cast
 
 import numpy as np
 
@@ -79,7 +79,8 @@ class EvalRecord:
         return out
 
 
-EvalSink = Callable[[EvalRecord, "Trial"], None]
+EvalSink = Callable[[list[EvalRecord], "Trial"], None]
+"""Called after every evaluation with the block's K records (seed order) and the trial."""
 
 
 def derived_seed(*parts: int) -> int:
@@ -87,106 +88,151 @@ def derived_seed(*parts: int) -> int:
     return int(np.random.SeedSequence(list(parts)).generate_state(1)[0])
 
 
+def build_agent(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int],
+                device: Any = None) -> Agent:
+    """The block agent of an algorithm for ``seeds``.
+
+    Modules that batch (``BATCHED = True``: the torch agents and the random agent) build one
+    agent for the whole block; the others (the tabular learners) get one agent per seed,
+    side by side (:class:`~adrl.agents.per_seed.PerSeed`).
+    """
+    module = ALGOS[config.algo].load()
+    if getattr(module, "BATCHED", False):
+        return cast(Agent, module.build(config, spaces, seeds, device))
+    from adrl.agents.per_seed import PerSeed
+
+    return PerSeed([module.build(replace(config, seed=s), spaces) for s in seeds])
+
+
 class Trial:
-    """A trial in progress: env, evaluation env, agent, replay and counters.
+    """A block of K seeds of one config in progress: K envs stepped in lockstep, K
+    evaluation envs, one block agent (seed-stacked networks), one replay with a seed axis.
+
+    Each seed is exactly the trial of ``replace(config, seed=s)`` as far as its envs go:
+    seed s's training episode i resets with (s, i) and its evaluation episode j with
+    (s, "eval", j), whatever block it runs in. A seed's initial weights and random streams are
+    its own too; what the block shares is documented per agent (AD agents' coin).
 
     Args:
-        config: the validated config.
+        config: the validated config (its ``seed`` is ignored when ``seeds`` is given).
+        seeds: the block's seeds (default: ``config.seed`` alone).
+        device: where the agent's networks live (a torch device or its name; default CPU).
     """
 
-    def __init__(self, config: TrialConfig):
-        self.config = config
+    def __init__(self, config: TrialConfig, seeds: Sequence[int] | None = None,
+                 device: Any = None):
+        self.seeds: tuple[int, ...] = tuple(seeds) if seeds is not None else (config.seed,)
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ConfigError(f"seeds={list(self.seeds)} must be distinct and non-empty")
+        self.configs = [replace(config, seed=s) for s in self.seeds]
+        self.config = self.configs[0]
         _set_torch_threads(config.torch_threads)
-        spec = ALGOS[config.algo]
         self.spaces: EnvSpaces = env_spaces(config.env)
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
-        self.env: ObservationDelay = make_env(
-            config.env, delay=self.delay, noise_p=config.noise,
-            random_delay=config.train_delay == "random", **config.env_kwargs)
-        self.eval_env: ObservationDelay = make_env(
-            config.env, delay=self.delay, noise_p=config.noise, **config.env_kwargs
-        )
+        k = len(self.seeds)
+
+        def envs(**kw: Any) -> list[ObservationDelay]:
+            return [make_env(config.env, delay=self.delay, noise_p=config.noise, **kw,
+                             **config.env_kwargs) for _ in range(k)]
+
+        self.envs = envs(random_delay=config.train_delay == "random")
+        self.eval_envs = envs()
         # Evaluation under random delays too (same start states and noise draws per episode).
-        self.random_eval_env: ObservationDelay | None = make_env(
-            config.env, delay=self.delay, noise_p=config.noise, random_delay=True,
-            **config.env_kwargs) if config.eval_delay == "random" else None
-        self.agent: Agent = spec.load().build(config, self.spaces)
+        self.random_eval_envs = envs(random_delay=True) if config.eval_delay == "random" else None
+        self.device = _device(device)
+        self.agent: Agent = build_agent(config, self.spaces, self.seeds, self.device)
         capacity = getattr(config.hparams, "buffer_size", 1024)
         # A buffer larger than the run (+ one end row per episode) would only reserve memory.
         capacity = max(2, min(capacity, 2 * config.total_steps + 2))
-        self.replay = TrajectoryReplay(capacity, self.spaces, max_delay=self.delay)
+        self.replay = TrajectoryReplay(capacity, self.spaces, max_delay=self.delay,
+                                       n_seeds=k)
         self.step = 0
-        self.episode = 0
-        self.records: list[EvalRecord] = []
+        self.episodes = [0] * k
+        self.records: list[list[EvalRecord]] = [[] for _ in range(k)]
         self._wall_before = 0.0  # wall seconds of earlier runs (resume)
 
     # ------------------------------------------------------------------ loop
     def run(self, on_eval: EvalSink | None = None, progress: Progress | None = None,
-            stop_at: int | None = None) -> list[EvalRecord]:
+            stop_at: int | None = None) -> list[list[EvalRecord]]:
         """Train until ``total_steps``; evaluate every ``eval_interval`` steps and at the end.
 
         Args:
-            on_eval: sink of every evaluation.
+            on_eval: sink of every evaluation (the K records).
             progress: optional progress display.
             stop_at: stop after this many env steps instead (a race segment ends at a rung;
                 the trial is then saved and later restored, always at the same steps).
 
         Returns:
-            All evaluation records of the trial (including those before a resume).
+            Per seed, all its evaluation records (including those before a resume).
         """
         cfg = self.config
-        env, agent, replay, aux = self.env, self.agent, self.replay, self.aux_delay
+        envs, agent, replay, aux = self.envs, self.agent, self.replay, self.aux_delay
+        k = len(self.seeds)
         t0 = time.perf_counter()
         last_eval_time, last_eval_step = t0, self.step
-        replay.cut_episode()  # a fresh episode starts; no view may bridge into it
-        x, info = env.reset(seed=derived_seed(cfg.seed, self.episode))
-        state = info["state"]
+        replay.cut_episode()  # fresh episodes start; no view may bridge into them
+        xs: list[np.ndarray] = []
+        states: list[np.ndarray] = []
+        for i, env in enumerate(envs):
+            x, info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+            xs.append(x)
+            states.append(info["state"])
+        rewards = np.zeros(k, np.float32)
+        terms, truncs = np.zeros(k, bool), np.zeros(k, bool)
         end = cfg.total_steps if stop_at is None else min(stop_at, cfg.total_steps)
         while self.step < end:
-            x_aux = env.view(aux) if aux is not None else None
-            action = agent.act(x, x_aux, explore=True)
-            x, reward, terminated, truncated, info = env.step(action)
-            next_state = info["state"]
-            replay.add(state, action, float(reward), terminated, truncated, next_state)
-            state = next_state
+            x_aux = None if aux is None else _aux_views(envs, aux)
+            actions = agent.act(np.stack(xs), x_aux, explore=True)
+            next_states = []
+            for i, env in enumerate(envs):
+                xs[i], r, terms[i], truncs[i], info = env.step(actions[i])
+                rewards[i] = r
+                next_states.append(info["state"])
+            replay.add(np.stack(states), actions, rewards, terms, truncs, np.stack(next_states))
+            states = next_states
             self.step += 1
             agent.update(replay, self.step)
-            if terminated or truncated:
-                self.episode += 1
-                x, info = env.reset(seed=derived_seed(cfg.seed, self.episode))
-                state = info["state"]
+            for i in np.flatnonzero(terms | truncs):
+                self.episodes[i] += 1
+                xs[i], info = envs[i].reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+                states[i] = info["state"]
             if self.step % cfg.eval_interval == 0 or self.step == cfg.total_steps:
                 now = time.perf_counter()
                 rate = (self.step - last_eval_step) / max(now - last_eval_time, 1e-9)
-                record = self._evaluate(self._wall_before + now - t0, rate)
-                self.records.append(record)
+                block = self._evaluate(self._wall_before + now - t0, rate)
+                for mine, record in zip(self.records, block, strict=True):
+                    mine.append(record)
                 if on_eval is not None:
-                    on_eval(record, self)
+                    on_eval(block, self)
                 last_eval_time, last_eval_step = time.perf_counter(), self.step
             if progress is not None:
-                progress.update(self.step, self.records[-1] if self.records else None)
+                progress.update(self.step, self.records[0][-1] if self.records[0] else None)
         self._wall_before += time.perf_counter() - t0
         if progress is not None:
             progress.close()
         return self.records
 
-    def _episodes(self, env: ObservationDelay) -> np.ndarray:
-        """(eval_episodes,) undiscounted returns of π on ``env``, episode j seeded by (seed, j)."""
+    def _episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
+        """(K, eval_episodes) undiscounted returns of π; seed s's episode j is seeded by
+        (s, "eval", j). The seeds' episodes run side by side; a seed whose episode ended
+        waits (its last observation is still passed to ``act``, its action unused)."""
         cfg = self.config
-        returns = np.empty(cfg.eval_episodes)
+        k = len(self.seeds)
+        returns = np.zeros((k, cfg.eval_episodes))
         for j in range(cfg.eval_episodes):
-            x, _ = env.reset(seed=derived_seed(cfg.seed, _EVAL_SEED_TAG, j))
-            total, done = 0.0, False
-            while not done:
-                action = self.agent.act(x, None, explore=False)
-                x, reward, terminated, truncated, _ = env.step(action)
-                total += float(reward)
-                done = terminated or truncated
-            returns[j] = total
+            xs = [env.reset(seed=derived_seed(s, _EVAL_SEED_TAG, j))[0]
+                  for s, env in zip(self.seeds, envs, strict=True)]
+            running = np.ones(k, bool)
+            while running.any():
+                actions = self.agent.act(np.stack(xs), None, explore=False)
+                for i in np.flatnonzero(running):
+                    xs[i], reward, terminated, truncated, _ = envs[i].step(actions[i])
+                    returns[i, j] += float(reward)
+                    running[i] = not (terminated or truncated)
         return returns
 
-    def _side_episodes(self, env: ObservationDelay) -> np.ndarray:
+    def _side_episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
         """:meth:`_episodes` that leaves the agent's random streams as they were.
 
         An agent may draw at evaluation (AD-QL breaks ties with its own generator; SAC with
@@ -195,51 +241,54 @@ class Trial:
         constant-delay or training value, so every numpy / torch generator the agent holds is
         put back afterwards.
         """
-        import torch
-
-        gens = {k: g for k, g in vars(self.agent).items()
-                if isinstance(g, (np.random.Generator, torch.Generator))}
-        saved: dict[str, Any] = {
-            k: (g.bit_generator.state if isinstance(g, np.random.Generator) else g.get_state())
-            for k, g in gens.items()}
+        streams = list(_random_streams(self.agent))
+        saved = [g.bit_generator.state if isinstance(g, np.random.Generator) else g.get_state()
+                 for g in streams]
         try:
-            return self._episodes(env)
+            return self._episodes(envs)
         finally:
-            for k, g in gens.items():
+            for g, state in zip(streams, saved, strict=True):
                 if isinstance(g, np.random.Generator):
-                    g.bit_generator.state = saved[k]
+                    g.bit_generator.state = state
                 else:
-                    g.set_state(saved[k])
+                    g.set_state(state)
 
-    def _evaluate(self, wall_s: float, rate: float) -> EvalRecord:
+    def _evaluate(self, wall_s: float, rate: float) -> list[EvalRecord]:
         cfg = self.config
-        returns = self._episodes(self.eval_env)
-        rand = (self._side_episodes(self.random_eval_env) if self.random_eval_env is not None
-                else np.zeros(0))
-        metrics = {k: float(v) for k, v in self.agent.metrics().items()}
-        bad = [k for k, v in metrics.items() if not math.isfinite(v)]
-        if bad or not np.isfinite(returns).all() or not np.isfinite(rand).all():
-            raise DivergenceError(
-                f"{cfg.algo} diverged at step {self.step}: non-finite {bad or ['eval return']}"
-            )
-        return EvalRecord(
-            step=self.step,
-            return_mean=float(returns.mean()),
-            return_std=float(returns.std()),
-            return_count=cfg.eval_episodes,
-            wall_s=wall_s,
-            env_steps_per_s=rate,
-            metrics=metrics,
-            random_return_mean=float(rand.mean()) if rand.size else math.nan,
-            random_return_std=float(rand.std()) if rand.size else math.nan,
-        )
+        returns = self._episodes(self.eval_envs)
+        rand = (self._side_episodes(self.random_eval_envs) if self.random_eval_envs is not None
+                else None)
+        metrics = self.agent.metrics()
+        out = []
+        for i, seed in enumerate(self.seeds):
+            m = {name: float(v) for name, v in metrics[i].items()}
+            bad = [name for name, v in m.items() if not math.isfinite(v)]
+            r = rand[i] if rand is not None else np.zeros(0)
+            if bad or not np.isfinite(returns[i]).all() or not np.isfinite(r).all():
+                raise DivergenceError(
+                    f"{cfg.algo} seed {seed} diverged at step {self.step}: non-finite "
+                    f"{bad or ['eval return']}"
+                )
+            out.append(EvalRecord(
+                step=self.step,
+                return_mean=float(returns[i].mean()),
+                return_std=float(returns[i].std()),
+                return_count=cfg.eval_episodes,
+                wall_s=wall_s,
+                env_steps_per_s=rate,
+                metrics=m,
+                random_return_mean=float(r.mean()) if r.size else math.nan,
+                random_return_std=float(r.std()) if r.size else math.nan,
+            ))
+        return out
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, directory: str | Path) -> Path:
-        """Write a checkpoint atomically (a temp dir renamed into place).
+        """Write a checkpoint of the whole block atomically (a temp dir renamed into place).
 
         Holds the agent's and replay's state, counters and records. Resuming continues
-        from the next episode: the episode in progress is cut (its rows stay in the replay).
+        from the next episodes: the episodes in progress are cut (their rows stay in the
+        replay).
         """
         import torch
 
@@ -250,11 +299,11 @@ class Trial:
         np.savez(tmp / "replay.npz", **self.replay.state_dict())
         torch.save(
             {
-                "config": self.config.to_dict(),
+                "configs": [c.to_dict() for c in self.configs],
                 "agent": self.agent.state_dict(),
                 "step": self.step,
-                "episode": self.episode,
-                "records": [asdict(r) for r in self.records],
+                "episodes": list(self.episodes),
+                "records": [[asdict(r) for r in mine] for mine in self.records],
                 "wall_s": self._wall_before,
             },
             tmp / "trial.pt",
@@ -268,35 +317,70 @@ class Trial:
         return directory
 
     @classmethod
-    def restore(cls, config: TrialConfig, directory: str | Path) -> Trial:
-        """Rebuild a trial from :meth:`save`; refuses a checkpoint of another config."""
+    def restore(cls, config: TrialConfig, directory: str | Path,
+                seeds: Sequence[int] | None = None, device: Any = None) -> Trial:
+        """Rebuild a block from :meth:`save`; refuses a checkpoint of another config or
+        another block of seeds (a block restores as a whole)."""
         import torch
 
         directory = Path(directory)
-        blob = torch.load(directory / "trial.pt", weights_only=False)
-        if blob["config"] != config.to_dict():
-            raise ValueError(f"checkpoint {directory} belongs to a different config")
-        trial = cls(config)
+        trial = cls(config, seeds, device)
+        blob = torch.load(directory / "trial.pt", weights_only=False,
+                          map_location=trial.device)
+        if blob.get("configs") != [c.to_dict() for c in trial.configs]:
+            raise ValueError(f"checkpoint {directory} belongs to a different config or block")
         with np.load(directory / "replay.npz") as arrays:
             trial.replay.load_state_dict(dict(arrays))
         trial.agent.load_state_dict(blob["agent"])
         trial.step = int(blob["step"])
-        trial.episode = int(blob["episode"]) + 1  # the cut episode is not continued
-        trial.records = [EvalRecord(**r) for r in blob["records"]]
+        trial.episodes = [int(e) + 1 for e in blob["episodes"]]  # cut episodes: not continued
+        trial.records = [[EvalRecord(**r) for r in mine] for mine in blob["records"]]
         trial._wall_before = float(blob["wall_s"])
         return trial
 
     def close(self) -> None:
-        self.env.close()
-        self.eval_env.close()
-        if self.random_eval_env is not None:
-            self.random_eval_env.close()
+        for env in [*self.envs, *self.eval_envs, *(self.random_eval_envs or [])]:
+            env.close()
+
+
+def _aux_views(envs: list[ObservationDelay], aux: int) -> np.ndarray:
+    """(K, S + Δτ·A) x^τ_t of every seed; a row is NaN where s_{t−Δτ} has not arrived yet
+    (random delays), which the AD agents read as "act on x_t alone" for that seed."""
+    views = [env.view(aux) for env in envs]
+    width = envs[0].view_space(aux).shape[0]
+    return np.stack([v if v is not None else np.full(width, np.nan, np.float32)
+                     for v in views])
+
+
+def _random_streams(agent: object) -> Iterator[np.random.Generator | Any]:
+    """Every numpy / torch generator an agent holds (attributes, lists of them, sub-agents)."""
+    import torch
+
+    for value in vars(agent).values():
+        items = value if isinstance(value, (list, tuple)) else [value]
+        for item in items:
+            if isinstance(item, (np.random.Generator, torch.Generator)):
+                yield item
+            elif hasattr(item, "act") and hasattr(item, "update"):  # a per-seed sub-agent
+                yield from _random_streams(item)
+
+
+def _device(device: Any) -> Any:
+    import torch
+
+    from adrl.agents.nets import resolve_device
+
+    if device is None:
+        return torch.device("cpu")
+    return device if isinstance(device, torch.device) else resolve_device(str(device))
 
 
 def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
               resume_from: str | Path | None = None, progress: Progress | None = None,
-              stop_at: int | None = None) -> list[EvalRecord]:
-    """Run one trial to completion, streaming each evaluation to ``on_eval(record, trial)``.
+              stop_at: int | None = None, seeds: Sequence[int] | None = None,
+              device: Any = None) -> list[list[EvalRecord]]:
+    """Run one block of seeds to completion, streaming each evaluation to
+    ``on_eval(records, trial)``.
 
     Args:
         config: validated config.
@@ -304,14 +388,16 @@ def run_trial(config: TrialConfig, on_eval: EvalSink | None = None, *,
         resume_from: a checkpoint directory written by :meth:`Trial.save`, or None.
         progress: optional progress display.
         stop_at: train only up to this env step (see :meth:`Trial.run`).
+        seeds: the block's seeds (default: ``config.seed`` alone).
+        device: where the networks live (default CPU).
 
     Returns:
-        The trial's evaluation records.
+        Per seed, the evaluation records.
     """
     if resume_from is not None and (Path(resume_from) / "trial.pt").exists():
-        trial = Trial.restore(config, resume_from)
+        trial = Trial.restore(config, resume_from, seeds, device)
     else:
-        trial = Trial(config)
+        trial = Trial(config, seeds, device)
     try:
         return trial.run(on_eval, progress, stop_at=stop_at)
     finally:
@@ -342,7 +428,7 @@ class CsvEvalSink:
         self.columns: list[str] = list(EVAL_COLUMNS)
         self._write()
 
-    def __call__(self, record: EvalRecord, trial: Trial) -> None:
+    def __call__(self, record: EvalRecord) -> None:
         row = {**record.row(), **record.metrics}
         for name in row:
             if name not in self.columns:
@@ -448,38 +534,51 @@ def run_metadata(config: TrialConfig) -> dict[str, Any]:
 
 
 def train_in_dir(config: TrialConfig, out: str | Path, *,
-                 progress: Progress | None = None) -> list[EvalRecord]:
-    """Run one trial into the run directory ``out`` (what ``adrl train`` writes).
+                 progress: Progress | None = None, seeds: Sequence[int] | None = None,
+                 device: Any = None) -> list[list[EvalRecord]]:
+    """Run one trial, or one block of seeds, into the run directory ``out`` (``adrl train``).
 
-    Checks ``out`` (:func:`check_run_dir`), writes ``config.json`` (:func:`run_metadata`),
-    streams ``evals.csv`` (returns and every training diagnostic) and TensorBoard scalars
-    (``tb/``, :mod:`adrl.tb`), and saves ``checkpoint/`` after the final evaluation.
+    Without ``seeds``: ``out`` is the run directory of ``config``. With ``seeds``: the block
+    trains as one batched agent and ``out/seed<s>/`` is seed s's run directory. A run
+    directory is checked (:func:`check_run_dir`), gets ``config.json``
+    (:func:`run_metadata`), streams ``evals.csv`` (returns and every training diagnostic) and
+    TensorBoard scalars (``tb/``, :mod:`adrl.tb`). The checkpoint after the final evaluation
+    is the block's (``out/checkpoint/``: a block restores as a whole).
 
     Returns:
-        The trial's evaluation records.
+        Per seed, the evaluation records.
     """
     out = Path(out)
-    check_run_dir(out, config)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(run_metadata(config), indent=2) + "\n")
-    sink = CsvEvalSink(out / "evals.csv")
+    block = tuple(seeds) if seeds is not None else (config.seed,)
+    dirs = [out] if seeds is None else [out / f"seed{s}" for s in block]
+    configs = [replace(config, seed=s) for s in block]
+    for d, cfg in zip(dirs, configs, strict=True):
+        check_run_dir(d, cfg)
     from adrl.tb import TB_DIR, ScalarWriter
 
-    shutil.rmtree(out / TB_DIR, ignore_errors=True)  # a re-run writes the whole curve again
-    board = ScalarWriter(out / TB_DIR)
+    sinks, boards = [], []
+    for d, cfg in zip(dirs, configs, strict=True):
+        d.mkdir(parents=True, exist_ok=True)
+        meta = {**run_metadata(cfg), "block": list(block), "device": str(_device(device))}
+        (d / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+        sinks.append(CsvEvalSink(d / "evals.csv"))
+        shutil.rmtree(d / TB_DIR, ignore_errors=True)  # a re-run writes the whole curve again
+        boards.append(ScalarWriter(d / TB_DIR))
     checkpoint = out / "checkpoint"
 
-    def on_eval(record: EvalRecord, trial: Trial) -> None:
-        sink(record, trial)
-        board.write(record.step, record.return_mean, record.return_std, record.metrics)
-        if record.step == config.total_steps:
+    def on_eval(records: list[EvalRecord], trial: Trial) -> None:
+        for sink, board, record in zip(sinks, boards, records, strict=True):
+            sink(record)
+            board.write(record.step, record.return_mean, record.return_std, record.metrics)
+        if records[0].step == config.total_steps:
             trial.save(checkpoint)
 
     try:
-        return run_trial(config, on_eval, progress=progress)
+        return run_trial(config, on_eval, progress=progress, seeds=block, device=device)
     finally:
-        sink.close()
-        board.close()
+        for sink, board in zip(sinks, boards, strict=True):
+            sink.close()
+            board.close()
 
 
 def _resolved(config: TrialConfig) -> dict[str, Any]:

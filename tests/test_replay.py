@@ -17,8 +17,16 @@ def spaces_for(discrete: bool) -> EnvSpaces:
     return EnvSpaces(S, 2, False, 0, -np.ones(2, np.float32), np.ones(2, np.float32))
 
 
-def fill(replay: TrajectoryReplay, steps: int, rng: np.random.Generator, cut_at: int = -1):
-    """Random episodes (terminated or truncated, lengths 1..15); returns the row log.
+def add1(replay: TrajectoryReplay, state, action, reward, term, trunc, nxt) -> None:
+    """One step of a K = 1 replay (the seed axis added)."""
+    replay.add(state[None], np.asarray([action]), np.array([reward]), np.array([term]),
+               np.array([trunc]), nxt[None])
+
+
+def fill(replay: TrajectoryReplay, steps: int, rng: np.random.Generator, cut_at: int = -1,
+         calls: list | None = None):
+    """Random episodes (terminated or truncated, lengths 1..15) into a K = 1 replay; returns
+    the row log. ``calls`` (if given) collects the add arguments.
 
     log[i] = (episode, ep_step, state, action, reward, terminated, truncated, is_end).
     """
@@ -39,7 +47,9 @@ def fill(replay: TrajectoryReplay, steps: int, rng: np.random.Generator, cut_at:
                 replay.cut_episode()
                 cut_at = -1
                 break
-            replay.add(state, action, reward, term, trunc, nxt)
+            add1(replay, state, action, reward, term, trunc, nxt)
+            if calls is not None:
+                calls.append((state, action, reward, term, trunc, nxt))
             log.append((episode, t, state, action, reward, term, trunc, False))
             written += 1
             if last:
@@ -87,15 +97,17 @@ def test_sampled_views_match_brute_force(discrete: bool, seed: int) -> None:
     capacity = 150
     replay = TrajectoryReplay(capacity, sp, max_delay=delay)
     log = fill(replay, 400, rng)  # wraps the ring more than twice
-    assert replay.total == len(log) and replay.size == capacity
-    rows, m_drawn = replay.sample_rows(512, n, rng)
-    batch = replay.batch(rows, m_drawn, delay=delay, aux_delay=aux, gamma=gamma)
-    assert batch.obs.shape == (512, sp.obs_dim(delay))
-    assert batch.aux_obs is not None and batch.aux_obs.shape == (512, sp.obs_dim(aux))
+    assert replay.total[0] == len(log) and replay.size[0] == capacity
+    rows2, m2 = replay.sample_rows(512, n, [rng])
+    full = replay.batch(rows2, m2, delay=delay, aux_delay=aux, gamma=gamma)
+    assert full.obs.shape == (1, 512, sp.obs_dim(delay))
+    assert full.aux_obs is not None and full.aux_obs.shape == (1, 512, sp.obs_dim(aux))
+    batch = type(full)(*(None if f is None else f[0] for f in full))  # seed 0's (B, ...)
+    rows, oldest = rows2[0], replay.oldest[0]
     saw_cut = False
     for i, row in enumerate(rows):
-        assert row >= replay.oldest and not log[row][7]
-        assert row - min(delay, log[row][1]) >= replay.oldest  # window still in the ring
+        assert row >= oldest and not log[row][7]
+        assert row - min(delay, log[row][1]) >= oldest  # window still in the ring
         np.testing.assert_allclose(batch.obs[i], brute_view(log, row, delay, sp))
         np.testing.assert_allclose(batch.aux_obs[i], brute_view(log, row, aux, sp))
         ret, m, term = brute_nstep(log, row, n, gamma)
@@ -117,8 +129,8 @@ def test_sample_is_sample_rows_then_batch() -> None:
     replay = TrajectoryReplay(80, sp, max_delay=3)
     fill(replay, 120, np.random.default_rng(5))
     a = replay.sample(16, delay=3, aux_delay=1, n_step=2, gamma=0.9,
-                      rng=np.random.default_rng(1))
-    rows, m = replay.sample_rows(16, 2, np.random.default_rng(1))
+                      rngs=[np.random.default_rng(1)])
+    rows, m = replay.sample_rows(16, 2, [np.random.default_rng(1)])
     b = replay.batch(rows, m, delay=3, aux_delay=1, gamma=0.9)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
@@ -129,13 +141,14 @@ def test_unsampleable_rows_are_never_drawn() -> None:
     sp = spaces_for(True)
     replay = TrajectoryReplay(64, sp, max_delay=6)
     log = fill(replay, 200, rng)
-    rows, m = replay.sample_rows(4000, 3, rng)
-    for row, k in zip(rows, m, strict=True):
+    rows, m = replay.sample_rows(4000, 3, [rng])
+    total, oldest = int(replay.total[0]), int(replay.oldest[0])
+    for row, k in zip(rows[0], m[0], strict=True):
         assert not log[row][7]  # no end rows
-        assert row + k < replay.total  # look-ahead rows exist
-        assert row - min(6, log[row][1]) >= replay.oldest  # oldest rows' windows were cut
+        assert row + k < total  # look-ahead rows exist
+        assert row - min(6, log[row][1]) >= oldest  # oldest rows' windows were cut
     # Rows whose window was overwritten exist in the ring but must be excluded.
-    valid, _ = replay._lookahead(np.arange(replay.oldest, replay.total), 3)
+    valid, _ = replay._lookahead(np.arange(oldest, total)[None], 3)
     assert not valid.all() and valid.any()
 
 
@@ -144,8 +157,8 @@ def test_episode_cut_without_end_row_is_not_bridged() -> None:
     sp = spaces_for(False)
     replay = TrajectoryReplay(1000, sp, max_delay=3)
     log = fill(replay, 300, rng, cut_at=37)
-    rows, m = replay.sample_rows(3000, 4, rng)
-    for row, k in zip(rows, m, strict=True):
+    rows, m = replay.sample_rows(3000, 4, [rng])
+    for row, k in zip(rows[0], m[0], strict=True):
         assert log[row + k][0] == log[row][0]
 
 
@@ -153,34 +166,18 @@ def test_hand_checked_three_step_return() -> None:
     sp = spaces_for(True)
     replay = TrajectoryReplay(10, sp, max_delay=1)
     s = [np.array([0, t], np.float32) for t in range(4)]
-    replay.add(s[0], 1, 1.0, False, False, s[1])
-    replay.add(s[1], 2, 2.0, False, False, s[2])
-    replay.add(s[2], 0, 4.0, True, False, s[3])  # terminates: end row holds s_3
-    b = replay.batch(np.array([0, 1]), np.array([3, 2]), delay=1, aux_delay=None, gamma=0.5)
-    np.testing.assert_allclose(b.reward, [1 + 0.5 * 2 + 0.25 * 4, 2 + 0.5 * 4])
-    np.testing.assert_allclose(b.discount, [0.125, 0.25])
-    np.testing.assert_array_equal(b.terminated, [1.0, 1.0])
+    add1(replay, s[0], 1, 1.0, False, False, s[1])
+    add1(replay, s[1], 2, 2.0, False, False, s[2])
+    add1(replay, s[2], 0, 4.0, True, False, s[3])  # terminates: end row holds s_3
+    b = replay.batch(np.array([[0, 1]]), np.array([[3, 2]]), delay=1, aux_delay=None,
+                     gamma=0.5)
+    np.testing.assert_allclose(b.reward[0], [1 + 0.5 * 2 + 0.25 * 4, 2 + 0.5 * 4])
+    np.testing.assert_allclose(b.discount[0], [0.125, 0.25])
+    np.testing.assert_array_equal(b.terminated[0], [1.0, 1.0])
     # x_3 at delay 1 = (s_2, one-hot a_2 = 0)
-    np.testing.assert_array_equal(b.next_obs[0], [0, 2, 1, 0, 0])
+    np.testing.assert_array_equal(b.next_obs[0, 0], [0, 2, 1, 0, 0])
     # x_0 at delay 1 = (s_0, zero pre-episode slot)
-    np.testing.assert_array_equal(b.obs[0], [0, 0, 0, 0, 0])
-
-
-def test_latest_visits_each_transition_once() -> None:
-    rng = np.random.default_rng(2)
-    sp = spaces_for(True)
-    replay = TrajectoryReplay(500, sp, max_delay=2)
-    seen = []
-    state = np.array([0, 0], np.float32)
-    for t in range(60):
-        last = t % 10 == 9
-        nxt = np.array([t // 10, t % 10 + 1], np.float32)
-        replay.add(state, int(rng.integers(3)), float(t), last, False, nxt)
-        b = replay.latest(delay=2, aux_delay=0)
-        if b is not None:
-            seen += b.reward.tolist()
-        state = np.array([(t + 1) // 10, 0], np.float32) if last else nxt
-    assert seen == [float(t) for t in range(60)]  # each once, in order, none skipped
+    np.testing.assert_array_equal(b.obs[0, 0], [0, 0, 0, 0, 0])
 
 
 def test_state_dict_round_trip() -> None:
@@ -190,8 +187,8 @@ def test_state_dict_round_trip() -> None:
     fill(a, 250, rng)
     b = TrajectoryReplay(100, sp, max_delay=4)
     b.load_state_dict(a.state_dict())
-    ba = a.sample(32, delay=4, aux_delay=1, n_step=3, rng=np.random.default_rng(9))
-    bb = b.sample(32, delay=4, aux_delay=1, n_step=3, rng=np.random.default_rng(9))
+    ba = a.sample(32, delay=4, aux_delay=1, n_step=3, rngs=[np.random.default_rng(9)])
+    bb = b.sample(32, delay=4, aux_delay=1, n_step=3, rngs=[np.random.default_rng(9)])
     for x, y in zip(ba, bb, strict=True):
         np.testing.assert_array_equal(x, y)
 
@@ -202,3 +199,41 @@ def test_bytes_per_transition_do_not_depend_on_delay() -> None:
     assert len(set(sizes.values())) == 1
     raw = 27 * 4 + 8 * 4 + 4 + 1 + 1  # obs + action + reward + terminated + truncated
     assert sizes[0] / 1000 <= 1.2 * raw
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_a_block_is_its_seeds_side_by_side(discrete: bool) -> None:
+    """K seeds added in lockstep (episodes of different lengths, so the rings drift apart by
+    their end rows) sample, seed by seed, exactly what K separate replays sample with the same
+    generators; seed(k) shares the block's memory."""
+    sp = spaces_for(discrete)
+    k, capacity = 3, 90
+    singles = [TrajectoryReplay(capacity, sp, max_delay=5) for _ in range(k)]
+    calls: list[list] = [[] for _ in range(k)]
+    for i, single in enumerate(singles):
+        fill(single, 200, np.random.default_rng(10 + i), calls=calls[i])
+    n = min(len(c) for c in calls)  # the last episodes overshoot 200 by different amounts
+    singles = [TrajectoryReplay(capacity, sp, max_delay=5) for _ in range(k)]
+    for single, c in zip(singles, calls, strict=True):
+        for args in c[:n]:
+            add1(single, *args)
+    calls = [c[:n] for c in calls]
+    block = TrajectoryReplay(capacity, sp, max_delay=5, n_seeds=k)
+    for step in zip(*calls, strict=True):  # one add per seed per env step
+        block.add(*(np.stack([np.asarray(c[f]) for c in step]) for f in range(6)))
+    assert list(block.total) == [int(r.total[0]) for r in singles]
+    assert len(set(block.total.tolist())) > 1  # end rows made the seeds' rings differ
+    got = block.sample(40, delay=5, aux_delay=2, n_step=3, gamma=0.9,
+                       rngs=[np.random.default_rng(s) for s in range(k)])
+    for i, single in enumerate(singles):
+        want = single.sample(40, delay=5, aux_delay=2, n_step=3, gamma=0.9,
+                             rngs=[np.random.default_rng(i)])
+        for x, y in zip(got, want, strict=True):
+            np.testing.assert_array_equal(x[i], y[0])
+        view = block.seed(i)
+        np.testing.assert_array_equal(view.states, single.states)
+        assert view.total[0] == single.total[0]
+    # seed(k) is a view: the block's next add shows in it.
+    before = int(block.seed(1).total[0])
+    block.add(*(np.stack([np.asarray(c[-1][f]) for c in calls]) for f in range(6)))
+    assert int(block.seed(1).total[0]) == before + 1 + int(calls[1][-1][3] or calls[1][-1][4])

@@ -13,11 +13,14 @@ Hyper-parameters: :class:`adrl.agents.dqn_parts.Hyperparams` (paper vs reference
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import torch
 
 from adrl.agents.dqn_parts import (
+    Actor,
     Hyperparams,
     RunningMean,
     copy_target,
@@ -28,49 +31,57 @@ from adrl.agents.dqn_parts import (
     lr_at,
     make_qnet,
     max_target,
-    numpy_layers,
-    q_values,
+    per_seed,
     qnet_state,
+    seed_rngs,
     set_lr,
     should_copy_target,
     should_train,
     to_batch,
 )
-from adrl.agents.nets import net_seed
+from adrl.agents.nets import init_generators
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
+
+BATCHED = True  # build() takes the block's seeds
 
 __all__ = ["ADQNAgent", "Hyperparams", "build"]
 
 
 class ADQNAgent:
-    """DQN on x_t (delay Δ = ``config.effective_delay``).
+    """DQN on x_t (delay Δ = ``config.effective_delay``) for a block of K seeds.
 
     Args:
         config: validated trial config (``hparams`` is a :class:`Hyperparams`).
         spaces: the env's spaces (discrete actions).
+        seeds: the block's K seeds (default: ``config.seed`` alone).
+        device: where the networks live (default CPU).
     """
 
-    def __init__(self, config: TrialConfig, spaces: EnvSpaces):
+    def __init__(self, config: TrialConfig, spaces: EnvSpaces,
+                 seeds: Sequence[int] | None = None, device: torch.device | None = None):
+        self.seeds = tuple(seeds) if seeds is not None else (config.seed,)
         self.hp: Hyperparams = config.hparams
         self.total_steps = config.total_steps
         self.delay = config.effective_delay
         self.n_actions = spaces.n_actions
+        self.device = device
         self.q = make_qnet(spaces.obs_dim(self.delay), self.n_actions, self.hp,
-                           net_seed(config.seed, 0xD0))
-        self._q_layers = numpy_layers(self.q.net)  # live views for acting
-        self.rng = np.random.default_rng([config.seed, 0xA0D])  # ε draws and replay samples
+                           init_generators(self.seeds, 0xD0), device)
+        self._greedy = Actor(self.q.net)
+        self.rngs = seed_rngs(self.seeds, 0xA0D)  # per seed: ε draws and replay samples
         self.step = 0  # env steps done (as last told by update)
-        self.stats = RunningMean()
+        self.stats = RunningMean(len(self.seeds))
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> int:
-        """ε-greedy (explore) or greedy action of Q(x_t); x: (S + Δ·A,). x_aux is unused."""
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+        """ε-greedy (explore) or greedy actions of Q(x_t), (K,) int64; x: (K, S + Δ·A).
+        x_aux is unused."""
         if not explore:
-            return int(q_values(self._q_layers, x).argmax())
+            return self._greedy(x).argmax(axis=-1)
         epsilon = epsilon_at(self.step, self.hp)
-        return epsilon_greedy(self.rng, epsilon, self.n_actions,
-                              lambda: int(q_values(self._q_layers, x).argmax()))
+        return epsilon_greedy(self.rngs, epsilon, self.n_actions,
+                              lambda: self._greedy(x).argmax(axis=-1))
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         """A DQN gradient step every ``train_freq`` steps, a target copy every
@@ -80,29 +91,32 @@ class ADQNAgent:
         if should_train(step, hp):
             set_lr(self.q, lr_at(step, self.total_steps, hp))
             b = to_batch(replay.sample(hp.batch_size, delay=self.delay, gamma=hp.gamma,
-                                       rng=self.rng))
-            y = max_target(self.q.target, b.reward, b.bootstrap, b.next_obs)  # (B,)
+                                       rngs=self.rngs), self.device)
+            y = max_target(self.q.target, b.reward, b.bootstrap, b.next_obs)  # (K, B)
             loss, q_mean = fit(self.q, b.obs, b.action, y)
             self.stats.add(loss=loss, q_mean=q_mean)
         if should_copy_target(step, hp):
             copy_target(self.q)
 
-    def metrics(self) -> dict[str, float]:
-        """ε, learning rate, and mean TD loss / Q(x, a) since the last read."""
-        return {"epsilon": epsilon_at(self.step, self.hp),
-                "lr": lr_at(self.step, self.total_steps, self.hp), **self.stats.read()}
+    def metrics(self) -> list[dict[str, float]]:
+        """Per seed: ε, learning rate, and mean TD loss / Q(x, a) since the last read."""
+        return per_seed(len(self.seeds), {"epsilon": epsilon_at(self.step, self.hp),
+                                          "lr": lr_at(self.step, self.total_steps, self.hp),
+                                          **self.stats.read()})
 
     def state_dict(self) -> dict[str, Any]:
-        return {"q": qnet_state(self.q), "rng": self.rng.bit_generator.state,
-                "step": self.step, "stats_last": dict(self.stats.last)}
+        return {"q": qnet_state(self.q), "rngs": [r.bit_generator.state for r in self.rngs],
+                "step": self.step, "stats_last": self.stats.state()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         load_qnet_state(self.q, state["q"])
-        self.rng.bit_generator.state = state["rng"]
+        for rng, st in zip(self.rngs, state["rngs"], strict=True):
+            rng.bit_generator.state = st
         self.step = int(state["step"])
-        self.stats.last = dict(state["stats_last"])
+        self.stats.load(state["stats_last"])
 
 
-def build(config: TrialConfig, spaces: EnvSpaces) -> ADQNAgent:
-    """Construct the agent for a validated trial config."""
-    return ADQNAgent(config, spaces)
+def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,
+          device: torch.device | None = None) -> ADQNAgent:
+    """Construct the agent for a validated trial config (a block of ``seeds``)."""
+    return ADQNAgent(config, spaces, seeds, device)

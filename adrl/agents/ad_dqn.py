@@ -22,11 +22,14 @@ Evaluation (x_aux=None) is greedy on Q(x_t). Hyper-parameters:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import torch
 
 from adrl.agents.dqn_parts import (
+    Actor,
     Hyperparams,
     RunningMean,
     aux_bootstrap_target,
@@ -39,18 +42,20 @@ from adrl.agents.dqn_parts import (
     lr_at,
     make_qnet,
     max_target,
-    numpy_layers,
-    q_values,
+    per_seed,
     qnet_state,
+    seed_rngs,
     set_lr,
     should_copy_target,
     should_train,
     to_batch,
 )
-from adrl.agents.nets import net_seed
+from adrl.agents.nets import init_generators, net_seed
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
+
+BATCHED = True  # build() takes the block's seeds
 
 __all__ = ["ADDQNAgent", "Hyperparams", "build"]
 
@@ -58,59 +63,72 @@ AUX_UPDATE_PROB = 0.5  # the paper's coin: P(train Q^τ) per batch
 
 
 class ADDQNAgent:
-    """AD-DQN with delay Δ = ``config.delay`` and auxiliary delay Δτ = ``config.aux_delay``.
+    """AD-DQN with delay Δ = ``config.delay`` and auxiliary delay Δτ = ``config.aux_delay``,
+    for a block of K seeds.
+
+    The coin that picks Q or Q^τ is one draw per batch for the whole block (its own
+    generator, seeded by the block's seeds): all K seeds train the same network at a step, so
+    every stacked tensor's Adam step count stays exact per seed. Exploration and replay
+    samples come from each seed's own generator.
 
     Args:
         config: validated trial config (``hparams`` is a :class:`Hyperparams`).
         spaces: the env's spaces (discrete actions).
+        seeds: the block's K seeds (default: ``config.seed`` alone).
+        device: where the networks live (default CPU).
     """
 
-    def __init__(self, config: TrialConfig, spaces: EnvSpaces):
+    def __init__(self, config: TrialConfig, spaces: EnvSpaces,
+                 seeds: Sequence[int] | None = None, device: torch.device | None = None):
         assert config.aux_delay is not None  # TrialConfig requires it for AD algorithms
+        self.seeds = tuple(seeds) if seeds is not None else (config.seed,)
         self.hp: Hyperparams = config.hparams
         self.total_steps = config.total_steps
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
         self.behavior = config.behavior
         self.n_actions = spaces.n_actions
+        self.device = device
         self.q = make_qnet(spaces.obs_dim(self.delay), self.n_actions, self.hp,
-                           net_seed(config.seed, 0xAD0))
+                           init_generators(self.seeds, 0xAD0), device)
         self.q_aux = make_qnet(spaces.obs_dim(self.aux_delay), self.n_actions, self.hp,
-                               net_seed(config.seed, 0xAD1))
-        self._q_layers = numpy_layers(self.q.net)  # live views for acting
-        self._aux_layers = numpy_layers(self.q_aux.net)
-        self.rng = np.random.default_rng([config.seed, 0xADD])  # ε, coin, replay samples
+                               init_generators(self.seeds, 0xAD1), device)
+        self._greedy = Actor(self.q.net)
+        self._greedy_aux = Actor(self.q_aux.net)
+        self.rngs = seed_rngs(self.seeds, 0xADD)  # per seed: ε and replay samples
+        self.coin = np.random.default_rng([net_seed(s, 0xC014) for s in self.seeds])
         self.step = 0  # env steps done (as last told by update)
-        self.stats = RunningMean()
-        # Behaviour-rule counts since the last metrics() read (plain ints: per-step cost).
-        self._greedy_steps = 0
-        self._disagree = 0  # greedy actions of Q and Q^τ differ
-        self._aux_taken = 0  # ... and the rule took Q^τ's
+        k = len(self.seeds)
+        self.stats = RunningMean(k)
+        # Behaviour-rule counts since the last metrics() read, per seed.
+        self._greedy_steps = np.zeros(k)
+        self._disagree = np.zeros(k)  # greedy actions of Q and Q^τ differ
+        self._aux_taken = np.zeros(k)  # ... and the rule took Q^τ's
 
     # ------------------------------------------------------------------ acting
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> int:
-        """Action for x: (S + Δ·A,) x_t and x_aux: (S + Δτ·A,) x^τ_t (None at evaluation).
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+        """Actions (K,) int64 for x: (K, S + Δ·A) x_t and x_aux: (K, S + Δτ·A) x^τ_t (None
+        at evaluation).
 
         With x_aux, behaviour "paper" applies the conservative rule; otherwise (evaluation,
         or behaviour "delayed") the greedy action of Q(x_t). ε-greedy when ``explore``.
         """
         if x_aux is None or self.behavior == "delayed":
-            def greedy() -> int:
-                return int(q_values(self._q_layers, x).argmax())
+            def greedy() -> np.ndarray:
+                return self._greedy(x).argmax(axis=-1)
         else:
-            def greedy() -> int:
+            def greedy() -> np.ndarray:
                 return self._paper_rule(x, x_aux)
         if not explore:
             return greedy()
-        return epsilon_greedy(self.rng, epsilon_at(self.step, self.hp), self.n_actions, greedy)
+        return epsilon_greedy(self.rngs, epsilon_at(self.step, self.hp), self.n_actions, greedy)
 
-    def _paper_rule(self, x: np.ndarray, x_aux: np.ndarray) -> int:
-        chosen, a_delayed, a_aux = conservative_action(q_values(self._q_layers, x),
-                                                       q_values(self._aux_layers, x_aux))
+    def _paper_rule(self, x: np.ndarray, x_aux: np.ndarray) -> np.ndarray:
+        chosen, a_delayed, a_aux = conservative_action(self._greedy(x), self._greedy_aux(x_aux))
+        differ = a_delayed != a_aux
         self._greedy_steps += 1
-        if a_delayed != a_aux:
-            self._disagree += 1
-            self._aux_taken += chosen == a_aux
+        self._disagree += differ
+        self._aux_taken += differ & (chosen == a_aux)
         return chosen
 
     # ------------------------------------------------------------------ learning
@@ -123,11 +141,11 @@ class ADDQNAgent:
             lr = lr_at(step, self.total_steps, hp)
             set_lr(self.q, lr)
             set_lr(self.q_aux, lr)
-            if self.rng.random() < AUX_UPDATE_PROB:
+            if self.coin.random() < AUX_UPDATE_PROB:
                 # Auxiliary task: plain DQN on the short-delay view. Its batch is built at
                 # delay Δτ only (obs = x^τ_t, next_obs = x^τ_{t+1}): the Δ views are not needed.
                 b = to_batch(replay.sample(hp.batch_size, delay=self.aux_delay, gamma=hp.gamma,
-                                           rng=self.rng))
+                                           rngs=self.rngs), self.device)
                 y = max_target(self.q_aux.target, b.reward, b.bootstrap, b.next_obs)
                 loss, q_mean = fit(self.q_aux, b.obs, b.action, y)
                 self.stats.add(aux_loss=loss, aux_q_mean=q_mean)
@@ -135,7 +153,7 @@ class ADDQNAgent:
                 # Delayed task: Q̂ picks the next action, Q̂^τ values it.
                 b = to_batch(replay.sample(hp.batch_size, delay=self.delay,
                                            aux_delay=self.aux_delay, gamma=hp.gamma,
-                                           rng=self.rng))
+                                           rngs=self.rngs), self.device)
                 assert b.next_aux_obs is not None
                 y = aux_bootstrap_target(self.q.target, self.q_aux.target, b.reward,
                                          b.bootstrap, b.next_obs, b.next_aux_obs)
@@ -146,31 +164,38 @@ class ADDQNAgent:
             copy_target(self.q_aux)
 
     # ------------------------------------------------------------------ reporting, resume
-    def metrics(self) -> dict[str, float]:
-        """ε, lr, mean losses / Q values of both nets since the last read, and how the
-        behaviour rule went: ``disagree`` (fraction of rule steps where the two greedy actions
-        differ) and ``aux_taken`` (fraction where the rule took the auxiliary action)."""
-        out = {"epsilon": epsilon_at(self.step, self.hp),
-               "lr": lr_at(self.step, self.total_steps, self.hp), **self.stats.read()}
-        if self._greedy_steps:
-            out["disagree"] = self._disagree / self._greedy_steps
-            out["aux_taken"] = self._aux_taken / self._greedy_steps
-            self._greedy_steps = self._disagree = self._aux_taken = 0
-        return out
+    def metrics(self) -> list[dict[str, float]]:
+        """Per seed: ε, lr, mean losses / Q values of both nets since the last read, and how
+        the behaviour rule went: ``disagree`` (fraction of rule steps where the two greedy
+        actions differ) and ``aux_taken`` (fraction where the rule took the auxiliary
+        action)."""
+        out: dict[str, Any] = {"epsilon": epsilon_at(self.step, self.hp),
+                               "lr": lr_at(self.step, self.total_steps, self.hp),
+                               **self.stats.read()}
+        if self._greedy_steps.any():
+            out["disagree"] = self._disagree / np.maximum(self._greedy_steps, 1)
+            out["aux_taken"] = self._aux_taken / np.maximum(self._greedy_steps, 1)
+            for counts in (self._greedy_steps, self._disagree, self._aux_taken):
+                counts[:] = 0
+        return per_seed(len(self.seeds), out)
 
     def state_dict(self) -> dict[str, Any]:
         return {"q": qnet_state(self.q), "q_aux": qnet_state(self.q_aux),
-                "rng": self.rng.bit_generator.state, "step": self.step,
-                "stats_last": dict(self.stats.last)}
+                "rngs": [r.bit_generator.state for r in self.rngs],
+                "coin": self.coin.bit_generator.state, "step": self.step,
+                "stats_last": self.stats.state()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         load_qnet_state(self.q, state["q"])
         load_qnet_state(self.q_aux, state["q_aux"])
-        self.rng.bit_generator.state = state["rng"]
+        for rng, st in zip(self.rngs, state["rngs"], strict=True):
+            rng.bit_generator.state = st
+        self.coin.bit_generator.state = state["coin"]
         self.step = int(state["step"])
-        self.stats.last = dict(state["stats_last"])
+        self.stats.load(state["stats_last"])
 
 
-def build(config: TrialConfig, spaces: EnvSpaces) -> ADDQNAgent:
-    """Construct the agent for a validated trial config."""
-    return ADDQNAgent(config, spaces)
+def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,
+          device: torch.device | None = None) -> ADDQNAgent:
+    """Construct the agent for a validated trial config (a block of ``seeds``)."""
+    return ADDQNAgent(config, spaces, seeds, device)

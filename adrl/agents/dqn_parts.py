@@ -3,12 +3,16 @@
 Used by ``dqn`` (delay-free), ``a_dqn`` (DQN on the augmented state x_t) and ``ad_dqn`` (the
 paper's auxiliary-delayed DQN). Each agent's ``update`` composes these top to bottom; there is
 no base class.
+
+Every agent is a block of K seeds (K = 1 for a single trial): networks are seed-stacked
+(:mod:`adrl.agents.nets`), tensors carry a leading K axis, and each seed draws its exploration
+and replay samples from its own generator. Losses are per-seed means summed over seeds.
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -16,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from adrl.agents.nets import as_tensor, mlp, seeded_init
+from adrl.agents.nets import as_tensor, mlp
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TransitionBatch
 
@@ -124,9 +128,9 @@ def should_copy_target(step: int, hp: Hyperparams) -> bool:
 
 # ----------------------------------------------------------------------------- networks
 class QNet(NamedTuple):
-    """A Q-network with its target copy and optimiser.
+    """A seed-stacked Q-network with its target copy and optimiser.
 
-    ``net`` and ``target`` map (B, in_dim) → (B, n_actions).
+    ``net`` and ``target`` map (K, B, in_dim) → (K, B, n_actions).
     """
 
     net: nn.Sequential
@@ -134,17 +138,12 @@ class QNet(NamedTuple):
     optimizer: torch.optim.Adam
 
 
-def make_qnet(in_dim: int, n_actions: int, hp: Hyperparams, seed: int) -> QNet:
-    """A freshly initialised Q-network, its target (an exact copy) and Adam.
-
-    Initialisation is seeded by ``seed`` (:func:`~adrl.agents.nets.seeded_init`), so trials
-    are reproducible — also when several are built at once in threads — and do not disturb
-    the global torch RNG.
-    """
-    with seeded_init(seed):
-        net = mlp(in_dim, hp.hidden, n_actions)
-        target = mlp(in_dim, hp.hidden, n_actions)
-    target.load_state_dict(net.state_dict())
+def make_qnet(in_dim: int, n_actions: int, hp: Hyperparams,
+              generators: Sequence[torch.Generator], device: torch.device | None = None) -> QNet:
+    """Freshly initialised stacked Q-networks (seed k's from ``generators[k]``), their targets
+    (exact copies) and one Adam over the stack (element-wise, so K exact per-seed Adams)."""
+    net = mlp(in_dim, hp.hidden, n_actions, generators).to(device)
+    target = copy.deepcopy(net)
     target.requires_grad_(False)
     # fused: one kernel for all parameters, ~3x cheaper than the per-tensor loop on CPU.
     optimizer = torch.optim.Adam(net.parameters(), lr=hp.lr, eps=hp.adam_eps, fused=True)
@@ -166,16 +165,16 @@ def set_lr(q: QNet, lr: float) -> None:
 
 # ----------------------------------------------------------------------------- batches
 class Batch(NamedTuple):
-    """A :class:`~adrl.replay.TransitionBatch` as tensors (zero-copy views of the numpy arrays).
+    """A :class:`~adrl.replay.TransitionBatch` as tensors on the agent's device.
 
     Attributes:
-        obs: (B, S + Δ·A) x_t.
-        aux_obs: (B, S + Δτ·A) x^τ_t, or None.
-        action: (B,) int64.
-        reward: (B,) r_t (n-step return).
-        next_obs: (B, S + Δ·A) x_{t+1}.
-        next_aux_obs: (B, S + Δτ·A) x^τ_{t+1}, or None.
-        bootstrap: (B,) γ^m·(1 − terminated), the weight of the bootstrap term.
+        obs: (K, B, S + Δ·A) x_t.
+        aux_obs: (K, B, S + Δτ·A) x^τ_t, or None.
+        action: (K, B) int64.
+        reward: (K, B) r_t (n-step return).
+        next_obs: (K, B, S + Δ·A) x_{t+1}.
+        next_aux_obs: (K, B, S + Δτ·A) x^τ_{t+1}, or None.
+        bootstrap: (K, B) γ^m·(1 − terminated), the weight of the bootstrap term.
     """
 
     obs: torch.Tensor
@@ -187,16 +186,18 @@ class Batch(NamedTuple):
     bootstrap: torch.Tensor
 
 
-def to_batch(b: TransitionBatch) -> Batch:
+def to_batch(b: TransitionBatch, device: torch.device | None = None) -> Batch:
     """Tensors of a sampled replay batch (truncation bootstraps, termination does not)."""
+    def t(x: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        return as_tensor(x, dtype, device)
     return Batch(
-        obs=as_tensor(b.obs),
-        aux_obs=None if b.aux_obs is None else as_tensor(b.aux_obs),
-        action=as_tensor(b.action, torch.int64),
-        reward=as_tensor(b.reward),
-        next_obs=as_tensor(b.next_obs),
-        next_aux_obs=None if b.next_aux_obs is None else as_tensor(b.next_aux_obs),
-        bootstrap=as_tensor(b.discount * (1.0 - b.terminated)),
+        obs=t(b.obs),
+        aux_obs=None if b.aux_obs is None else t(b.aux_obs),
+        action=t(b.action, torch.int64),
+        reward=t(b.reward),
+        next_obs=t(b.next_obs),
+        next_aux_obs=None if b.next_aux_obs is None else t(b.next_aux_obs),
+        bootstrap=t(b.discount * (1.0 - b.terminated)),
     )
 
 
@@ -207,13 +208,13 @@ def max_target(target: nn.Module, reward: torch.Tensor, bootstrap: torch.Tensor,
     """DQN target y = r + γ(1 − terminated)·max_a Q̂(x', a).
 
     Args:
-        target: Q̂, (B, D) → (B, n).
-        reward: (B,). bootstrap: (B,) γ^m·(1 − terminated). next_obs: (B, D) x'.
+        target: Q̂, (K, B, D) → (K, B, n).
+        reward: (K, B). bootstrap: (K, B) γ^m·(1 − terminated). next_obs: (K, B, D) x'.
 
     Returns:
-        (B,) targets.
+        (K, B) targets.
     """
-    return reward + bootstrap * target(next_obs).max(dim=1).values
+    return reward + bootstrap * target(next_obs).max(dim=-1).values
 
 
 @torch.no_grad()
@@ -226,70 +227,88 @@ def aux_bootstrap_target(q_target: nn.Module, aux_target: nn.Module, reward: tor
     auxiliary-delayed Bellman operator, Eq. for AD-VI, with target networks as in Alg. 1).
 
     Args:
-        q_target: Q̂, (B, S + Δ·A) → (B, n). aux_target: Q̂^τ, (B, S + Δτ·A) → (B, n).
-        reward: (B,). bootstrap: (B,). next_obs: (B, S + Δ·A) x'. next_aux_obs: (B, S + Δτ·A).
+        q_target: Q̂, (K, B, S + Δ·A) → (K, B, n). aux_target: Q̂^τ, (K, B, S + Δτ·A) → (K, B, n).
+        reward: (K, B). bootstrap: (K, B). next_obs: (K, B, S + Δ·A) x'.
+        next_aux_obs: (K, B, S + Δτ·A).
 
     Returns:
-        (B,) targets.
+        (K, B) targets.
     """
-    next_action = q_target(next_obs).argmax(dim=1, keepdim=True)  # (B, 1)
-    value = aux_target(next_aux_obs).gather(1, next_action).squeeze(1)  # (B,)
+    next_action = q_target(next_obs).argmax(dim=-1, keepdim=True)  # (K, B, 1)
+    value = aux_target(next_aux_obs).gather(-1, next_action).squeeze(-1)  # (K, B)
     return reward + bootstrap * value
 
 
 def fit(q: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor
-        ) -> tuple[float, float]:
-    """One Adam step on the mean squared TD error mean((Q(x, a) − y)²).
+        ) -> tuple[np.ndarray, np.ndarray]:
+    """One Adam step on each seed's mean squared TD error mean_B((Q(x, a) − y)²).
+
+    The seeds' losses are summed, so each seed's gradient is that of its own loss.
 
     Args:
-        q: the network to train. obs: (B, D). action: (B,) int64. target: (B,) y.
+        q: the networks to train. obs: (K, B, D). action: (K, B) int64. target: (K, B) y.
 
     Returns:
-        (loss, mean Q(x, a)) as floats.
+        (loss, mean Q(x, a)), each (K,) numpy.
     """
-    q_sa = q.net(obs).gather(1, action.unsqueeze(1)).squeeze(1)  # (B,)
-    loss = torch.nn.functional.mse_loss(q_sa, target)
+    q_sa = q.net(obs).gather(-1, action.unsqueeze(-1)).squeeze(-1)  # (K, B)
+    per_seed = (q_sa - target).pow(2).mean(dim=-1)  # (K,)
     q.optimizer.zero_grad(set_to_none=True)
-    loss.backward()
+    per_seed.sum().backward()
     q.optimizer.step()
-    return float(loss.detach()), float(q_sa.detach().mean())
+    return per_seed.detach().cpu().numpy(), q_sa.detach().mean(dim=-1).cpu().numpy()
 
 
 # ----------------------------------------------------------------------------- acting
-Layers = list[tuple[np.ndarray, np.ndarray]]
-
-
-def numpy_layers(net: nn.Sequential) -> Layers:
-    """Zero-copy numpy views (W: (out, in), b: (out,)) of the Linear layers of an :func:`mlp`.
+class Actor:
+    """Greedy Q-values of one observation per seed, for acting: x (K, D) → (K, n) numpy.
 
     Acting runs one tiny forward pass per env step; through torch's dispatcher that costs
-    several times more than three numpy mat-vecs. The views share memory with the parameters,
-    so they follow every in-place change (optimiser steps, ``load_state_dict``, target copies).
+    several times more than a few numpy matmuls. On the CPU this reads zero-copy numpy views
+    (W: (K, in, out), b: (K, 1, out)) of the stacked parameters, so it follows every in-place
+    change (optimiser steps, ``load_state_dict``, target copies); on another device it calls
+    the network.
     """
-    return [(m.weight.detach().numpy(), m.bias.detach().numpy())
-            for m in net if isinstance(m, nn.Linear)]
+
+    def __init__(self, net: nn.Sequential):
+        self.net = net
+        first = next(net.parameters())
+        self.device = first.device
+        self.layers = None
+        if first.device.type == "cpu":
+            self.layers = [(m.weight.detach().numpy(), m.bias.detach().numpy())
+                           for m in net if hasattr(m, "weight")]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.layers is None:
+            with torch.no_grad():
+                xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, D)
+                return self.net(xt)[:, 0].cpu().numpy()
+        h = x[:, None, :]  # (K, 1, D)
+        for w, b in self.layers[:-1]:
+            h = np.matmul(h, w) + b
+            np.maximum(h, 0.0, out=h)
+        w, b = self.layers[-1]
+        return (np.matmul(h, w) + b)[:, 0]
 
 
-def q_values(layers: Layers, x: np.ndarray) -> np.ndarray:
-    """Q(x, ·) of one observation, in numpy: x (D,) float32 → (n,) float32 (ReLU MLP)."""
-    h = x
-    for w, b in layers[:-1]:
-        h = w @ h + b
-        np.maximum(h, 0.0, out=h)
-    w, b = layers[-1]
-    return w @ h + b
+def epsilon_greedy(rngs: Sequence[np.random.Generator], epsilon: float, n_actions: int,
+                   greedy: Callable[[], np.ndarray]) -> np.ndarray:
+    """Per seed: with probability ε a uniform action, else the greedy one.
+
+    Seed k draws only from ``rngs[k]`` (the same draws alone or in a block); ``greedy()``
+    (K,) is called once, and only when some seed needs it.
+    """
+    explore = [rng.random() < epsilon for rng in rngs]
+    best = None if all(explore) else greedy()
+    out = np.empty(len(rngs), np.int64)
+    for k, rng in enumerate(rngs):
+        out[k] = rng.integers(n_actions) if explore[k] else best[k]  # type: ignore[index]
+    return out
 
 
-def epsilon_greedy(rng: np.random.Generator, epsilon: float, n_actions: int,
-                   greedy: Callable[[], int]) -> int:
-    """With probability ε a uniform action, else ``greedy()`` (only called when needed, so a
-    random step costs no forward pass)."""
-    if rng.random() < epsilon:
-        return int(rng.integers(n_actions))
-    return greedy()
-
-
-def conservative_action(q_delayed: np.ndarray, q_aux: np.ndarray) -> tuple[int, int, int]:
+def conservative_action(q_delayed: np.ndarray, q_aux: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The paper's behaviour rule (Alg. 1): of the greedy actions of Q(x_t) and Q^τ(x^τ_t),
     take the one Q^τ values lower (argmin; ties go to the auxiliary action, as in the
     reference code).
@@ -298,14 +317,15 @@ def conservative_action(q_delayed: np.ndarray, q_aux: np.ndarray) -> tuple[int, 
     the two differ and Q^τ does not tie them; it departs from "act on Q(x_t)" only on ties.
 
     Args:
-        q_delayed: (n,) Q(x_t, ·). q_aux: (n,) Q^τ(x^τ_t, ·).
+        q_delayed: (K, n) Q(x_t, ·). q_aux: (K, n) Q^τ(x^τ_t, ·).
 
     Returns:
-        (chosen action, delayed greedy action, auxiliary greedy action).
+        (chosen, delayed greedy, auxiliary greedy) actions, each (K,) int64.
     """
-    a_delayed = int(q_delayed.argmax())
-    a_aux = int(q_aux.argmax())
-    chosen = a_delayed if q_aux[a_delayed] < q_aux[a_aux] else a_aux
+    a_delayed = q_delayed.argmax(axis=-1)
+    a_aux = q_aux.argmax(axis=-1)
+    rows = np.arange(len(q_aux))
+    chosen = np.where(q_aux[rows, a_delayed] < q_aux[rows, a_aux], a_delayed, a_aux)
     return chosen, a_delayed, a_aux
 
 
@@ -318,7 +338,7 @@ def qnet_state(q: QNet) -> dict[str, object]:
 
 def load_qnet_state(q: QNet, state: dict[str, object]) -> None:
     """Inverse of :func:`qnet_state`, in place (parameters are copied into the live tensors,
-    so :func:`numpy_layers` views stay valid)."""
+    so :class:`Actor` views stay valid)."""
     q.net.load_state_dict(state["net"])  # type: ignore[arg-type]
     q.target.load_state_dict(state["target"])  # type: ignore[arg-type]
     # Adam adopts same-device moment tensors as they are; copy so that no two optimisers
@@ -326,24 +346,49 @@ def load_qnet_state(q: QNet, state: dict[str, object]) -> None:
     q.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))  # type: ignore[arg-type]
 
 
+def seed_rngs(seeds: Sequence[int], tag: int) -> list[np.random.Generator]:
+    """One numpy generator per seed (exploration, coin flips, replay samples)."""
+    return [np.random.default_rng([seed, tag]) for seed in seeds]
+
+
 class RunningMean:
-    """Means of scalar metrics since the last read; the last means are kept when nothing new
-    arrived, so a read never yields NaN (which the runner would take for divergence)."""
+    """Per-seed means of scalar metrics since the last read; the last means are kept when
+    nothing new arrived, so a read never yields NaN (which the runner would take for
+    divergence).
 
-    def __init__(self) -> None:
-        self.sums: dict[str, float] = {}
+    Args:
+        n_seeds: K.
+    """
+
+    def __init__(self, n_seeds: int = 1) -> None:
+        self.n_seeds = n_seeds
+        self.sums: dict[str, np.ndarray] = {}
         self.counts: dict[str, int] = {}
-        self.last: dict[str, float] = {}
+        self.last: dict[str, np.ndarray] = {}
 
-    def add(self, **values: float) -> None:
+    def add(self, **values: np.ndarray) -> None:
+        """Add one (K,) value per metric."""
         for k, v in values.items():
-            self.sums[k] = self.sums.get(k, 0.0) + v
+            self.sums[k] = self.sums.get(k, 0.0) + np.asarray(v, np.float64)
             self.counts[k] = self.counts.get(k, 0) + 1
 
-    def read(self) -> dict[str, float]:
+    def read(self) -> dict[str, np.ndarray]:
+        """(K,) means per metric."""
         for k, total in self.sums.items():
             self.last[k] = total / self.counts[k]
         self.sums.clear()
         self.counts.clear()
         return dict(self.last)
 
+    def state(self) -> dict[str, list[float]]:
+        return {k: v.tolist() for k, v in self.last.items()}
+
+    def load(self, state: dict[str, list[float]]) -> None:
+        self.last = {k: np.asarray(v, np.float64) for k, v in state.items()}
+
+
+def per_seed(n_seeds: int, values: dict[str, np.ndarray | float]) -> list[dict[str, float]]:
+    """{name: (K,) or scalar} → K dicts {name: float} (an agent's ``metrics()``)."""
+    arrays = {k: np.broadcast_to(np.asarray(v, np.float64), (n_seeds,)) for k, v in
+              values.items()}
+    return [{k: float(v[i]) for k, v in arrays.items()} for i in range(n_seeds)]

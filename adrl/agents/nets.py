@@ -1,28 +1,21 @@
-"""Small shared torch pieces: MLPs, target-network updates, numpy → tensor."""
+"""Small shared torch pieces: seed-stacked layers and MLPs, target updates, numpy → tensor.
+
+A block of K seeds trains K independent networks of one shape at once. Their weights are
+*stacked* on a leading seed axis and every layer is one batched matmul: (K, B, in) → (K, B, out).
+Nothing in a layer mixes seeds, and losses are summed over seeds, so seed k's gradient is its
+own loss's gradient; Adam is element-wise, so one optimiser step over the stacked tensors is K
+exact per-seed steps. A single-seed trial is the block K = 1. This is the only place that knows
+about stacking: the agents' update math just carries the leading K axis.
+"""
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+import math
+from collections.abc import Sequence
 
 import numpy as np
 import torch
 from torch import nn
-
-
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
-    """Linear-ReLU stack: (B, in_dim) → (B, out_dim); no activation on the output."""
-    layers: list[nn.Module] = []
-    last = in_dim
-    for width in hidden:
-        layers += [nn.Linear(last, width), nn.ReLU()]
-        last = width
-    layers.append(nn.Linear(last, out_dim))
-    return nn.Sequential(*layers)
-
-
-_INIT_LOCK = threading.Lock()
 
 
 def net_seed(seed: int, tag: int) -> int:
@@ -30,19 +23,57 @@ def net_seed(seed: int, tag: int) -> int:
     return int(np.random.SeedSequence([seed, tag]).generate_state(1)[0])
 
 
-@contextmanager
-def seeded_init(seed: int) -> Iterator[None]:
-    """Networks built inside this block draw their initial weights from torch's global
-    generator seeded with ``seed``; its previous state is restored on exit.
+def init_generators(seeds: Sequence[int], tag: int) -> list[torch.Generator]:
+    """One torch generator per seed for drawing initial weights (seed k's from (seed_k, tag)).
 
-    The lock makes the block atomic across threads: the sweep runs a candidate's seeds as
-    threads of one process, all sharing torch's global generator, and two trials built at the
-    same time would otherwise interleave their draws — weights (and every result after them)
-    would depend on thread timing.
+    A seed's initial weights therefore depend on its seed, the tag and the order in which the
+    agent builds its layers — never on which other seeds share its block.
     """
-    with _INIT_LOCK, torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        yield
+    out = []
+    for seed in seeds:
+        g = torch.Generator()
+        g.manual_seed(net_seed(seed, tag))
+        out.append(g)
+    return out
+
+
+class StackedLinear(nn.Module):
+    """K independent affine maps, one per seed: x (K, B, in) → x_k·W_k + b_k, (K, B, out).
+
+    Attributes:
+        weight: (K, in, out).
+        bias: (K, 1, out).
+
+    Args:
+        in_dim, out_dim: sizes of one seed's map.
+        generators: K generators; seed k's weights are drawn from ``generators[k]`` with
+            ``nn.Linear``'s default initialisation, U(−1/√in, 1/√in) for weights and biases.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, generators: Sequence[torch.Generator]):
+        super().__init__()
+        k, bound = len(generators), 1.0 / math.sqrt(in_dim)
+        weight, bias = torch.empty(k, in_dim, out_dim), torch.empty(k, 1, out_dim)
+        for i, g in enumerate(generators):
+            weight[i].uniform_(-bound, bound, generator=g)
+            bias[i].uniform_(-bound, bound, generator=g)
+        self.weight = nn.Parameter(weight)
+        self.bias = nn.Parameter(bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int,
+        generators: Sequence[torch.Generator]) -> nn.Sequential:
+    """Linear-ReLU stack of K seeds: (K, B, in_dim) → (K, B, out_dim); no output activation."""
+    layers: list[nn.Module] = []
+    last = in_dim
+    for width in hidden:
+        layers += [StackedLinear(last, width, generators), nn.ReLU()]
+        last = width
+    layers.append(StackedLinear(last, out_dim, generators))
+    return nn.Sequential(*layers)
 
 
 @torch.no_grad()
@@ -55,9 +86,30 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
 @torch.no_grad()
 def hard_update(target: nn.Module, source: nn.Module) -> None:
     """Copy θ̂ ← θ, in place."""
-    target.load_state_dict(source.state_dict())
+    for t, s in zip(target.parameters(), source.parameters(), strict=True):
+        t.copy_(s)
 
 
-def as_tensor(x: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    """Zero-copy numpy → torch where the dtype already matches."""
-    return torch.as_tensor(x, dtype=dtype)
+def as_tensor(x: np.ndarray, dtype: torch.dtype = torch.float32,
+              device: torch.device | str | None = None) -> torch.Tensor:
+    """numpy → torch (zero-copy on the CPU where the dtype already matches)."""
+    return torch.as_tensor(x, dtype=dtype, device=device)
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` (CUDA when available, else CPU), ``cpu`` or ``cuda[:i]``.
+
+    Raises:
+        ValueError: CUDA was asked for but is not available (or the index does not exist).
+    """
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device={name!r}: CUDA is not available on this machine")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise ValueError(f"device={name!r}: only {torch.cuda.device_count()} CUDA devices")
+    elif device.type != "cpu":
+        raise ValueError(f"device={name!r} must be auto, cpu or cuda[:i]")
+    return device

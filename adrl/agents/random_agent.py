@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,33 +20,39 @@ class Hyperparams:
     learning_starts: int = 0
 
 
+BATCHED = True  # build() takes the block's seeds
+
+
 class RandomAgent:
-    """Acts uniformly at random, from a generator seeded by the trial seed."""
+    """Acts uniformly at random, each seed from its own generator seeded by its seed."""
 
-    def __init__(self, spaces: EnvSpaces, seed: int):
+    def __init__(self, spaces: EnvSpaces, seeds: Sequence[int]):
         self.spaces = spaces
-        self.rng = np.random.default_rng([seed, 0xAC7])
+        self.rngs = [np.random.default_rng([seed, 0xAC7]) for seed in seeds]
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> Any:
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+        """(K,) int64 or (K, A) float32 uniform actions."""
         if self.spaces.discrete:
-            return int(self.rng.integers(self.spaces.n_actions))
-        return self.rng.uniform(self.spaces.action_low, self.spaces.action_high).astype(
-            np.float32
-        )
+            return np.array([rng.integers(self.spaces.n_actions) for rng in self.rngs],
+                            np.int64)
+        return np.stack([rng.uniform(self.spaces.action_low, self.spaces.action_high)
+                         for rng in self.rngs]).astype(np.float32)
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         return None
 
-    def metrics(self) -> dict[str, float]:
-        return {}
+    def metrics(self) -> list[dict[str, float]]:
+        return [{} for _ in self.rngs]
 
     def state_dict(self) -> dict[str, Any]:
-        return {"rng": self.rng.bit_generator.state}
+        return {"rngs": [rng.bit_generator.state for rng in self.rngs]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.rng.bit_generator.state = state["rng"]
+        for rng, st in zip(self.rngs, state["rngs"], strict=True):
+            rng.bit_generator.state = st
 
 
-def build(config: TrialConfig, spaces: EnvSpaces) -> RandomAgent:
-    """Construct the agent for a validated trial config."""
-    return RandomAgent(spaces, config.seed)
+def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,
+          device: Any = None) -> RandomAgent:
+    """Construct the agent for a validated trial config (a block of ``seeds``)."""
+    return RandomAgent(spaces, seeds if seeds is not None else (config.seed,))

@@ -181,7 +181,7 @@ class StepTracker:
     flags in the replay's newest row; x_{t+1} arrives with the next ``act``, or, when the
     episode ended, is read once from the replay's end row. So every transition is emitted
     exactly once, one step late within an episode, the episode's last one at once. This is
-    ~20× cheaper per step than rebuilding the views with ``replay.latest``, and uses the very
+    ~20× cheaper per step than rebuilding the views from the replay, and uses the very
     arrays the agent acted on as keys. A step the agent did not act on in training (no
     ``observe`` before ``collect``) is skipped, as is the one before it.
 
@@ -209,21 +209,22 @@ class StepTracker:
         """The transitions completed by the step just added to ``replay`` (0, 1 or 2)."""
         seen, self._seen = self._seen, None
         pending, self._pending = self._pending, None
-        last = (replay.total - 1) % replay.capacity
-        ended = bool(replay.is_end[last])
-        row = (replay.total - 2) % replay.capacity if ended else last
-        if seen is None or int(replay.actions[row]) != seen[2]:
+        total = int(replay.total[0])  # a K = 1 replay: this seed's ring
+        last = (total - 1) % replay.capacity
+        ended = bool(replay.is_end[0, last])
+        row = (total - 2) % replay.capacity if ended else last
+        if seen is None or int(replay.actions[0, row]) != seen[2]:
             return []  # not a step we acted on: resynchronise at the next one
         x, x_aux, action = seen
         out = [] if pending is None else [Transition(*pending, x, x_aux)]
-        reward = float(replay.rewards[row])
-        cont = 0.0 if replay.terminated[row] else self.gamma
+        reward = float(replay.rewards[0, row])
+        cont = 0.0 if replay.terminated[0, row] else self.gamma
         if not ended:
             self._pending = (x, x_aux, action, reward, cont)
             return out
-        end = np.array([replay.total - 1])
-        x_next = replay.view(end, self.delay)[0].tobytes()
+        end = np.array([[total - 1]])
+        x_next = replay.view(end, self.delay)[0, 0].tobytes()
         x_aux_next = (None if self.aux_delay is None
-                      else replay.view(end, self.aux_delay)[0].tobytes())
+                      else replay.view(end, self.aux_delay)[0, 0].tobytes())
         out.append(Transition(x, x_aux, action, reward, cont, x_next, x_aux_next))
         return out
