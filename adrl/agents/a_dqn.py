@@ -31,15 +31,13 @@ from adrl.agents.dqn_parts import (
     lr_at,
     make_qnet,
     max_target,
-    per_seed,
     qnet_state,
-    seed_rngs,
     set_lr,
     should_copy_target,
     should_train,
     to_batch,
 )
-from adrl.agents.nets import init_generators
+from adrl.agents.nets import init_generators, per_seed, seed_rngs
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces

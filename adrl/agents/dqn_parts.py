@@ -252,11 +252,11 @@ def fit(q: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor
         (loss, mean Q(x, a)), each (K,) numpy.
     """
     q_sa = q.net(obs).gather(-1, action.unsqueeze(-1)).squeeze(-1)  # (K, B)
-    per_seed = (q_sa - target).pow(2).mean(dim=-1)  # (K,)
+    losses = (q_sa - target).pow(2).mean(dim=-1)  # (K,)
     q.optimizer.zero_grad(set_to_none=True)
-    per_seed.sum().backward()
+    losses.sum().backward()
     q.optimizer.step()
-    return per_seed.detach().cpu().numpy(), q_sa.detach().mean(dim=-1).cpu().numpy()
+    return losses.detach().cpu().numpy(), q_sa.detach().mean(dim=-1).cpu().numpy()
 
 
 # ----------------------------------------------------------------------------- acting
@@ -346,11 +346,6 @@ def load_qnet_state(q: QNet, state: dict[str, object]) -> None:
     q.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))  # type: ignore[arg-type]
 
 
-def seed_rngs(seeds: Sequence[int], tag: int) -> list[np.random.Generator]:
-    """One numpy generator per seed (exploration, coin flips, replay samples)."""
-    return [np.random.default_rng([seed, tag]) for seed in seeds]
-
-
 class RunningMean:
     """Per-seed means of scalar metrics since the last read; the last means are kept when
     nothing new arrived, so a read never yields NaN (which the runner would take for
@@ -385,10 +380,3 @@ class RunningMean:
 
     def load(self, state: dict[str, list[float]]) -> None:
         self.last = {k: np.asarray(v, np.float64) for k, v in state.items()}
-
-
-def per_seed(n_seeds: int, values: dict[str, np.ndarray | float]) -> list[dict[str, float]]:
-    """{name: (K,) or scalar} → K dicts {name: float} (an agent's ``metrics()``)."""
-    arrays = {k: np.broadcast_to(np.asarray(v, np.float64), (n_seeds,)) for k, v in
-              values.items()}
-    return [{k: float(v[i]) for k, v in arrays.items()} for i in range(n_seeds)]

@@ -113,3 +113,15 @@ def resolve_device(name: str) -> torch.device:
     elif device.type != "cpu":
         raise ValueError(f"device={name!r} must be auto, cpu or cuda[:i]")
     return device
+
+
+def seed_rngs(seeds: Sequence[int], tag: int) -> list[np.random.Generator]:
+    """One numpy generator per seed (exploration, coin flips, replay samples)."""
+    return [np.random.default_rng([seed, tag]) for seed in seeds]
+
+
+def per_seed(n_seeds: int, values: dict[str, np.ndarray | float]) -> list[dict[str, float]]:
+    """{name: (K,) or scalar} → K dicts {name: float} (an agent's ``metrics()``)."""
+    arrays = {k: np.broadcast_to(np.asarray(v, np.float64), (n_seeds,)) for k, v in
+              values.items()}
+    return [{k: float(v[i]) for k, v in arrays.items()} for i in range(n_seeds)]
