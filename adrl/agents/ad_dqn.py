@@ -106,7 +106,7 @@ class ADDQNAgent:
     # ------------------------------------------------------------------ acting
     def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
         """Actions (K,) int64 for x: (K, S + Δ·A) x_t and x_aux: (K, S + Δτ·A) x^τ_t (None
-        at evaluation).
+        at evaluation; a NaN row where that seed's x^τ_t has not arrived).
 
         With x_aux, behaviour "paper" applies the conservative rule; otherwise (evaluation,
         or behaviour "delayed") the greedy action of Q(x_t). ε-greedy when ``explore``.
@@ -122,9 +122,14 @@ class ADDQNAgent:
         return epsilon_greedy(self.rngs, epsilon_at(self.step, self.hp), self.n_actions, greedy)
 
     def _paper_rule(self, x: np.ndarray, x_aux: np.ndarray) -> np.ndarray:
+        # A NaN row: that seed's x^τ_t has not arrived (random delays); it acts on Q(x_t).
+        arrived = ~np.isnan(x_aux[:, 0])
+        if not arrived.all():
+            x_aux = np.where(arrived[:, None], x_aux, 0.0).astype(np.float32)
         chosen, a_delayed, a_aux = conservative_action(self._greedy(x), self._greedy_aux(x_aux))
-        differ = a_delayed != a_aux
-        self._greedy_steps += 1
+        chosen = np.where(arrived, chosen, a_delayed)
+        differ = arrived & (a_delayed != a_aux)
+        self._greedy_steps += arrived
         self._disagree += differ
         self._aux_taken += differ & (chosen == a_aux)
         return chosen

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from adrl.agents.nets import StackedLinear
 from adrl.envs import env_spaces, make_env
 from adrl.replay import TrajectoryReplay, TransitionBatch
 from adrl.spaces import EnvSpaces
@@ -49,20 +50,21 @@ def draw_params(in_dim: int, seed: int) -> Params:
             "b2": u(N_ACTIONS)}
 
 
-def _linears(net: nn.Sequential) -> tuple[nn.Linear, nn.Linear]:
+def _linears(net: nn.Sequential) -> tuple[nn.Module, nn.Module]:
     first, last = net[0], net[2]
-    assert isinstance(first, nn.Linear) and isinstance(last, nn.Linear)
+    assert isinstance(first, StackedLinear) and isinstance(last, StackedLinear)
     return first, last
 
 
-def write_params(net: nn.Sequential, p: Params) -> None:
-    """Copy ``p`` into an ``mlp(in_dim, (HIDDEN,), N_ACTIONS)`` in place (Linear, ReLU, Linear)."""
+def write_params(net: nn.Sequential, p: Params, k: int = 0) -> None:
+    """Copy ``p`` into seed k of a stacked ``mlp(in_dim, (HIDDEN,), N_ACTIONS, gens)`` in place
+    (its weights are (K, in, out): the transpose of the (out, in) matrices written here)."""
     first, last = _linears(net)
     with torch.no_grad():
-        first.weight.copy_(torch.from_numpy(p["W1"]))
-        first.bias.copy_(torch.from_numpy(p["b1"]))
-        last.weight.copy_(torch.from_numpy(p["W2"]))
-        last.bias.copy_(torch.from_numpy(p["b2"]))
+        first.weight[k].copy_(torch.from_numpy(p["W1"]).T)
+        first.bias[k, 0].copy_(torch.from_numpy(p["b1"]))
+        last.weight[k].copy_(torch.from_numpy(p["W2"]).T)
+        last.bias[k, 0].copy_(torch.from_numpy(p["b2"]))
 
 
 def _np(t: torch.Tensor | None) -> np.ndarray:
@@ -70,10 +72,11 @@ def _np(t: torch.Tensor | None) -> np.ndarray:
     return t.detach().double().numpy().copy()
 
 
-def read_params(net: nn.Sequential) -> Params:
+def read_params(net: nn.Sequential, k: int = 0) -> Params:
+    """Seed k's parameters in the (out, in) layout of :func:`draw_params`."""
     first, last = _linears(net)
-    return {"W1": _np(first.weight), "b1": _np(first.bias), "W2": _np(last.weight),
-            "b2": _np(last.bias)}
+    return {"W1": _np(first.weight[k]).T, "b1": _np(first.bias[k, 0]),
+            "W2": _np(last.weight[k]).T, "b2": _np(last.bias[k, 0])}
 
 
 def as_f32(p: Params) -> Params:
@@ -107,16 +110,20 @@ def adam_first_step(p: Params, grad: Params, lr: float, eps: float = ADAM_EPS) -
     return {k: p[k] - lr * grad[k] / (np.abs(grad[k]) + eps) for k in p}
 
 
-def net_grads(net: nn.Sequential) -> Params:
+def net_grads(net: nn.Sequential, k: int = 0) -> Params:
+    """Seed k's gradients in the (out, in) layout."""
     first, last = _linears(net)
-    return {"W1": _np(first.weight.grad), "b1": _np(first.bias.grad),
-            "W2": _np(last.weight.grad), "b2": _np(last.bias.grad)}
+    assert first.weight.grad is not None and last.weight.grad is not None
+    assert first.bias.grad is not None and last.bias.grad is not None
+    return {"W1": _np(first.weight.grad[k]).T, "b1": _np(first.bias.grad[k, 0]),
+            "W2": _np(last.weight.grad[k]).T, "b2": _np(last.bias.grad[k, 0])}
 
 
-def capture_grads(optimizer: torch.optim.Optimizer, net: nn.Sequential) -> list[Params]:
-    """The gradients ``optimizer`` is about to apply, one entry per step it takes."""
+def capture_grads(optimizer: torch.optim.Optimizer, net: nn.Sequential, k: int = 0
+                  ) -> list[Params]:
+    """Seed k's gradients ``optimizer`` is about to apply, one entry per step it takes."""
     seen: list[Params] = []
-    optimizer.register_step_pre_hook(lambda *_: seen.append(net_grads(net)))
+    optimizer.register_step_pre_hook(lambda *_: seen.append(net_grads(net, k)))
     return seen
 
 
@@ -136,27 +143,36 @@ def assert_each_differs(right: np.ndarray, wrong: dict[str, np.ndarray], by: flo
 class FakeReplay:
     """Serves one hand-built batch; the views come from ``views[delay]`` = (x_t, x_{t+1}).
 
-    ``calls`` records the keyword arguments of every ``sample``.
+    The batch is one seed's ((B, ...) arrays, served as a K = 1 batch) unless ``n_seeds``
+    is given: then every array carries the leading seed axis already ((K, B, ...)).
+    ``calls`` records the keyword arguments of every ``sample`` (and the generator count).
     """
 
     def __init__(self, views: dict[int, tuple[np.ndarray, np.ndarray]], action: np.ndarray,
-                 reward: np.ndarray, discount: np.ndarray, terminated: np.ndarray):
+                 reward: np.ndarray, discount: np.ndarray, terminated: np.ndarray,
+                 n_seeds: int | None = None):
         self.views = views
         self.action, self.reward = action, reward
         self.discount, self.terminated = discount, terminated
+        self.n_seeds = n_seeds
         self.calls: list[dict[str, Any]] = []
 
     def sample(self, batch_size: int, *, delay: int, aux_delay: int | None = None,
-               n_step: int = 1, gamma: float = 0.99, rng: np.random.Generator
+               n_step: int = 1, gamma: float = 0.99, rngs: list[np.random.Generator]
                ) -> TransitionBatch:
         self.calls.append({"batch_size": batch_size, "delay": delay, "aux_delay": aux_delay,
                            "n_step": n_step, "gamma": gamma})
+        assert len(rngs) == (self.n_seeds or 1)  # one generator per seed
+
+        def k(x: np.ndarray | None) -> np.ndarray | None:
+            return x if x is None or self.n_seeds else x[None]
+
         obs, next_obs = self.views[delay]
         aux_obs, next_aux_obs = (None, None) if aux_delay is None else self.views[aux_delay]
-        return TransitionBatch(obs=obs, aux_obs=aux_obs, action=self.action,
-                               reward=self.reward, next_obs=next_obs,
-                               next_aux_obs=next_aux_obs, discount=self.discount,
-                               terminated=self.terminated)
+        return TransitionBatch(obs=k(obs), aux_obs=k(aux_obs), action=k(self.action),
+                               reward=k(self.reward), next_obs=k(next_obs),
+                               next_aux_obs=k(next_aux_obs), discount=k(self.discount),
+                               terminated=k(self.terminated))  # type: ignore[arg-type]
 
 
 def views(in_dim: int, seed: int, batch: int = 6) -> tuple[np.ndarray, np.ndarray]:
@@ -176,9 +192,9 @@ DISCOUNT = np.full(6, GAMMA, np.float32)
 
 
 def mean_greedy_q(net: nn.Module, obs: np.ndarray) -> float:
-    """mean_x max_a Q(x, a) over the rows of ``obs``."""
+    """mean_x max_a Q(x, a) over the rows of ``obs`` (K, B, D), all seeds together."""
     with torch.no_grad():
-        return float(net(torch.as_tensor(obs)).max(dim=1).values.mean())
+        return float(net(torch.as_tensor(obs)).max(dim=-1).values.mean())
 
 
 # Smoke runs on Acrobot (reward −1 every step, γ = 0.99): a larger constant lr so that 1500
@@ -190,7 +206,7 @@ ACROBOT_Q_FLOOR = -1.0 / (1.0 - 0.99)  # no return of −1 rewards discounted by
 
 
 def filled_replay(steps: int, delay: int = 10) -> TrajectoryReplay:
-    """A replay of random Acrobot steps."""
+    """A K = 1 replay of random Acrobot steps."""
     spaces = env_spaces("Acrobot-v1")
     env = make_env("Acrobot-v1", delay=delay)
     replay = TrajectoryReplay(4 * steps, spaces, max_delay=delay)
@@ -200,7 +216,8 @@ def filled_replay(steps: int, delay: int = 10) -> TrajectoryReplay:
     for _ in range(steps):
         a = int(rng.integers(3))
         _, r, term, trunc, info = env.step(a)
-        replay.add(state, a, float(r), term, trunc, info["state"])
+        replay.add(state[None], np.array([a]), np.array([r]), np.array([term]),
+                   np.array([trunc]), info["state"][None])
         state = info["state"]
         if term or trunc:
             _, info = env.reset(seed=1)

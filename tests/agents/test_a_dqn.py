@@ -25,20 +25,20 @@ def config(total_steps: int = 1500, seed: int = 0, **hparams: object) -> TrialCo
 
 def test_acts_on_the_augmented_state() -> None:
     agent = a_dqn.build(config(), env_spaces("Acrobot-v1"))
-    assert agent.q.net[0].in_features == 6 + 10 * 3  # S + Δ·A
-    x = np.random.default_rng(0).standard_normal(36).astype(np.float32)
+    assert agent.q.net[0].weight.shape == (1, 6 + 10 * 3, 32)  # (K, S + Δ·A, hidden)
+    x = np.random.default_rng(0).standard_normal((1, 36)).astype(np.float32)
     with torch.no_grad():
-        expected = int(agent.q.net(torch.from_numpy(x)[None]).argmax())
-    assert agent.act(x, None, explore=False) == expected
+        expected = int(agent.q.net(torch.from_numpy(x)[:, None]).argmax())
+    assert agent.act(x, None, explore=False).tolist() == [expected]
     agent.step = 0  # ε = 1
-    assert {agent.act(x, None, explore=True) for _ in range(200)} == {0, 1, 2}
+    assert {int(agent.act(x, None, explore=True)[0]) for _ in range(200)} == {0, 1, 2}
 
 
 def test_smoke_acrobot_delay_10() -> None:
     from adrl.trial import Trial
 
     trial = Trial(config(**dt.SMOKE_LR))
-    records = trial.run()
+    (records,) = trial.run()
     assert [r.step for r in records] == [750, 1500]
     m = records[-1].metrics
     assert {"loss", "q_mean", "epsilon", "lr"} <= set(m)
@@ -47,7 +47,7 @@ def test_smoke_acrobot_delay_10() -> None:
     # Every reward is −1: Q must have come down from its ≈ 0 start (by well over one reward)
     # without passing the floor −1/(1 − γ). Gradient ascent, or a target with the
     # bootstrap's sign flipped, stays above −1.
-    x = trial.replay.sample(512, delay=10, rng=np.random.default_rng(0)).obs
+    x = trial.replay.sample(512, delay=10, rngs=[np.random.default_rng(0)]).obs
     assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(trial.agent.q.net, x) < -1.0  # type: ignore[attr-defined]
     assert dt.ACROBOT_Q_FLOOR < m["q_mean"] < -1.0
     assert 0.0 < m["loss"] < 100.0
@@ -58,14 +58,14 @@ def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped
 
     cfg = config(total_steps=600, seed=5).replace(eval_interval=300)
 
-    def save_first(record, trial):  # type: ignore[no-untyped-def]
-        if record.step == 300:
+    def save_first(records, trial):  # type: ignore[no-untyped-def]
+        if records[0].step == 300:
             trial.save(tmp_path / "ckpt")
 
     run_trial(cfg, save_first)
     resumed = Trial.restore(cfg, tmp_path / "ckpt")
     assert resumed.agent.step == 300  # type: ignore[attr-defined]
-    records = resumed.run()
+    (records,) = resumed.run()
     assert [r.step for r in records] == [300, 600]
 
 
@@ -107,7 +107,7 @@ def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str,
 
     assert replay.calls == [{"batch_size": 6, "delay": delay, "aux_delay": None, "n_step": 1,
                              "gamma": dt.GAMMA}]
-    m = agent.metrics()
+    (m,) = agent.metrics()
     assert m["loss"] == pytest.approx(loss, rel=1e-5)
     assert m["q_mean"] == pytest.approx(q_mean, rel=1e-5)
     assert m["lr"] == pytest.approx(dt.LR_AT_STEP)
@@ -131,3 +131,27 @@ def test_no_update_before_learning_starts_or_off_the_train_frequency() -> None:
         agent.update(replay, step)  # type: ignore[arg-type]
     assert replay.calls == []
     dt.assert_params_close(dt.read_params(agent.q.net), before, atol=0.0)
+
+
+def test_a_block_update_is_its_seeds_updates() -> None:
+    """One update of a K = 2 block from identical state = two single-seed updates."""
+    cfg = TrialConfig(algo="a-dqn", env="Acrobot-v1", delay=2, seed=0,
+                      total_steps=dt.TOTAL_STEPS, hparams=dt.HPARAMS)
+    block = a_dqn.build(cfg, dt.SPACES, seeds=(1, 2))
+    singles = [a_dqn.build(cfg, dt.SPACES, seeds=(s,)) for s in (1, 2)]
+    d = dt.SPACES.obs_dim(2)
+    views = [dt.views(d, 30 + k) for k in range(2)]
+    rewards = np.stack([dt.REWARD, -dt.REWARD])
+    block.update(dt.FakeReplay({2: (np.stack([v[0] for v in views]),
+                                    np.stack([v[1] for v in views]))},
+                               np.stack([dt.ACTION, dt.ACTION[::-1].copy()]), rewards,
+                               np.tile(dt.DISCOUNT, (2, 1)), np.tile(dt.TERMINATED, (2, 1)),
+                               n_seeds=2), dt.STEP)  # type: ignore[arg-type]
+    for k, single in enumerate(singles):
+        action = dt.ACTION if k == 0 else dt.ACTION[::-1].copy()
+        single.update(dt.FakeReplay({2: views[k]}, action, rewards[k], dt.DISCOUNT,
+                                    dt.TERMINATED), dt.STEP)  # type: ignore[arg-type]
+        dt.assert_params_close(dt.read_params(block.q.net, k), dt.read_params(single.q.net),
+                               atol=1e-6)
+        assert block.metrics()[k]["loss"] == pytest.approx(single.metrics()[0]["loss"],
+                                                            rel=1e-5)

@@ -35,10 +35,10 @@ def test_update_schedule_coin_and_target_copies(monkeypatch: pytest.MonkeyPatch)
     real_fit = dp.fit
 
     def spy(q: dp.QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor
-            ) -> tuple[float, float]:
+            ) -> tuple[np.ndarray, np.ndarray]:
         trained.append("aux" if q is agent.q_aux else "q")
-        # Each net trains on its own view: x^τ (S + Δτ·A = 6) or x (S + Δ·A = 36).
-        assert obs.shape == (32, 6 if q is agent.q_aux else 36)
+        # Each net trains on its own view: x^τ (S + Δτ·A = 6) or x (S + Δ·A = 36); K = 1.
+        assert obs.shape == (1, 32, 6 if q is agent.q_aux else 36)
         return real_fit(q, obs, action, target)
 
     monkeypatch.setattr(ad_dqn, "fit", spy)
@@ -52,7 +52,7 @@ def test_update_schedule_coin_and_target_copies(monkeypatch: pytest.MonkeyPatch)
     for q in (agent.q, agent.q_aux):
         assert all(torch.equal(a, b)
                    for a, b in zip(q.net.parameters(), q.target.parameters(), strict=True))
-    m = agent.metrics()
+    (m,) = agent.metrics()
     assert {"loss", "q_mean", "aux_loss", "aux_q_mean", "epsilon", "lr"} <= set(m)
     assert all(math.isfinite(v) for v in m.values())
 
@@ -63,30 +63,44 @@ def _tied_agent(behavior: str) -> ad_dqn.ADDQNAgent:
     with torch.no_grad():
         for net, bias in ((agent.q.net, [0.0, 0.0, 1.0]), (agent.q_aux.net, [3.0, 3.0, 3.0])):
             net[-1].weight.zero_()
-            net[-1].bias.copy_(torch.tensor(bias))
+            net[-1].bias.copy_(torch.tensor(bias).view(1, 1, 3))
     return agent
 
 
 def test_behaviour_paper_rule_vs_delayed_vs_evaluation() -> None:
-    x, x_aux = np.zeros(36, np.float32), np.zeros(6, np.float32)
+    x, x_aux = np.zeros((1, 36), np.float32), np.zeros((1, 6), np.float32)
     paper = _tied_agent("paper")
     # Greedy actions: Q → 2, Q^τ → 0; Q^τ ties them, so the rule keeps the auxiliary one.
-    assert paper.act(x, x_aux, explore=False) == 0
-    assert paper.act(x, None, explore=False) == 2  # evaluation: Q(x_t) alone
-    assert _tied_agent("delayed").act(x, x_aux, explore=False) == 2
-    m = paper.metrics()
+    assert paper.act(x, x_aux, explore=False).tolist() == [0]
+    assert paper.act(x, None, explore=False).tolist() == [2]  # evaluation: Q(x_t) alone
+    assert _tied_agent("delayed").act(x, x_aux, explore=False).tolist() == [2]
+    (m,) = paper.metrics()
     assert m["disagree"] == 1.0 and m["aux_taken"] == 1.0  # one rule step, counted once
-    assert "disagree" not in paper.metrics()  # counts reset per read
+    assert "disagree" not in paper.metrics()[0]  # counts reset per read
+
+
+def test_paper_rule_falls_back_to_q_for_a_seed_whose_aux_view_has_not_arrived() -> None:
+    """Random delays: a NaN row of x^τ means "not arrived": that seed acts on Q(x_t) alone,
+    the other seeds of the block still follow the rule."""
+    agent = ad_dqn.build(config(behavior="paper"), env_spaces(ENV), seeds=(0, 1))
+    with torch.no_grad():
+        for net, bias in ((agent.q.net, [0.0, 0.0, 1.0]), (agent.q_aux.net, [3.0, 3.0, 3.0])):
+            net[-1].weight.zero_()
+            net[-1].bias.copy_(torch.tensor(bias).view(1, 1, 3).expand(2, 1, 3))
+    x = np.zeros((2, 36), np.float32)
+    x_aux = np.zeros((2, 6), np.float32)
+    x_aux[1] = np.nan
+    assert agent.act(x, x_aux, explore=False).tolist() == [0, 2]
 
 
 def test_exploration_follows_epsilon() -> None:
     agent = _tied_agent("delayed")
-    x = np.zeros(36, np.float32)
+    x = np.zeros((1, 36), np.float32)
     agent.step = 0  # ε = 1: uniform
-    actions = [agent.act(x, None, explore=True) for _ in range(300)]
+    actions = [int(agent.act(x, None, explore=True)[0]) for _ in range(300)]
     assert set(actions) == {0, 1, 2}
     agent.step = 10**7  # ε = 0.05
-    actions = [agent.act(x, None, explore=True) for _ in range(600)]
+    actions = [int(agent.act(x, None, explore=True)[0]) for _ in range(600)]
     assert 0.9 < actions.count(2) / 600 < 0.995
 
 
@@ -96,13 +110,13 @@ def test_smoke_acrobot_delay_10(aux_delay: int) -> None:
 
     cfg = config(total_steps=1500, aux_delay=aux_delay, **dt.SMOKE_LR)
     trial = Trial(cfg.replace(eval_interval=750))
-    records = trial.run()
+    (records,) = trial.run()
     assert [r.step for r in records] == [750, 1500]
     m = records[-1].metrics
     assert {"loss", "aux_loss", "disagree"} <= set(m)
     # Every reward is −1: both Q (bootstrapping on Q^τ) and Q^τ must have come down from
     # their ≈ 0 start without passing −1/(1 − γ) (dqn_testing.SMOKE_LR).
-    b = trial.replay.sample(512, delay=10, aux_delay=aux_delay, rng=np.random.default_rng(0))
+    b = trial.replay.sample(512, delay=10, aux_delay=aux_delay, rngs=[np.random.default_rng(0)])
     agent = trial.agent
     assert isinstance(agent, ad_dqn.ADDQNAgent) and b.aux_obs is not None
     assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(agent.q.net, b.obs) < -1.0
@@ -112,9 +126,9 @@ def test_smoke_acrobot_delay_10(aux_delay: int) -> None:
 
 
 def test_reproducible_with_a_seed() -> None:
-    a = run_trial(config(total_steps=400, seed=3))
-    b = run_trial(config(total_steps=400, seed=3))
-    c = run_trial(config(total_steps=400, seed=4))
+    (a,) = run_trial(config(total_steps=400, seed=3))
+    (b,) = run_trial(config(total_steps=400, seed=3))
+    (c,) = run_trial(config(total_steps=400, seed=4))
     assert a[-1].metrics == b[-1].metrics and a[-1].return_mean == b[-1].return_mean
     assert a[-1].metrics != c[-1].metrics
 
@@ -133,9 +147,9 @@ def test_state_dict_resumes_exactly() -> None:
     for qa, qb in ((a.q, b.q), (a.q_aux, b.q_aux)):
         for pa, pb in zip(qa.net.parameters(), qb.net.parameters(), strict=True):
             assert torch.equal(pa, pb)
-    x = np.ones(36, np.float32)
-    assert [a.act(x, None, explore=True) for _ in range(20)] == [
-        b.act(x, None, explore=True) for _ in range(20)]
+    x = np.ones((1, 36), np.float32)
+    assert [int(a.act(x, None, explore=True)[0]) for _ in range(20)] == [
+        int(b.act(x, None, explore=True)[0]) for _ in range(20)]
 
 
 # ----------------------------------------------------------------------------- values by hand
@@ -201,7 +215,7 @@ def test_q_update_by_hand_bootstraps_on_the_aux_target_net_at_the_next_aux_view(
 
     assert replay.calls == [{"batch_size": 6, "delay": 2, "aux_delay": 1, "n_step": 1,
                              "gamma": dt.GAMMA}]
-    m = agent.metrics()
+    (m,) = agent.metrics()
     assert m["loss"] == pytest.approx(loss, rel=1e-5)
     assert m["q_mean"] == pytest.approx(q_mean, rel=1e-5)
     assert "aux_loss" not in m and aux_steps == []  # Q^τ took no step
@@ -243,7 +257,7 @@ def test_aux_update_by_hand_is_dqn_on_the_aux_views(monkeypatch: pytest.MonkeyPa
     # The aux batch is built at Δτ alone: obs = x^τ_t, next_obs = x^τ_{t+1}.
     assert replay.calls == [{"batch_size": 6, "delay": 1, "aux_delay": None, "n_step": 1,
                              "gamma": dt.GAMMA}]
-    m = agent.metrics()
+    (m,) = agent.metrics()
     assert m["aux_loss"] == pytest.approx(loss, rel=1e-5)
     assert m["aux_q_mean"] == pytest.approx(q_mean, rel=1e-5)
     assert "loss" not in m and q_steps == []
@@ -266,3 +280,56 @@ def test_target_copies_follow_the_update_at_a_copy_step(monkeypatch: pytest.Monk
     assert np.max(np.abs(moved["W2"] - p["q"]["W2"])) > 1e-3
     dt.assert_params_close(dt.read_params(agent.q.target), moved, atol=0.0)
     dt.assert_params_close(dt.read_params(agent.q_aux.target), p["aux"], atol=0.0)
+
+
+# ----------------------------------------------------------------------------- a block of seeds
+@pytest.mark.parametrize("train_aux", [False, True])
+def test_a_block_update_is_its_seeds_updates(monkeypatch: pytest.MonkeyPatch,
+                                             train_aux: bool) -> None:
+    """From identical state, one update of a K = 3 block equals three single-seed updates on
+    each seed's own batch: nothing in the stacked nets, the losses or Adam mixes seeds."""
+    monkeypatch.setattr(ad_dqn, "AUX_UPDATE_PROB", 1.0 if train_aux else 0.0)
+    cfg = TrialConfig(algo="ad-dqn", env=ENV, delay=2, aux_delay=1, seed=0,
+                      total_steps=dt.TOTAL_STEPS, hparams=dt.HPARAMS)
+    seeds = (4, 5, 6)
+    block = ad_dqn.build(cfg, dt.SPACES, seeds=seeds)
+    singles = [ad_dqn.build(cfg, dt.SPACES, seeds=(s,)) for s in seeds]
+    d, d_aux = dt.SPACES.obs_dim(2), dt.SPACES.obs_dim(1)
+    per_seed = [{2: dt.views(d, 10 + k), 1: dt.views(d_aux, 20 + k)} for k in range(3)]
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 3, (3, 6))
+    rewards = rng.normal(size=(3, 6)).astype(np.float32)
+
+    def stacked(delay: int, i: int) -> np.ndarray:
+        return np.stack([v[delay][i] for v in per_seed])
+
+    block_replay = dt.FakeReplay({k: (stacked(k, 0), stacked(k, 1)) for k in (1, 2)},
+                                 actions, rewards, np.tile(dt.DISCOUNT, (3, 1)),
+                                 np.tile(dt.TERMINATED, (3, 1)), n_seeds=3)
+    block.update(block_replay, dt.STEP)  # type: ignore[arg-type]
+    for k, single in enumerate(singles):
+        replay = dt.FakeReplay(per_seed[k], actions[k], rewards[k], dt.DISCOUNT, dt.TERMINATED)
+        single.update(replay, dt.STEP)  # type: ignore[arg-type]
+        for net_b, net_s in ((block.q.net, single.q.net), (block.q_aux.net, single.q_aux.net),
+                             (block.q.target, single.q.target)):
+            dt.assert_params_close(dt.read_params(net_b, k), dt.read_params(net_s), atol=1e-6)
+        name = "aux_loss" if train_aux else "loss"
+        assert block.metrics()[k][name] == pytest.approx(single.metrics()[0][name], rel=1e-5)
+    # The seeds really learned different things (their batches differ).
+    assert not np.allclose(dt.read_params(block.q.net, 0)["W2"],
+                           dt.read_params(block.q.net, 1)["W2"])
+
+
+def test_a_seed_explores_the_same_alone_or_in_a_block() -> None:
+    """ε draws come from each seed's own generator: seed 5's actions in a block (4, 5) equal
+    its actions alone; the block's networks of seed 5 are its networks alone."""
+    spaces = env_spaces(ENV)
+    alone = ad_dqn.build(config(behavior="delayed"), spaces, seeds=(5,))
+    block = ad_dqn.build(config(behavior="delayed"), spaces, seeds=(4, 5))
+    for mine, theirs in zip(alone.q.net.parameters(), block.q.net.parameters(), strict=True):
+        assert torch.equal(mine[0], theirs[1])
+    x = np.random.default_rng(1).standard_normal((2, 36)).astype(np.float32)
+    alone.step = block.step = 100_000  # ε ≈ 0.5: both exploration and greedy steps
+    got = [int(block.act(x, None, explore=True)[1]) for _ in range(200)]
+    want = [int(alone.act(x[1:], None, explore=True)[0]) for _ in range(200)]
+    assert got == want

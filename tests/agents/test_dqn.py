@@ -22,14 +22,14 @@ def test_runs_delay_free_on_a_delayed_task() -> None:
                       hparams={"hidden": (32, 32), "batch_size": 32, "learning_starts": 100})
     assert cfg.effective_delay == 0
     agent = dqn.build(cfg, env_spaces("Acrobot-v1"))
-    assert agent.q.net[0].in_features == 6  # the true state s_t only
+    assert agent.q.net[0].weight.shape[1] == 6  # the true state s_t only
     trial = Trial(cfg.replace(hparams={**dataclasses.asdict(cfg.hparams), **dt.SMOKE_LR}))
-    records = trial.run()
+    (records,) = trial.run()
     assert [r.step for r in records] == [750, 1500]
     assert {"loss", "q_mean"} <= set(records[-1].metrics)
     # The replay's Δ = 0 view is s_t; every reward is −1, so Q must have come down from its
     # ≈ 0 start without passing −1/(1 − γ) (dqn_testing.SMOKE_LR).
-    s = trial.replay.sample(512, delay=0, rng=np.random.default_rng(0)).obs
-    assert s.shape == (512, 6)
+    s = trial.replay.sample(512, delay=0, rngs=[np.random.default_rng(0)]).obs
+    assert s.shape == (1, 512, 6)
     assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(trial.agent.q.net, s) < -1.0  # type: ignore[attr-defined]
     assert dt.ACROBOT_Q_FLOOR < records[-1].metrics["q_mean"] < -1.0

@@ -8,6 +8,7 @@ import torch
 from torch import nn
 
 from adrl.agents import dqn_parts as dp
+from adrl.agents.nets import init_generators
 from adrl.config import TrialConfig
 from adrl.errors import ConfigError
 from adrl.replay import TransitionBatch
@@ -63,13 +64,13 @@ def test_to_batch_bootstrap_cut_by_termination_not_truncation() -> None:
 
 def test_fit_moves_q_towards_target_and_leaves_target_net() -> None:
     hp = dp.Hyperparams(hidden=(8,), lr=1e-2)
-    q = dp.make_qnet(3, 2, hp, seed=0)
+    q = dp.make_qnet(3, 2, hp, init_generators((0,), 1))
     before = [p.clone() for p in q.target.parameters()]
     gen = torch.Generator().manual_seed(0)
-    obs = torch.randn(16, 3, generator=gen)
-    action = torch.randint(0, 2, (16,), generator=gen)
-    y = torch.full((16,), 5.0)
-    losses = [dp.fit(q, obs, action, y)[0] for _ in range(100)]
+    obs = torch.randn(1, 16, 3, generator=gen)
+    action = torch.randint(0, 2, (1, 16), generator=gen)
+    y = torch.full((1, 16), 5.0)
+    losses = [float(dp.fit(q, obs, action, y)[0][0]) for _ in range(100)]
     assert losses[-1] < 0.1 * losses[0]
     assert all(torch.equal(a, b) for a, b in zip(before, q.target.parameters(), strict=True))
     dp.copy_target(q)
@@ -77,77 +78,118 @@ def test_fit_moves_q_towards_target_and_leaves_target_net() -> None:
                for a, b in zip(q.net.parameters(), q.target.parameters(), strict=True))
 
 
+def test_fit_gives_each_seed_its_own_loss_and_gradient() -> None:
+    """Two seeds, targets 5 and −5: the per-seed losses are reported apart, and a seed whose
+    Q already equals its target gets no gradient from the other seed's error."""
+    hp = dp.Hyperparams(hidden=(4,), lr=1e-2)
+    q = dp.make_qnet(3, 2, hp, init_generators((0, 1), 1))
+    obs = torch.randn(2, 8, 3, generator=torch.Generator().manual_seed(0))
+    action = torch.zeros(2, 8, dtype=torch.int64)
+    with torch.no_grad():
+        exact = q.net(obs).gather(-1, action.unsqueeze(-1)).squeeze(-1)[1:]  # (1, 8)
+    y = torch.cat([torch.full((1, 8), 5.0), exact])
+    before = [p[1].clone() for p in q.net.parameters()]
+    losses, _ = dp.fit(q, obs, action, y)
+    assert losses.shape == (2,) and losses[0] > 0.1 and losses[1] == pytest.approx(0.0, abs=1e-10)
+    for p in q.net.parameters():
+        assert p.grad is not None and torch.count_nonzero(p.grad[1]) == 0
+    # Adam with a zero gradient and zero moments leaves seed 1 where it was.
+    assert all(torch.equal(b, p[1]) for b, p in zip(before, q.net.parameters(), strict=True))
+
+
 def test_make_qnet_is_seeded_and_leaves_global_rng_alone() -> None:
     hp = dp.Hyperparams(hidden=(4,))
     torch.manual_seed(123)
     expected_next = torch.rand(1)
     torch.manual_seed(123)
-    a = dp.make_qnet(3, 2, hp, seed=7)
+    a = dp.make_qnet(3, 2, hp, init_generators((7,), 1))
     assert torch.equal(torch.rand(1), expected_next)
-    b = dp.make_qnet(3, 2, hp, seed=7)
-    c = dp.make_qnet(3, 2, hp, seed=8)
+    b = dp.make_qnet(3, 2, hp, init_generators((7,), 1))
+    c = dp.make_qnet(3, 2, hp, init_generators((8,), 1))
+    both = dp.make_qnet(3, 2, hp, init_generators((8, 7), 1))
     assert torch.equal(a.net[0].weight, b.net[0].weight)
     assert not torch.equal(a.net[0].weight, c.net[0].weight)
     assert torch.equal(a.net[0].weight, a.target[0].weight)
+    # In a block, each seed gets exactly its own weights.
+    assert torch.equal(both.net[0].weight[1], a.net[0].weight[0])
+    assert torch.equal(both.net[2].bias[0], c.net[2].bias[0])
 
 
 # ----------------------------------------------------------------------------- acting
 def test_numpy_q_values_match_torch_and_follow_updates() -> None:
     hp = dp.Hyperparams(hidden=(16, 8), lr=1e-2)
-    q = dp.make_qnet(5, 3, hp, seed=0)
-    layers = dp.numpy_layers(q.net)
-    x = np.random.default_rng(0).standard_normal(5).astype(np.float32)
+    q = dp.make_qnet(5, 3, hp, init_generators((0, 1), 1))
+    actor = dp.Actor(q.net)
+    x = np.random.default_rng(0).standard_normal((2, 5)).astype(np.float32)
 
     def torch_q() -> np.ndarray:
         with torch.no_grad():
-            return q.net(torch.from_numpy(x)[None])[0].numpy()
+            return q.net(torch.from_numpy(x)[:, None])[:, 0].numpy()
 
-    np.testing.assert_allclose(dp.q_values(layers, x), torch_q(), rtol=1e-5, atol=1e-6)
-    before = dp.q_values(layers, x).copy()
-    dp.fit(q, torch.randn(8, 5), torch.zeros(8, dtype=torch.int64), torch.full((8,), 9.0))
-    assert not np.allclose(dp.q_values(layers, x), before)  # the views saw the Adam step
-    np.testing.assert_allclose(dp.q_values(layers, x), torch_q(), rtol=1e-5, atol=1e-6)
-    other = dp.make_qnet(5, 3, hp, seed=1)
+    assert actor(x).shape == (2, 3)
+    np.testing.assert_allclose(actor(x), torch_q(), rtol=1e-5, atol=1e-6)
+    before = actor(x).copy()
+    dp.fit(q, torch.randn(2, 8, 5), torch.zeros(2, 8, dtype=torch.int64), torch.full((2, 8), 9.0))
+    assert not np.allclose(actor(x), before)  # the views saw the Adam step
+    np.testing.assert_allclose(actor(x), torch_q(), rtol=1e-5, atol=1e-6)
+    other = dp.make_qnet(5, 3, hp, init_generators((2, 3), 1))
     dp.load_qnet_state(q, dp.qnet_state(other))  # resume copies in place: views stay live
     with torch.no_grad():
-        expected = other.net(torch.from_numpy(x)[None])[0].numpy()
-    np.testing.assert_allclose(dp.q_values(layers, x), expected, rtol=1e-5, atol=1e-6)
+        expected = other.net(torch.from_numpy(x)[:, None])[:, 0].numpy()
+    np.testing.assert_allclose(actor(x), expected, rtol=1e-5, atol=1e-6)
+
+
+def _rule(q: list[float], q_aux: list[float]) -> tuple[int, int, int]:
+    chosen, a_delayed, a_aux = dp.conservative_action(np.array([q]), np.array([q_aux]))
+    return int(chosen[0]), int(a_delayed[0]), int(a_aux[0])
 
 
 def test_conservative_action_rule() -> None:
     # Greedy actions differ: Q^τ values the delayed one (1) lower than its own (0) → take 1.
-    assert dp.conservative_action(np.array([0.0, 1.0, 0.0]), np.array([5.0, 2.0, 1.0])) == (
-        1, 1, 0)
+    assert _rule([0.0, 1.0, 0.0], [5.0, 2.0, 1.0]) == (1, 1, 0)
     # A tie under Q^τ goes to the auxiliary action (as in the reference code).
-    assert dp.conservative_action(np.array([0.0, 1.0, 0.0]), np.array([2.0, 2.0, 0.0])) == (
-        0, 1, 0)
+    assert _rule([0.0, 1.0, 0.0], [2.0, 2.0, 0.0]) == (0, 1, 0)
     # Agreement: that action.
-    assert dp.conservative_action(np.array([0.0, 0.0, 3.0]), np.array([0.0, 1.0, 4.0])) == (
-        2, 2, 2)
+    assert _rule([0.0, 0.0, 3.0], [0.0, 1.0, 4.0]) == (2, 2, 2)
+    # A block applies the rule per seed.
+    chosen, _, _ = dp.conservative_action(np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]),
+                                          np.array([[5.0, 2.0, 1.0], [2.0, 2.0, 0.0]]))
+    assert chosen.tolist() == [1, 0]
 
 
 def test_conservative_rule_equals_delayed_action_without_ties() -> None:
     """The argmin over {argmax Q, argmax Q^τ} under Q^τ is argmax Q unless Q^τ ties them."""
     rng = np.random.default_rng(0)
-    for _ in range(200):
-        q, q_aux = rng.standard_normal(4), rng.standard_normal(4)
-        assert dp.conservative_action(q, q_aux)[0] == int(q.argmax())
+    q, q_aux = rng.standard_normal((200, 4)), rng.standard_normal((200, 4))
+    assert dp.conservative_action(q, q_aux)[0].tolist() == q.argmax(axis=1).tolist()
 
 
 def test_epsilon_greedy_calls_greedy_only_when_exploiting() -> None:
     rng = np.random.default_rng(0)
     calls = []
 
-    def greedy() -> int:
+    def greedy() -> np.ndarray:
         calls.append(1)
-        return 7
+        return np.array([7])
 
-    draws = [dp.epsilon_greedy(rng, 0.25, 3, greedy) for _ in range(4000)]
+    draws = [int(dp.epsilon_greedy([rng], 0.25, 3, greedy)[0]) for _ in range(4000)]
     explored = [a for a in draws if a != 7]
     assert len(calls) == draws.count(7)
     assert 0.2 < len(explored) / len(draws) < 0.3
     assert set(explored) == {0, 1, 2}
-    assert all(dp.epsilon_greedy(rng, 0.0, 3, greedy) == 7 for _ in range(50))
+    assert all(dp.epsilon_greedy([rng], 0.0, 3, greedy)[0] == 7 for _ in range(50))
+
+
+def test_epsilon_greedy_draws_each_seed_from_its_own_generator() -> None:
+    """Seed k's draws come from rngs[k] alone: its actions in a block equal its actions with
+    that generator alone (the other seed's ε draws do not shift them)."""
+    alone, in_block, other = (np.random.default_rng(3), np.random.default_rng(3),
+                              np.random.default_rng(4))
+    want = [int(dp.epsilon_greedy([alone], 0.5, 5, lambda: np.array([9]))[0])
+            for _ in range(300)]
+    got = [int(dp.epsilon_greedy([other, in_block], 0.5, 5, lambda: np.array([8, 9]))[1])
+           for _ in range(300)]
+    assert got == want and 9 in got and len(set(got)) > 2
 
 
 # ----------------------------------------------------------------------------- schedules
