@@ -24,106 +24,139 @@ Behaviour (``config.behavior``): "paper" samples a ~ π(x_t) and a^τ ~ π^τ(x^
 one with the lower min_i Q^τ_i(x^τ_t, ·) (the paper's conservative rule; it reads x^τ_t, which a
 truly Δ-delayed agent cannot observe at time t); "delayed" acts with a ~ π(x_t) alone.
 Evaluation always uses π alone: its mean action, or a sample with ``eval_sample``.
+
+A block of K seeds trains as one agent (networks stacked on a leading seed axis; every tensor
+below is (K, B, ...)). Each seed samples its replay rows, warm-up actions and Gaussian noise
+from its own generators (``rngs[k]``, ``gens[k]``). The coin that picks π^τ or π is one flip per
+policy step for the whole block (``coin``, seeded by all the block's seeds): all K seeds train
+the same actor at a step, so every stacked tensor's Adam step count stays exact per seed — and
+a seed's coin flips, unlike its other draws, depend on its block mates.
 """
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import torch
 
-from adrl.agents.nets import as_tensor, net_seed, seeded_init, soft_update
+from adrl.agents.nets import as_tensor, init_generators, per_seed, seed_rngs, soft_update
 from adrl.agents.sac_parts import (
     SacHyperparams,
     TanhGaussianActor,
     Temperature,
     TwinCritic,
     actor_loss,
+    adam,
     adam_step,
     agent_state,
     batch_tensors,
+    coin_generator,
     critic_loss,
+    detached,
     frozen,
     load_agent_state,
+    metrics_arrays,
     n_step_target,
-    noise_generator,
+    noise_generators,
+    soft_value,
     temperature_loss,
-    to_env_action,
-    uniform_action,
+    to_env_actions,
+    uniform_actions,
 )
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
+BATCHED = True  # build() takes the block's seeds
+
 # The SAC family shares one validated set of hyper-parameters (Appendix A defaults).
 Hyperparams = SacHyperparams
 
 _SEED_TAG = 0xAD5AC
+_ACTOR_TAG, _AUX_ACTOR_TAG, _Q1_TAG, _Q2_TAG, _COIN_TAG = 0xAD5A0, 0xAD5A1, 0xAD5A2, 0xAD5A3, 0xC014
 
 
 class ADSAC:
-    """AD-SAC agent (module docstring).
+    """AD-SAC agent for a block of K seeds (module docstring).
 
     Args:
         config: the validated trial config (its ``aux_delay`` is Δτ).
         spaces: the env's spaces (continuous actions).
+        seeds: the block's K seeds (default: ``config.seed`` alone).
+        device: where the networks live (default CPU).
     """
 
-    def __init__(self, config: TrialConfig, spaces: EnvSpaces):
+    def __init__(self, config: TrialConfig, spaces: EnvSpaces,
+                 seeds: Sequence[int] | None = None, device: torch.device | None = None):
         hp: SacHyperparams = config.hparams
         assert config.aux_delay is not None  # TrialConfig requires it for AD algorithms
         self.hp = hp
+        self.seeds = tuple(seeds) if seeds is not None else (config.seed,)
+        self.device = device if device is not None else torch.device("cpu")
         self.delay, self.aux_delay = config.effective_delay, config.aux_delay
         self.behavior, self.eval_sample = config.behavior, config.eval_sample
         self.low, self.high = spaces.action_low, spaces.action_high
         self.target_entropy = -float(spaces.action_dim)
-        self.rng = np.random.default_rng([config.seed, _SEED_TAG])  # replay, coin flips, warm-up
-        self.gen = noise_generator(config.seed, _SEED_TAG)  # action noise
-        obs_dim, aux_dim = spaces.obs_dim(self.delay), spaces.obs_dim(self.aux_delay)
-        with seeded_init(net_seed(config.seed, _SEED_TAG)):  # thread-safe, seeded weights
-            self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
-            self.aux_actor = TanhGaussianActor(aux_dim, hp.hidden, self.low, self.high)
-            self.critic = TwinCritic(aux_dim, spaces.action_dim, hp.hidden)
-            self.critic_target = copy.deepcopy(self.critic)
-            self.alpha = Temperature(hp.init_alpha)
-            self.aux_alpha = Temperature(hp.init_alpha)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=hp.actor_lr)
-        self.aux_actor_opt = torch.optim.Adam(self.aux_actor.parameters(), lr=hp.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=hp.critic_lr)
-        self.alpha_opt = torch.optim.Adam(self.alpha.parameters(), lr=hp.alpha_lr)
-        self.aux_alpha_opt = torch.optim.Adam(self.aux_alpha.parameters(), lr=hp.alpha_lr)
+        self.rngs = seed_rngs(self.seeds, _SEED_TAG)  # per seed: replay rows, warm-up
+        self.gens = noise_generators(self.seeds, _SEED_TAG)  # per seed: action noise
+        self.coin = coin_generator(self.seeds, _COIN_TAG)  # the block's actor coin
+        k, obs_dim, aux_dim = len(self.seeds), spaces.obs_dim(self.delay), spaces.obs_dim(
+            self.aux_delay)
+        self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high,
+                                       init_generators(self.seeds, _ACTOR_TAG)).to(self.device)
+        self.aux_actor = TanhGaussianActor(aux_dim, hp.hidden, self.low, self.high,
+                                           init_generators(self.seeds, _AUX_ACTOR_TAG)
+                                           ).to(self.device)
+        self.critic = TwinCritic(aux_dim, spaces.action_dim, hp.hidden,
+                                 init_generators(self.seeds, _Q1_TAG),
+                                 init_generators(self.seeds, _Q2_TAG)).to(self.device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.alpha = Temperature(hp.init_alpha, k).to(self.device)
+        self.aux_alpha = Temperature(hp.init_alpha, k).to(self.device)
+        self.actor_opt = adam(self.actor.parameters(), hp.actor_lr)
+        self.aux_actor_opt = adam(self.aux_actor.parameters(), hp.actor_lr)
+        self.critic_opt = adam(self.critic.parameters(), hp.critic_lr)
+        self.alpha_opt = adam(self.alpha.parameters(), hp.alpha_lr)
+        self.aux_alpha_opt = adam(self.aux_alpha.parameters(), hp.alpha_lr)
         self.step = 0  # env steps seen by update(); act() reads it for the warm-up
-        self._metrics: dict[str, float] = {}
+        self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
     def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """An action in the Box bounds, (A,) float32.
+        """Actions in the Box bounds, (K, A) float32.
 
         Args:
-            x: (S + Δ·A,) x_t.
-            x_aux: (S + Δτ·A,) x^τ_t for the "paper" rule while exploring; None when it has
-                not arrived (random delays), then π acts alone.
+            x: (K, S + Δ·A) x_t.
+            x_aux: (K, S + Δτ·A) x^τ_t for the "paper" rule while exploring, or None. A row
+                of NaNs means that seed's x^τ_t has not arrived (random delays): that seed
+                acts with π(x_t) alone (and draws no π^τ noise).
             explore: training (warm-up, then the behaviour rule) vs evaluation (π alone).
         """
-        xt = as_tensor(x).unsqueeze(0)  # (1, S + Δ·A)
+        xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, S + Δ·A)
         if not explore:
-            a = self.actor.sample(xt, self.gen)[0] if self.eval_sample else self.actor.mode(xt)
-            return to_env_action(a, self.low, self.high)
+            a = (self.actor.sample(xt, self.gens)[0] if self.eval_sample
+                 else self.actor.mode(xt))
+            return to_env_actions(a, self.low, self.high)
         if self.step < self.hp.learning_starts:
-            return uniform_action(self.rng, self.low, self.high)
-        a, _ = self.actor.sample(xt, self.gen)  # (1, A)
-        if self.behavior == "delayed" or x_aux is None:
-            # x^τ_t is None when it has not arrived (random delays): π alone, as "delayed".
-            return to_env_action(a, self.low, self.high)
-        xa = as_tensor(x_aux).unsqueeze(0)  # (1, S + Δτ·A)
-        a_aux, _ = self.aux_actor.sample(xa, self.gen)
-        q = self.critic.min_q(xa.expand(2, -1), torch.cat([a, a_aux]))  # (2,)
-        # The conservative pick: the candidate the auxiliary critics value lower.
-        chosen = a if q[0] <= q[1] else a_aux
-        return to_env_action(chosen, self.low, self.high)
+            return uniform_actions(self.rngs, self.low, self.high)
+        a, _ = self.actor.sample(xt, self.gens)  # (K, 1, A)
+        arrived = None if x_aux is None else ~np.isnan(x_aux).all(axis=-1)  # (K,)
+        if self.behavior == "delayed" or arrived is None or not arrived.any():
+            return to_env_actions(a, self.low, self.high)
+        assert x_aux is not None
+        xa = as_tensor(np.where(arrived[:, None], x_aux, 0.0),
+                       device=self.device).unsqueeze(1)  # (K, 1, S + Δτ·A)
+        a_aux, _ = self.aux_actor.sample(xa, self.gens, draw=arrived)
+        q = self.critic.min_q(xa.expand(-1, 2, -1), torch.cat([a, a_aux], dim=1))  # (K, 2)
+        # The conservative pick: the candidate the auxiliary critics value lower (π where
+        # x^τ_t has not arrived).
+        take_aux = (q[:, 1] < q[:, 0]) & as_tensor(arrived, torch.bool, self.device)
+        return to_env_actions(torch.where(take_aux[:, None, None], a_aux, a),
+                              self.low, self.high)
 
     # ------------------------------------------------------------------ learning
     def update(self, replay: TrajectoryReplay, step: int) -> None:
@@ -133,51 +166,55 @@ class ADSAC:
         if step < hp.learning_starts:
             return
         batch = replay.sample(hp.batch_size, delay=self.delay, aux_delay=self.aux_delay,
-                              n_step=hp.n_step, gamma=hp.gamma, rng=self.rng)
-        x, xa, a, r, x2, xa2, discount, terminated = batch_tensors(*batch)
+                              n_step=hp.n_step, gamma=hp.gamma, rngs=self.rngs)
+        # x (K, B, S + Δ·A), xa (K, B, S + Δτ·A), a (K, B, A), r / discount / terminated (K, B).
+        x, xa, a, r, x2, xa2, discount, terminated = batch_tensors(*batch, device=self.device)
 
         # Critics Q^τ_i(x^τ_t, a_t) → y; the bootstrap mixes both actors' soft values.
         with torch.no_grad():
-            a2_aux, logp2_aux = self.aux_actor.sample(xa2, self.gen)
-            a2, logp2 = self.actor.sample(x2, self.gen)
-            v_aux = self.critic_target.q1_of(xa2, a2_aux) - self.aux_alpha.alpha * logp2_aux
-            v = self.critic_target.q2_of(xa2, a2) - self.alpha.alpha * logp2
+            a2_aux, logp2_aux = self.aux_actor.sample(xa2, self.gens)
+            a2, logp2 = self.actor.sample(x2, self.gens)
+            # Q̂^τ_1 on π^τ's action, Q̂^τ_2 on π's, both at x^τ_{t+m}: one pass of the stack.
+            q1_next, q2_next = self.critic_target.q1_and_q2_of(xa2, a2_aux, xa2, a2)
+            v_aux = soft_value(q1_next, self.aux_alpha.alpha, logp2_aux)
+            v = soft_value(q2_next, self.alpha.alpha, logp2)
             y = n_step_target(r, discount, terminated, torch.minimum(v_aux, v))
         q1, q2 = self.critic(xa, a)
-        loss_q = critic_loss(q1, q2, y)
+        loss_q = critic_loss(q1, q2, y)  # (K,)
         adam_step(self.critic_opt, loss_q)
-        self._metrics.update(critic_loss=loss_q.item(), q_mean=q1.detach().mean().item())
+        self._metrics.update(detached(critic_loss=loss_q, q_mean=q1.mean(dim=-1)))
 
-        # Actors: a fair coin picks π^τ on x^τ_t or π on x_t; both are judged by min_i Q^τ_i.
+        # Actors: a fair coin (one flip for the block) picks π^τ on x^τ_t or π on x_t; both
+        # are judged by min_i Q^τ_i(x^τ_t, ·).
         if step % hp.actor_every == 0:
             for _ in range(hp.actor_every):
                 with frozen(self.critic):
-                    if self.rng.random() < 0.5:
-                        a_new, logp = self.aux_actor.sample(xa, self.gen)
+                    if self.coin.random() < 0.5:
+                        a_new, logp = self.aux_actor.sample(xa, self.gens)
                         loss_pi = actor_loss(logp, self.critic.min_q(xa, a_new),
                                              self.aux_alpha.alpha)
                         adam_step(self.aux_actor_opt, loss_pi)
                         if hp.autotune:
                             adam_step(self.aux_alpha_opt,
                                       temperature_loss(self.aux_alpha, logp, self.target_entropy))
-                        self._metrics["aux_actor_loss"] = loss_pi.item()
+                        self._metrics.update(detached(aux_actor_loss=loss_pi))
                     else:
-                        a_new, logp = self.actor.sample(x, self.gen)
+                        a_new, logp = self.actor.sample(x, self.gens)
                         loss_pi = actor_loss(logp, self.critic.min_q(xa, a_new),
                                              self.alpha.alpha)
                         adam_step(self.actor_opt, loss_pi)
                         if hp.autotune:
                             adam_step(self.alpha_opt,
                                       temperature_loss(self.alpha, logp, self.target_entropy))
-                        self._metrics["actor_loss"] = loss_pi.item()
-            self._metrics.update(alpha=float(self.alpha.alpha),
-                                 aux_alpha=float(self.aux_alpha.alpha))
+                        self._metrics.update(detached(actor_loss=loss_pi))
+            self._metrics.update(alpha=self.alpha.alpha, aux_alpha=self.aux_alpha.alpha)
 
         soft_update(self.critic_target, self.critic, hp.tau)
 
     # ------------------------------------------------------------------ bookkeeping
-    def metrics(self) -> dict[str, float]:
-        return dict(self._metrics)
+    def metrics(self) -> list[dict[str, float]]:
+        """Per seed: the latest critic / actor losses, mean Q(x^τ_t, a_t), α and α^τ."""
+        return per_seed(len(self.seeds), dict(metrics_arrays(self._metrics)))
 
     def state_dict(self) -> dict[str, Any]:
         return agent_state(self, _MODULES, _OPTIMIZERS)
@@ -190,6 +227,7 @@ _MODULES = ("actor", "aux_actor", "critic", "critic_target", "alpha", "aux_alpha
 _OPTIMIZERS = ("actor_opt", "aux_actor_opt", "critic_opt", "alpha_opt", "aux_alpha_opt")
 
 
-def build(config: TrialConfig, spaces: EnvSpaces) -> ADSAC:
-    """Construct the agent for a validated trial config."""
-    return ADSAC(config, spaces)
+def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,
+          device: torch.device | None = None) -> ADSAC:
+    """Construct the agent for a validated trial config (a block of ``seeds``)."""
+    return ADSAC(config, spaces, seeds, device)

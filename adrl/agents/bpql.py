@@ -11,39 +11,50 @@ The critic evaluates the delayed policy π on the small, Markov input s_t; there
 
 Acts with π(x_t) only (the runner passes ``x_aux=None``): a sample while training (uniform
 during the warm-up), the mean action at evaluation (a sample with ``eval_sample``).
+
+A block of K seeds trains as one agent (networks stacked on a leading seed axis; every tensor
+below is (K, B, ...)); each seed samples its replay rows, warm-up actions and Gaussian noise
+from its own generators (``rngs[k]``, ``gens[k]``), so a seed trains exactly as it would alone.
 """
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from adrl.agents.nets import as_tensor, net_seed, seeded_init, soft_update
+from adrl.agents.nets import as_tensor, init_generators, per_seed, seed_rngs, soft_update
 from adrl.agents.sac_parts import (
     SacHyperparams,
     TanhGaussianActor,
     Temperature,
     TwinCritic,
     actor_loss,
+    adam,
     adam_step,
     agent_state,
     batch_tensors,
     critic_loss,
+    detached,
     frozen,
     load_agent_state,
+    metrics_arrays,
     n_step_target,
-    noise_generator,
+    noise_generators,
+    soft_value,
     temperature_loss,
-    to_env_action,
-    uniform_action,
+    to_env_actions,
+    uniform_actions,
 )
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
+
+BATCHED = True  # build() takes the block's seeds
 
 
 @dataclass(frozen=True)
@@ -64,46 +75,55 @@ class Hyperparams(SacHyperparams):
 
 
 _SEED_TAG = 0xB9C1
+_ACTOR_TAG, _Q1_TAG, _Q2_TAG = 0xB9C10, 0xB9C11, 0xB9C12
 
 
 class BPQL:
-    """Actor on x_t, critic on s_t (module docstring).
+    """Actor on x_t, critic on s_t for a block of K seeds (module docstring).
 
     Args:
         config: the validated trial config.
         spaces: the env's spaces (continuous actions).
+        seeds: the block's K seeds (default: ``config.seed`` alone).
+        device: where the networks live (default CPU).
     """
 
-    def __init__(self, config: TrialConfig, spaces: EnvSpaces):
+    def __init__(self, config: TrialConfig, spaces: EnvSpaces,
+                 seeds: Sequence[int] | None = None, device: torch.device | None = None):
         hp: SacHyperparams = config.hparams
         self.hp = hp
+        self.seeds = tuple(seeds) if seeds is not None else (config.seed,)
+        self.device = device if device is not None else torch.device("cpu")
         self.delay = config.effective_delay
         self.eval_sample = config.eval_sample
         self.low, self.high = spaces.action_low, spaces.action_high
         self.target_entropy = -float(spaces.action_dim)
-        self.rng = np.random.default_rng([config.seed, _SEED_TAG])  # replay sampling, warm-up
-        self.gen = noise_generator(config.seed, _SEED_TAG)  # action noise
+        self.rngs = seed_rngs(self.seeds, _SEED_TAG)  # per seed: replay rows, warm-up
+        self.gens = noise_generators(self.seeds, _SEED_TAG)  # per seed: action noise
         obs_dim = spaces.obs_dim(self.delay)
-        with seeded_init(net_seed(config.seed, _SEED_TAG)):  # thread-safe, seeded weights
-            self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high)
-            self.critic = TwinCritic(spaces.state_dim, spaces.action_dim, hp.hidden)
-            self.critic_target = copy.deepcopy(self.critic)
-            self.alpha = Temperature(hp.init_alpha)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=hp.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=hp.critic_lr)
-        self.alpha_opt = torch.optim.Adam(self.alpha.parameters(), lr=hp.alpha_lr)
+        self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high,
+                                       init_generators(self.seeds, _ACTOR_TAG)).to(self.device)
+        self.critic = TwinCritic(spaces.state_dim, spaces.action_dim, hp.hidden,
+                                 init_generators(self.seeds, _Q1_TAG),
+                                 init_generators(self.seeds, _Q2_TAG)).to(self.device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.alpha = Temperature(hp.init_alpha, len(self.seeds)).to(self.device)
+        self.actor_opt = adam(self.actor.parameters(), hp.actor_lr)
+        self.critic_opt = adam(self.critic.parameters(), hp.critic_lr)
+        self.alpha_opt = adam(self.alpha.parameters(), hp.alpha_lr)
         self.step = 0
-        self._metrics: dict[str, float] = {}
+        self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
 
     @torch.no_grad()
     def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """An action in the Box bounds, (A,) float32, from π(x_t); ``x_aux`` is unused."""
-        xt = as_tensor(x).unsqueeze(0)  # (1, S + Δ·A)
+        """Actions in the Box bounds, (K, A) float32, from π(x_t), x: (K, S + Δ·A);
+        ``x_aux`` is unused."""
         if explore and self.step < self.hp.learning_starts:
-            return uniform_action(self.rng, self.low, self.high)
+            return uniform_actions(self.rngs, self.low, self.high)
+        xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, S + Δ·A)
         if explore or self.eval_sample:
-            return to_env_action(self.actor.sample(xt, self.gen)[0], self.low, self.high)
-        return to_env_action(self.actor.mode(xt), self.low, self.high)
+            return to_env_actions(self.actor.sample(xt, self.gens)[0], self.low, self.high)
+        return to_env_actions(self.actor.mode(xt), self.low, self.high)
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         """One critic step every env step after the warm-up; actor steps every ``actor_every``."""
@@ -113,35 +133,37 @@ class BPQL:
             return
         # aux_delay=0: the undelayed states s_t, s_{t+m} alongside x_t, x_{t+m}.
         batch = replay.sample(hp.batch_size, delay=self.delay, aux_delay=0, n_step=hp.n_step,
-                              gamma=hp.gamma, rng=self.rng)
-        x, s, a, r, x2, s2, discount, terminated = batch_tensors(*batch)
+                              gamma=hp.gamma, rngs=self.rngs)
+        # x, x2 (K, B, S + Δ·A), s, s2 (K, B, S), a (K, B, A), r / discount / terminated (K, B).
+        x, s, a, r, x2, s2, discount, terminated = batch_tensors(*batch, device=self.device)
 
         # Critics Q_i(s_t, a_t) → y; the next action comes from the delayed actor on x_{t+m}.
         with torch.no_grad():
-            a2, logp2 = self.actor.sample(x2, self.gen)
-            v = self.critic_target.min_q(s2, a2) - self.alpha.alpha * logp2
+            a2, logp2 = self.actor.sample(x2, self.gens)
+            v = soft_value(self.critic_target.min_q(s2, a2), self.alpha.alpha, logp2)
             y = n_step_target(r, discount, terminated, v)
         q1, q2 = self.critic(s, a)
-        loss_q = critic_loss(q1, q2, y)
+        loss_q = critic_loss(q1, q2, y)  # (K,)
         adam_step(self.critic_opt, loss_q)
-        self._metrics.update(critic_loss=loss_q.item(), q_mean=q1.detach().mean().item())
+        self._metrics.update(detached(critic_loss=loss_q, q_mean=q1.mean(dim=-1)))
 
         # Actor on x_t, judged by the critics on the true state s_t.
         if step % hp.actor_every == 0:
             for _ in range(hp.actor_every):
                 with frozen(self.critic):
-                    a_new, logp = self.actor.sample(x, self.gen)
+                    a_new, logp = self.actor.sample(x, self.gens)
                     loss_pi = actor_loss(logp, self.critic.min_q(s, a_new), self.alpha.alpha)
                     adam_step(self.actor_opt, loss_pi)
                 if hp.autotune:
                     adam_step(self.alpha_opt,
                               temperature_loss(self.alpha, logp, self.target_entropy))
-            self._metrics.update(actor_loss=loss_pi.item(), alpha=float(self.alpha.alpha))
+            self._metrics.update(detached(actor_loss=loss_pi, alpha=self.alpha.alpha))
 
         soft_update(self.critic_target, self.critic, hp.tau)
 
-    def metrics(self) -> dict[str, float]:
-        return dict(self._metrics)
+    def metrics(self) -> list[dict[str, float]]:
+        """Per seed: the latest critic / actor losses, mean Q(·, a_t) and α."""
+        return per_seed(len(self.seeds), dict(metrics_arrays(self._metrics)))
 
     def state_dict(self) -> dict[str, Any]:
         return agent_state(self, _MODULES, _OPTIMIZERS)
@@ -154,6 +176,7 @@ _MODULES = ("actor", "critic", "critic_target", "alpha")
 _OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
 
 
-def build(config: TrialConfig, spaces: EnvSpaces) -> BPQL:
-    """Construct the agent for a validated trial config."""
-    return BPQL(config, spaces)
+def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,
+          device: torch.device | None = None) -> BPQL:
+    """Construct the agent for a validated trial config (a block of ``seeds``)."""
+    return BPQL(config, spaces, seeds, device)

@@ -4,18 +4,30 @@ Used by ``ad_sac``, ``a_sac``, ``bpql`` and ``sac``; each of those modules spell
 update top to bottom and calls these for the repeated math:
 
     TanhGaussianActor       π(·|x): a squashed Gaussian within the Box bounds
-    TwinCritic              Q_1, Q_2 on (x, a)
+    TwinCritic              Q_1, Q_2 on (x, a), stacked as one MLP of 2K members
+    Temperature             α per seed
     n_step_target           y = R^(n) + γ^m (1 − terminated) · V(x_{t+m})
+    soft_value              Q − α log π
     critic_loss / actor_loss / temperature_loss
     SacHyperparams          the validated defaults of Appendix A (AD-SAC's; a-sac/sac and bpql
                             subclass it with their authors' n_step = 1)
 
-Conventions: B is the batch size, D the input (view) size, A the action size. Actions live in
-the env's Box bounds; the tanh squash and the affine map to the bounds are inside the actor.
+Every agent is a block of K seeds (K = 1 for a single trial). Networks are seed-stacked
+(:mod:`adrl.agents.nets`): tensors carry a leading K axis, (K, B, ...), and nothing mixes seeds.
+Each loss here is returned per seed, (K,): the mean over that seed's B rows; :func:`adam_step`
+sums the seeds' losses, so seed k's gradient is its own loss's gradient, and one Adam over the
+stacked tensors (element-wise) is K exact per-seed Adams. Random draws are per seed too: seed
+k's Gaussian noise comes from its own torch generator, its replay rows and warm-up actions from
+its own numpy generator — the same draws alone or in a block.
+
+Conventions: K seeds, B the batch size, D the input (view) size, A the action size. Actions
+live in the env's Box bounds; the tanh squash and the affine map to the bounds are inside the
+actor.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -26,7 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from adrl.agents.nets import mlp
+from adrl.agents.nets import StackedLinear, as_tensor, mlp, net_seed
 from adrl.errors import ConfigError, int_at_least
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
@@ -107,31 +119,34 @@ def _is_real(value: Any) -> bool:
 
 # --------------------------------------------------------------------------------- networks
 class TanhGaussianActor(nn.Module):
-    """π(a|x) = affine ∘ tanh of N(μ(x), σ(x)²), mapped into the Box [low, high].
+    """π(a|x) = affine ∘ tanh of N(μ(x), σ(x)²), mapped into the Box [low, high]; K seeds.
 
     Args:
         in_dim: D, size of the view the actor reads (x_t or x^τ_t).
         hidden: hidden widths.
         low: (A,) lower action bounds.
         high: (A,) upper action bounds.
+        generators: K torch generators of the initial weights (seed k's from ``generators[k]``:
+            the body, then the mean head, then the log-std head).
     """
 
     scale: torch.Tensor  # (A,) half-widths of the Box (a buffer: saved, not trained)
     bias: torch.Tensor  # (A,) centres of the Box
 
-    def __init__(self, in_dim: int, hidden: Sequence[int], low: np.ndarray, high: np.ndarray):
+    def __init__(self, in_dim: int, hidden: Sequence[int], low: np.ndarray, high: np.ndarray,
+                 generators: Sequence[torch.Generator]):
         super().__init__()
         self.action_dim = len(low)
-        self.body = mlp(in_dim, hidden[:-1], hidden[-1])
-        self.mean = nn.Linear(hidden[-1], self.action_dim)
-        self.log_std = nn.Linear(hidden[-1], self.action_dim)
+        self.body = mlp(in_dim, hidden[:-1], hidden[-1], generators)
+        self.mean = StackedLinear(hidden[-1], self.action_dim, generators)
+        self.log_std = StackedLinear(hidden[-1], self.action_dim, generators)
         low_t = torch.as_tensor(low, dtype=torch.float32)
         high_t = torch.as_tensor(high, dtype=torch.float32)
         self.register_buffer("scale", (high_t - low_t) / 2.0)
         self.register_buffer("bias", (high_t + low_t) / 2.0)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, D) → mean (B, A) and log std (B, A) of the pre-squash Gaussian."""
+        """(K, B, D) → mean (K, B, A) and log std (K, B, A) of the pre-squash Gaussian."""
         h = torch.relu(self.body(x))
         mean = self.mean(h)
         # A smooth squash of log σ into [LOG_STD_MIN, LOG_STD_MAX] (no dead gradient at a clip).
@@ -139,30 +154,44 @@ class TanhGaussianActor(nn.Module):
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (log_std + 1.0)
         return mean, log_std
 
-    def sample(self, x: torch.Tensor, generator: torch.Generator | None = None
-               ) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample(self, x: torch.Tensor, generators: Sequence[torch.Generator],
+               draw: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised draw â ~ π(·|x) and its log-density.
 
         Args:
-            x: (B, D) views.
-            generator: the torch generator of the noise (explicit, for reproducibility).
+            x: (K, B, D) views.
+            generators: the K torch generators of the noise; seed k's ε from ``generators[k]``.
+            draw: optional (K,) bool; a seed marked False draws no noise (ε = 0, its generator
+                left as it is) — its sample is then meaningless and must not be used.
 
         Returns:
-            action (B, A) within the bounds, log π(â|x) (B,) including the tanh and scale
+            action (K, B, A) within the bounds, log π(â|x) (K, B) including the tanh and scale
             Jacobians.
         """
         mean, log_std = self(x)
         std = log_std.exp()
-        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        eps = gaussian_noise(generators, mean.shape[1:], mean.device, draw)
         u = mean + std * eps
         y = torch.tanh(u)
         log_prob = squashed_log_prob(eps, log_std, y, self.scale)
         return y * self.scale + self.bias, log_prob
 
     def mode(self, x: torch.Tensor) -> torch.Tensor:
-        """The deterministic action tanh(μ(x)) mapped into the bounds, (B, A)."""
+        """The deterministic action tanh(μ(x)) mapped into the bounds, (K, B, A)."""
         mean, _ = self(x)
         return torch.tanh(mean) * self.scale + self.bias
+
+
+def gaussian_noise(generators: Sequence[torch.Generator], shape: Sequence[int],
+                   device: torch.device | None = None, draw: np.ndarray | None = None
+                   ) -> torch.Tensor:
+    """Standard-normal ε of shape (K, *shape), seed k's drawn on the CPU from ``generators[k]``
+    (so a seed's noise is the same alone or in a block, on any device); zeros, without a draw,
+    where ``draw`` is False."""
+    shape = tuple(shape)
+    eps = torch.stack([torch.randn(shape, generator=g) if draw is None or draw[k]
+                       else torch.zeros(shape) for k, g in enumerate(generators)])
+    return eps.to(device)
 
 
 def squashed_log_prob(eps: torch.Tensor, log_std: torch.Tensor, y: torch.Tensor,
@@ -173,11 +202,11 @@ def squashed_log_prob(eps: torch.Tensor, log_std: torch.Tensor, y: torch.Tensor,
     log(scale · (1 − tanh²u)) per dim (1e-6 keeps it finite at saturation).
 
     Args:
-        eps: (B, A) the standard-normal noise. log_std: (B, A). y: (B, A) tanh(u).
+        eps: (K, B, A) the standard-normal noise. log_std: (K, B, A). y: (K, B, A) tanh(u).
         scale: (A,) half-widths of the Box.
 
     Returns:
-        (B,) log π(a|x).
+        (K, B) log π(a|x).
     """
     gauss = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2.0 * math.pi)
     jacobian = torch.log(scale * (1.0 - y.pow(2)) + 1e-6)
@@ -185,41 +214,63 @@ def squashed_log_prob(eps: torch.Tensor, log_std: torch.Tensor, y: torch.Tensor,
 
 
 class TwinCritic(nn.Module):
-    """Two independent Q-networks on (view, action): (B, D), (B, A) → (B,), (B,)."""
+    """Two independent Q-networks on (view, action) for K seeds: (K, B, D), (K, B, A) →
+    (K, B), (K, B).
 
-    def __init__(self, in_dim: int, action_dim: int, hidden: Sequence[int]):
+    The 2K networks are one stacked MLP (``net``, (2K, B, D + A) → (2K, B, 1)): member k is
+    seed k's Q_1, member K + k its Q_2, so both heads of every seed run in one batched matmul
+    per layer.
+
+    Args:
+        in_dim: D. action_dim: A. hidden: hidden widths.
+        q1_generators, q2_generators: K generators each, of the initial weights of Q_1 and Q_2.
+    """
+
+    def __init__(self, in_dim: int, action_dim: int, hidden: Sequence[int],
+                 q1_generators: Sequence[torch.Generator],
+                 q2_generators: Sequence[torch.Generator]):
         super().__init__()
-        self.q1 = mlp(in_dim + action_dim, hidden, 1)
-        self.q2 = mlp(in_dim + action_dim, hidden, 1)
+        if len(q1_generators) != len(q2_generators):
+            raise ValueError("Q_1 and Q_2 need one generator per seed each")
+        self.n_seeds = len(q1_generators)
+        self.net = mlp(in_dim + action_dim, hidden, 1, [*q1_generators, *q2_generators])
 
     def forward(self, x: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        xa = torch.cat([x, a], dim=-1)
-        return self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
+        """Q_1(x, a), Q_2(x, a), each (K, B)."""
+        return self.q1_and_q2_of(x, a, x, a)
+
+    def q1_and_q2_of(self, x1: torch.Tensor, a1: torch.Tensor, x2: torch.Tensor,
+                     a2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q_1(x1, a1) and Q_2(x2, a2), each (K, B), in one pass of the stack."""
+        xa = torch.cat([torch.cat([x1, a1], dim=-1), torch.cat([x2, a2], dim=-1)])  # (2K, B, ·)
+        q = self.net(xa).squeeze(-1)  # (2K, B)
+        return q[:self.n_seeds], q[self.n_seeds:]
 
     def min_q(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        """min_i Q_i(x, a), (B,)."""
+        """min_i Q_i(x, a), (K, B)."""
         q1, q2 = self(x, a)
         return torch.minimum(q1, q2)
 
     def q1_of(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        """Q_1(x, a) alone, (B,)."""
-        return self.q1(torch.cat([x, a], dim=-1)).squeeze(-1)
+        """Q_1(x, a) alone, (K, B)."""
+        return self(x, a)[0]
 
     def q2_of(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        """Q_2(x, a) alone, (B,)."""
-        return self.q2(torch.cat([x, a], dim=-1)).squeeze(-1)
+        """Q_2(x, a) alone, (K, B)."""
+        return self(x, a)[1]
 
 
 class Temperature(nn.Module):
-    """The entropy temperature α = exp(log α), a single learnable scalar."""
+    """The entropy temperatures α = exp(log α) of K seeds, learnable, log α of shape (K,)."""
 
-    def __init__(self, init_alpha: float):
+    def __init__(self, init_alpha: float, n_seeds: int = 1):
         super().__init__()
-        self.log_alpha = nn.Parameter(torch.tensor(math.log(init_alpha), dtype=torch.float32))
+        self.log_alpha = nn.Parameter(torch.full((n_seeds,), math.log(init_alpha),
+                                                 dtype=torch.float32))
 
     @property
     def alpha(self) -> torch.Tensor:
-        """α as a detached 0-d tensor (what the actor and critic losses use)."""
+        """α, (K,), detached (what the actor and critic losses use)."""
         return self.log_alpha.detach().exp()
 
 
@@ -231,30 +282,38 @@ def n_step_target(reward: torch.Tensor, discount: torch.Tensor, terminated: torc
     Truncation (a time limit) is not termination: it keeps the bootstrap term.
 
     Args:
-        reward: (B,) the n-step return from the replay. discount: (B,) γ^m.
-        terminated: (B,) 1.0 where the episode ended in a terminal state within the m steps.
-        next_value: (B,) the soft value estimate at x_{t+m} (already min-ed and α-corrected).
+        reward: (K, B) the n-step return from the replay. discount: (K, B) γ^m.
+        terminated: (K, B) 1.0 where the episode ended in a terminal state within the m steps.
+        next_value: (K, B) the soft value estimate at x_{t+m} (already min-ed, α-corrected).
 
     Returns:
-        (B,) TD targets (no gradient is taken through them by callers).
+        (K, B) TD targets (no gradient is taken through them by callers).
     """
     return reward + discount * (1.0 - terminated) * next_value
 
 
+def soft_value(q: torch.Tensor, alpha: torch.Tensor, log_prob: torch.Tensor) -> torch.Tensor:
+    """Q − α log π: q (K, B), alpha (K,) one per seed, log_prob (K, B) → (K, B)."""
+    return q - alpha[:, None] * log_prob
+
+
 def critic_loss(q1: torch.Tensor, q2: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Σ_i mean_B (Q_i − y)²: both critics regress to the same target (scalar)."""
-    return (q1 - target).pow(2).mean() + (q2 - target).pow(2).mean()
+    """Σ_i mean_B (Q_i − y)² per seed: both critics regress to the same target; (K, B) → (K,)."""
+    return (q1 - target).pow(2).mean(dim=-1) + (q2 - target).pow(2).mean(dim=-1)
 
 
 def actor_loss(log_prob: torch.Tensor, q: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
-    """mean_B [α log π(â|x) − Q(·, â)] for reparameterised â (scalar)."""
-    return (alpha * log_prob - q).mean()
+    """mean_B [α log π(â|x) − Q(·, â)] per seed for reparameterised â: log_prob, q (K, B),
+    alpha (K,) → (K,)."""
+    return (alpha[:, None] * log_prob - q).mean(dim=-1)
 
 
 def temperature_loss(temperature: Temperature, log_prob: torch.Tensor,
                      target_entropy: float) -> torch.Tensor:
-    """J(α) = mean_B[−α (log π(â|x) + H̄)]: α grows when the entropy is below the target H̄."""
-    return (-temperature.log_alpha.exp() * (log_prob.detach() + target_entropy)).mean()
+    """J(α) = mean_B[−α (log π(â|x) + H̄)] per seed, (K, B) → (K,): α grows when the entropy
+    is below the target H̄."""
+    alpha = temperature.log_alpha.exp()[:, None]
+    return (-alpha * (log_prob.detach() + target_entropy)).mean(dim=-1)
 
 
 @contextmanager
@@ -274,53 +333,88 @@ def frozen(module: nn.Module) -> Iterator[None]:
             p.requires_grad_(True)
 
 
+def adam(params: Iterator[nn.Parameter], lr: float) -> torch.optim.Adam:
+    """Adam over a module's stacked parameters (element-wise: K exact per-seed Adams); fused,
+    one kernel for all its tensors (several times cheaper than the per-tensor loop on a CPU)."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
 def adam_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
-    """zero_grad → backward → step."""
+    """zero_grad → backward of the seeds' summed losses (K,) → step."""
     optimizer.zero_grad(set_to_none=True)
-    loss.backward()
+    loss.sum().backward()
     optimizer.step()
 
 
 # --------------------------------------------------------------------------------- plumbing
-def noise_generator(seed: int, tag: int) -> torch.Generator:
-    """The agent's private generator of action noise (saved with its checkpoint)."""
-    generator = torch.Generator()
-    generator.manual_seed(int(np.random.SeedSequence([seed, tag, 1]).generate_state(1)[0]))
-    return generator
+def noise_generators(seeds: Sequence[int], tag: int) -> list[torch.Generator]:
+    """The agent's private generators of action noise, one per seed (saved with its
+    checkpoint)."""
+    out = []
+    for seed in seeds:
+        generator = torch.Generator()
+        generator.manual_seed(int(np.random.SeedSequence([seed, tag, 1]).generate_state(1)[0]))
+        out.append(generator)
+    return out
 
 
-def uniform_action(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """A uniform action in the Box (the warm-up phase), float32 (A,)."""
-    return rng.uniform(low, high).astype(np.float32)
+def coin_generator(seeds: Sequence[int], tag: int) -> np.random.Generator:
+    """One generator for a decision the whole block shares (AD-SAC's actor coin), seeded by
+    all the block's seeds."""
+    return np.random.default_rng([net_seed(s, tag) for s in seeds])
 
 
-def to_env_action(action: torch.Tensor, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """(A,) or (1, A) tensor → float32 numpy (A,), clipped against float round-off."""
-    out = action.detach().reshape(-1).numpy().astype(np.float32, copy=True)
+def uniform_actions(rngs: Sequence[np.random.Generator], low: np.ndarray, high: np.ndarray
+                    ) -> np.ndarray:
+    """Uniform actions in the Box (the warm-up phase), seed k's from ``rngs[k]``; float32 (K, A)."""
+    return np.stack([rng.uniform(low, high) for rng in rngs]).astype(np.float32)
+
+
+def to_env_actions(action: torch.Tensor, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """(K, 1, A) or (K, A) tensor → float32 numpy (K, A) on the CPU, clipped against float
+    round-off."""
+    out = action.detach().reshape(action.shape[0], -1).cpu().numpy().astype(np.float32)
     return np.clip(out, low, high)
 
 
-def batch_tensors(*arrays: np.ndarray | None) -> list[torch.Tensor]:
-    """numpy batch fields → float32 tensors (zero-copy where possible); None is not allowed."""
+def batch_tensors(*arrays: np.ndarray | None, device: torch.device | None = None
+                  ) -> list[torch.Tensor]:
+    """numpy batch fields → float32 tensors on ``device`` (zero-copy on the CPU where
+    possible); None is not allowed."""
     out = []
     for a in arrays:
         assert a is not None
-        out.append(torch.as_tensor(a, dtype=torch.float32))
+        out.append(as_tensor(a, device=device))
     return out
+
+
+def detached(**values: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Metrics as detached (K,) tensors (read, and moved to the CPU, only by ``metrics()``)."""
+    return {k: v.detach() for k, v in values.items()}
+
+
+def metrics_arrays(metrics: dict[str, torch.Tensor | np.ndarray]) -> dict[str, np.ndarray]:
+    """{name: (K,) tensor or array} → {name: (K,) float64 numpy}."""
+    return {k: (v.cpu().numpy() if isinstance(v, torch.Tensor) else np.asarray(v)
+                ).astype(np.float64) for k, v in metrics.items()}
 
 
 def agent_state(agent: Any, modules: tuple[str, ...], optimizers: tuple[str, ...]
                 ) -> dict[str, Any]:
-    """Everything a SAC-family agent needs to resume: its named modules and optimisers, both
-    random streams (``rng``: numpy, ``gen``: torch), its step counter and last metrics."""
-    return {
+    """Everything a SAC-family block agent needs to resume: its named modules and optimisers,
+    every random stream (``rngs``: numpy per seed, ``gens``: torch per seed, ``coin`` where the
+    agent has one), its step counter and last metrics (per seed)."""
+    state = {
         "modules": {name: getattr(agent, name).state_dict() for name in modules},
         "optimizers": {name: getattr(agent, name).state_dict() for name in optimizers},
-        "rng": agent.rng.bit_generator.state,
-        "gen": agent.gen.get_state(),
+        "rngs": [rng.bit_generator.state for rng in agent.rngs],
+        "gens": [g.get_state() for g in agent.gens],
         "step": agent.step,
-        "metrics": dict(agent._metrics),
+        "metrics": {k: v.tolist() for k, v in metrics_arrays(agent._metrics).items()},
     }
+    if hasattr(agent, "coin"):
+        state["coin"] = agent.coin.bit_generator.state
+    return state
 
 
 def load_agent_state(agent: Any, state: dict[str, Any], modules: tuple[str, ...],
@@ -329,8 +423,14 @@ def load_agent_state(agent: Any, state: dict[str, Any], modules: tuple[str, ...]
     for name in modules:
         getattr(agent, name).load_state_dict(state["modules"][name])
     for name in optimizers:
-        getattr(agent, name).load_state_dict(state["optimizers"][name])
-    agent.rng.bit_generator.state = state["rng"]
-    agent.gen.set_state(state["gen"])
+        # Adam adopts same-device state tensors as they are; copy so that no two optimisers
+        # ever share (and doubly update) one buffer.
+        getattr(agent, name).load_state_dict(copy.deepcopy(state["optimizers"][name]))
+    for rng, st in zip(agent.rngs, state["rngs"], strict=True):
+        rng.bit_generator.state = st
+    for g, st in zip(agent.gens, state["gens"], strict=True):
+        g.set_state(st)
+    if hasattr(agent, "coin"):
+        agent.coin.bit_generator.state = state["coin"]
     agent.step = int(state["step"])
-    agent._metrics = dict(state["metrics"])
+    agent._metrics = {k: np.asarray(v, np.float64) for k, v in state["metrics"].items()}

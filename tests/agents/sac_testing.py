@@ -8,6 +8,13 @@ batch whose x, x', x^τ, x^τ', rewards, discounts and termination flags all dif
 the agent's losses, gradients and parameters after its optimiser steps with what the functions
 below compute from the paper's formulas. Nothing here calls the agent's own math
 (``adrl.agents.sac_parts`` losses, targets or ``sample``).
+
+The agents are seed-stacked blocks (K seeds on a leading axis; a twin critic is one stack of 2K
+members: seed k's Q_1 at k, its Q_2 at K + k). The hand math works on one seed's networks in
+``nn.Linear`` layout (weight (out, in), bias (out,)): :func:`seed_params` reads seed k's slice
+out of the stacks in that layout, :func:`write_seed_params` writes one back. The value tests run
+a block of K = 1; the block tests (``check_block_equals_singles``) compare a K = 3 block with
+three single-seed agents, slice by slice.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import pytest
 import torch
 from torch import nn
 
+from adrl.agents.sac_parts import TanhGaussianActor, Temperature, TwinCritic
 from adrl.config import TrialConfig
 from adrl.replay import TransitionBatch
 
@@ -68,27 +76,40 @@ def _pattern(shape: tuple[int, ...], phase: float, amp: float = 1.0) -> np.ndarr
         np.float32)
 
 
-def value_batch(state_dim: int, action_dim: int, delay: int, aux_delay: int | None
-                ) -> TransitionBatch:
-    """Three transitions whose x, x', x^τ, x^τ', rewards, discounts and flags all differ."""
+def value_batch(state_dim: int, action_dim: int, delay: int, aux_delay: int | None,
+                n_seeds: int = 1) -> TransitionBatch:
+    """Three transitions whose x, x', x^τ, x^τ', rewards, discounts and flags all differ, for
+    each of ``n_seeds`` seeds (fields (K, B, ...)); seed 0's are the hand-checked ones, seed
+    k > 0 gets other views, actions and rewards (same discounts and flags)."""
     b = len(REWARD)
 
     def views(k: int | None, phase: float) -> np.ndarray | None:
         if k is None:
             return None
-        return _pattern((b, state_dim + k * action_dim), phase)
+        return np.stack([_pattern((b, state_dim + k * action_dim), phase + 0.37 * i)
+                         for i in range(n_seeds)])
 
+    action = np.array(ACTION, np.float32)[None, :, None] * (1.0 - 0.2 * np.arange(n_seeds))[
+        :, None, None]
+    reward = np.array(REWARD, np.float32)[None] + 0.5 * np.arange(n_seeds)[:, None]
     return TransitionBatch(
         obs=views(delay, 0.1), aux_obs=views(aux_delay, 0.7),
-        action=np.tile(np.array(ACTION, np.float32)[:, None], (1, action_dim)),
-        reward=np.array(REWARD, np.float32), next_obs=views(delay, 1.3),
-        next_aux_obs=views(aux_delay, 1.9), discount=np.array(DISCOUNT, np.float32),
-        terminated=np.array(TERMINATED, np.float32),
+        action=np.tile(action, (1, 1, action_dim)).astype(np.float32),
+        reward=reward.astype(np.float32), next_obs=views(delay, 1.3),
+        next_aux_obs=views(aux_delay, 1.9),
+        discount=np.tile(np.array(DISCOUNT, np.float32), (n_seeds, 1)),
+        terminated=np.tile(np.array(TERMINATED, np.float32), (n_seeds, 1)),
     )
 
 
+def seed_batch(batch: TransitionBatch, k: int) -> TransitionBatch:
+    """Seed k's rows of a block batch, as a batch of a single seed (K = 1)."""
+    return TransitionBatch(*(None if v is None else v[k:k + 1] for v in batch))
+
+
 class FakeReplay:
-    """Returns one fixed batch and records what each ``sample`` call asked for."""
+    """Returns one fixed batch and records what each ``sample`` call asked for (the seeds'
+    generators ``rngs`` included)."""
 
     def __init__(self, batch: TransitionBatch):
         self.batch = batch
@@ -100,7 +121,7 @@ class FakeReplay:
 
 
 class FixedCoin:
-    """Stands in for the agent's numpy generator: ``random()`` always returns ``value``."""
+    """Stands in for AD-SAC's block coin: ``random()`` always returns ``value``."""
 
     def __init__(self, value: float):
         self.value = value
@@ -116,10 +137,10 @@ def fix_sample(actor: nn.Module, action: float, log_prob: float) -> list[int]:
     real = actor.sample
     widths: list[int] = []
 
-    def sample(x: torch.Tensor, generator: torch.Generator | None = None
+    def sample(x: torch.Tensor, generators: Any, draw: Any = None
                ) -> tuple[torch.Tensor, torch.Tensor]:
         widths.append(x.shape[-1])
-        a, lp = real(x, generator)
+        a, lp = real(x, generators, draw)
         return action + 0.0 * a, log_prob + 0.0 * lp
 
     actor.sample = sample  # type: ignore[method-assign]
@@ -133,45 +154,90 @@ def widths_seen(module: torch.nn.Module) -> list[int]:
     return seen
 
 
-# ------------------------------------------------------------------------- hand-set networks
+# ------------------------------------------------------------------------- one seed's view
+def _members(module: nn.Module, k: int) -> list[tuple[str, str, int]]:
+    """(our name, the stacked parameter's name, its member index) for seed k's parameters.
+
+    Actor: ``body.i.weight``, ``mean.*``, ``log_std.*`` at member k. Twin critic:
+    ``q1.i.*`` at member k and ``q2.i.*`` at member K + k of the stack ``net.i.*``.
+    """
+    names = [name for name, _ in module.named_parameters()]
+    if isinstance(module, TwinCritic):
+        n = module.n_seeds
+        return [(name.replace("net.", head + "."), name, k + n * j) for j, head in
+                enumerate(("q1", "q2")) for name in names]
+    assert isinstance(module, TanhGaussianActor), type(module)
+    return [(name, name, k) for name in names]
+
+
+def _linear_layout(stacked: torch.Tensor, name: str, member: int) -> torch.Tensor:
+    """Member ``member`` of a stacked weight (M, in, out) / bias (M, 1, out) as nn.Linear's
+    (out, in) / (out,)."""
+    t = stacked[member]
+    return t.T if name.endswith("weight") else t[0]
+
+
+def seed_params(module: nn.Module, k: int = 0) -> dict[str, torch.Tensor]:
+    """A detached copy of seed k's parameters of a stacked actor / twin critic, by our name,
+    in nn.Linear layout (weight (out, in), bias (out,))."""
+    stacked = dict(module.named_parameters())
+    return {ours: _linear_layout(stacked[name].detach(), name, m).clone()
+            for ours, name, m in _members(module, k)}
+
+
+def seed_grads(module: nn.Module, k: int = 0) -> dict[str, torch.Tensor | None]:
+    """Seed k's slice of the ``.grad`` the stacked parameters hold (None where none)."""
+    stacked = dict(module.named_parameters())
+    out: dict[str, torch.Tensor | None] = {}
+    for ours, name, m in _members(module, k):
+        g = stacked[name].grad
+        out[ours] = None if g is None else _linear_layout(g, name, m).clone()
+    return out
+
+
 @torch.no_grad()
-def set_critic(critic: nn.Module, phase: float, action_dim: int = 1) -> None:
-    """Give Q_1 and Q_2 of a 1-unit ``TwinCritic`` distinct weights.
+def write_seed_params(module: nn.Module, p: dict[str, torch.Tensor], k: int = 0) -> None:
+    """Write seed k's parameters (nn.Linear layout, by our name) into the stacks, in place."""
+    stacked = dict(module.named_parameters())
+    for ours, name, m in _members(module, k):
+        target = stacked[name][m]
+        target.copy_(p[ours].T if name.endswith("weight") else p[ours][None])
+
+
+params, grads = seed_params, seed_grads
+
+
+# ------------------------------------------------------------------------- hand-set networks
+def set_critic(critic: nn.Module, phase: float, action_dim: int = 1, k: int = 0) -> None:
+    """Give Q_1 and Q_2 of seed k of a 1-unit ``TwinCritic`` distinct weights.
 
     Q_1 rises and Q_2 falls with the action (weights ±0.6 on it), so min(Q_1, Q_2) picks
     each head in some row; the hidden bias 3 keeps the ReLU active (every weight learns).
     """
-    for i, head in enumerate((critic.q1, critic.q2)):
-        w1 = head[0].weight  # (1, D + A)
+    p = seed_params(critic, k)
+    for i, head in enumerate(("q1", "q2")):
+        w1 = p[f"{head}.0.weight"]  # (1, D + A)
         w1.copy_(torch.from_numpy(_pattern(tuple(w1.shape), phase + 3.0 * i, amp=0.15)))
         w1[0, -action_dim:] += 0.6 if i == 0 else -0.6
-        head[0].bias.fill_(3.0)
-        head[2].weight.fill_(0.6 + 0.1 * math.sin(phase + 1.0 + i))
-        head[2].bias.fill_(math.cos(2.0 * phase) + 0.05 * i)
+        p[f"{head}.0.bias"].fill_(3.0)
+        p[f"{head}.2.weight"].fill_(0.6 + 0.1 * math.sin(phase + 1.0 + i))
+        p[f"{head}.2.bias"].fill_(math.cos(2.0 * phase) + 0.05 * i)
+    write_seed_params(critic, p, k)
 
 
-@torch.no_grad()
-def set_actor(actor: nn.Module, phase: float) -> None:
-    """Give a 1-unit ``TanhGaussianActor`` distinct weights: its mean changes sign across the
-    batch's inputs; the hidden bias 1.5 keeps the ReLU active."""
-    w = actor.body[0].weight
+def set_actor(actor: nn.Module, phase: float, k: int = 0) -> None:
+    """Give seed k of a 1-unit ``TanhGaussianActor`` distinct weights: its mean changes sign
+    across the batch's inputs; the hidden bias 1.5 keeps the ReLU active."""
+    p = seed_params(actor, k)
+    w = p["body.0.weight"]
     w.copy_(torch.from_numpy(_pattern(tuple(w.shape), phase, amp=0.2)))
-    actor.body[0].bias.fill_(1.5)
+    p["body.0.bias"].fill_(1.5)
     gain = 1.0 + 0.3 * math.sin(phase + 0.5)
-    actor.mean.weight.fill_(gain)
-    actor.mean.bias.fill_(-1.5 * gain + 0.2 * math.cos(phase))
-    actor.log_std.weight.fill_(0.4 * math.cos(phase + 0.2))
-    actor.log_std.bias.fill_(-1.0 + 0.2 * math.sin(3.0 * phase))
-
-
-def params(module: nn.Module) -> dict[str, torch.Tensor]:
-    """A detached copy of the module's parameters by name."""
-    return {k: v.detach().clone() for k, v in module.named_parameters()}
-
-
-def grads(module: nn.Module) -> dict[str, torch.Tensor | None]:
-    """The ``.grad`` the module's parameters hold (None where none)."""
-    return {k: None if v.grad is None else v.grad.clone() for k, v in module.named_parameters()}
+    p["mean.weight"].fill_(gain)
+    p["mean.bias"].fill_(-1.5 * gain + 0.2 * math.cos(phase))
+    p["log_std.weight"].fill_(0.4 * math.cos(phase + 0.2))
+    p["log_std.bias"].fill_(-1.0 + 0.2 * math.sin(3.0 * phase))
+    write_seed_params(actor, p, k)
 
 
 def noise(shape: tuple[int, ...]) -> torch.Tensor:
@@ -180,17 +246,19 @@ def noise(shape: tuple[int, ...]) -> torch.Tensor:
 
 
 @contextmanager
-def fixed_noise(monkeypatch: pytest.MonkeyPatch, generator: torch.Generator) -> Iterator[None]:
-    """``torch.randn(shape, generator=generator)`` returns :func:`noise` (shape) inside."""
+def fixed_noise(monkeypatch: pytest.MonkeyPatch, generators: list[torch.Generator]
+                ) -> Iterator[None]:
+    """``torch.randn(shape, generator=g)`` returns :func:`noise` (shape) inside, for every g of
+    ``generators`` (an agent's per-seed noise generators)."""
     real = torch.randn
+    gens = list(generators)
 
     def randn(*args: Any, generator: torch.Generator | None = None, **kw: Any) -> torch.Tensor:
-        if generator is gen:
+        if any(generator is g for g in gens):
             shape = tuple(args[0]) if len(args) == 1 else tuple(args)
             return noise(shape).to(kw.get("dtype") or torch.float32)
         return real(*args, generator=generator, **kw)
 
-    gen = generator
     with monkeypatch.context() as m:
         m.setattr(torch, "randn", randn)
         yield
@@ -264,10 +332,10 @@ def assert_grads(actual: dict[str, torch.Tensor | None], expected: dict[str, tor
                                    msg=lambda m, k=k: f"{what} {k}: {m}")
 
 
-def batch_tensors_by_hand(batch: TransitionBatch) -> dict[str, torch.Tensor]:
-    """The batch's fields as float32 tensors (absent views left out)."""
-    return {k: torch.as_tensor(v, dtype=torch.float32) for k, v in batch._asdict().items()
-            if v is not None}
+def batch_tensors_by_hand(batch: TransitionBatch, k: int = 0) -> dict[str, torch.Tensor]:
+    """Seed k's rows of the batch as float32 tensors, (B, ...) (absent views left out)."""
+    return {name: torch.as_tensor(v[k], dtype=torch.float32)
+            for name, v in batch._asdict().items() if v is not None}
 
 
 
@@ -292,6 +360,7 @@ def hand_set(agent: Any) -> None:
     if hasattr(agent, "aux_alpha"):
         with torch.no_grad():
             agent.aux_alpha.log_alpha.fill_(math.log(AUX_ALPHA0))
+    assert len(agent.seeds) == 1, "the value tests run a block of one seed"
 
 
 def check_sac_update(agent: Any, p0: dict[str, dict[str, torch.Tensor]], b: dict[str, Any],
@@ -324,7 +393,7 @@ def check_sac_update(agent: Any, p0: dict[str, dict[str, torch.Tensor]], b: dict
                    for h in ("q1", "q2"))
 
     loss_q, g_q = loss_and_grads(p0["critic"], critic_loss)
-    assert agent.metrics()["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
+    assert agent.metrics()[0]["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
     assert_grads(grads(agent.critic), g_q, "critic")
     q_after = adam_first_step(p0["critic"], g_q, hp.critic_lr)
     assert_params(params(agent.critic), q_after, "critic")
@@ -341,7 +410,7 @@ def check_sac_update(agent: Any, p0: dict[str, dict[str, torch.Tensor]], b: dict
         return (alpha * logp - q).mean()
 
     loss_pi, g_pi = loss_and_grads(p0["actor"], actor_loss)
-    assert agent.metrics()["actor_loss"] == pytest.approx(loss_pi, rel=1e-5)
+    assert agent.metrics()[0]["actor_loss"] == pytest.approx(loss_pi, rel=1e-5)
     assert_grads(grads(agent.actor), g_pi, "actor")
     assert_params(params(agent.actor), adam_first_step(p0["actor"], g_pi, hp.actor_lr), "actor")
 
@@ -351,8 +420,89 @@ def check_sac_update(agent: Any, p0: dict[str, dict[str, torch.Tensor]], b: dict
     log_alpha1 = log_alpha0 - hp.alpha_lr * g_alpha / (g_alpha.abs() + adam_eps)
     assert agent.alpha.log_alpha.grad.item() == pytest.approx(g_alpha.item(), rel=1e-5)
     assert agent.alpha.log_alpha.item() == pytest.approx(log_alpha1.item(), abs=1e-6)
-    assert agent.metrics()["alpha"] == pytest.approx(math.exp(log_alpha1.item()), rel=1e-5)
+    assert agent.metrics()[0]["alpha"] == pytest.approx(math.exp(log_alpha1.item()), rel=1e-5)
 
     # Targets move a fraction τ towards the *updated* online critics.
     assert_params(params(agent.critic_target), polyak(p0["critic_target"], q_after, hp.tau),
                   "critic_target")
+
+
+# ------------------------------------------------------------------------- blocks of seeds
+def seed_slices(agent: Any, k: int) -> dict[str, torch.Tensor]:
+    """Everything of seed k that a block agent stacks: every module's parameters (a twin
+    critic's members k and K + k, a temperature's entry k) and its optimiser's Adam moments and
+    step counts, by name."""
+    n = len(agent.seeds)
+    out: dict[str, torch.Tensor] = {}
+    for name, module in vars(agent).items():
+        if not isinstance(module, (TanhGaussianActor, TwinCritic, Temperature)):
+            continue
+        members = [k, n + k] if isinstance(module, TwinCritic) else [k]
+        for pname, p in module.named_parameters():
+            out[f"{name}.{pname}"] = p.detach()[members].clone()
+        opt = getattr(agent, f"{name}_opt", None)
+        if opt is None:  # a target critic
+            continue
+        for i, p in enumerate(opt.param_groups[0]["params"]):
+            state = opt.state.get(p, {})
+            for key in ("exp_avg", "exp_avg_sq"):
+                if key in state:
+                    out[f"{name}_opt.{i}.{key}"] = state[key][members].clone()
+            if "step" in state:
+                out[f"{name}_opt.{i}.step"] = torch.as_tensor(state["step"]).clone()
+    return out
+
+
+def assert_same_seed(block: dict[str, torch.Tensor], single: dict[str, torch.Tensor],
+                     what: str, exact: bool = False) -> None:
+    assert block.keys() == single.keys(), what
+    for name, value in block.items():
+        if exact:
+            assert torch.equal(value, single[name]), f"{what}: {name}"
+        else:
+            torch.testing.assert_close(value, single[name], rtol=1e-5, atol=1e-6,
+                                       msg=lambda m, n=name: f"{what}: {n}: {m}")
+
+
+def check_block_equals_singles(module: Any, config: TrialConfig, aux_delay: int | None,
+                               seeds: tuple[int, ...] = (5, 6, 7),
+                               steps: tuple[int, ...] = (4, 5, 6, 7, 8)) -> tuple[Any, list]:
+    """A block of ``seeds`` against one single-seed agent per seed, all built from their
+    seeds: equal at the start (exactly), and after the same ``update``s on the same per-seed
+    batches (seed k's rows of a K = 3 batch) equal again — parameters, Adam moments and step
+    counts, temperatures, metrics and each seed's noise generator. Returns (block, singles).
+
+    An agent with a block ``coin`` (AD-SAC) gets the same coin sequence in every agent here, so
+    block and singles choose the same actor at each step.
+    """
+    from adrl.envs import env_spaces
+
+    spaces = env_spaces(config.env)
+    block = module.build(config, spaces, seeds)
+    singles = [module.build(config, spaces, (s,)) for s in seeds]
+    assert block.seeds == seeds and len(block.gens) == len(block.rngs) == len(seeds)
+    for k, single in enumerate(singles):
+        assert_same_seed(seed_slices(block, k), seed_slices(single, 0),
+                         f"seed {seeds[k]} at init", exact=True)
+    if hasattr(block, "coin"):
+        for agent in (block, *singles):
+            agent.coin = np.random.default_rng(11)
+    batch = value_batch(spaces.state_dim, spaces.action_dim, block.delay, aux_delay,
+                        n_seeds=len(seeds))
+    for step in steps:
+        block.update(FakeReplay(batch), step)
+        for k, single in enumerate(singles):
+            single.update(FakeReplay(seed_batch(batch, k)), step)
+    metrics = block.metrics()
+    assert len(metrics) == len(seeds)
+    for k, single in enumerate(singles):
+        assert_same_seed(seed_slices(block, k), seed_slices(single, 0),
+                         f"seed {seeds[k]} after {len(steps)} updates")
+        (alone,) = single.metrics()
+        assert metrics[k].keys() == alone.keys()
+        for name, value in alone.items():
+            assert metrics[k][name] == pytest.approx(value, rel=1e-5, abs=1e-6), name
+        assert torch.equal(block.gens[k].get_state(), single.gens[0].get_state())
+    # The seeds really differ (their batches and weights do): not a trivial pass.
+    assert metrics[0]["critic_loss"] != metrics[1]["critic_loss"]
+    return block, singles

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 import pytest
+import torch
 
 from adrl.agents import a_sac
 from adrl.config import TrialConfig
@@ -14,10 +16,12 @@ from adrl.trial import Trial, run_trial
 from tests.agents.sac_testing import (
     FakeReplay,
     batch_tensors_by_hand,
+    check_block_equals_singles,
     check_sac_update,
     fixed_noise,
     hand_set,
     params,
+    seed_slices,
     tiny_config,
     value_batch,
     value_config,
@@ -39,7 +43,7 @@ def _hand_update(algo, monkeypatch, **hp):
     log_alpha0 = agent.alpha.log_alpha.item()
     batch = value_batch(S, A, agent.delay, None)
     replay = FakeReplay(batch)
-    with fixed_noise(monkeypatch, agent.gen):
+    with fixed_noise(monkeypatch, agent.gens):
         agent.update(replay, 4)
     return agent, replay, before, log_alpha0, batch_tensors_by_hand(batch)
 
@@ -65,12 +69,13 @@ def test_one_update_by_hand(algo, monkeypatch):
 
     check_sac_update(agent, p0, b, log_alpha0, x, x2, A)  # the critics read x_t, x_{t+m}
 
+
 def test_autotune_off_keeps_alpha_and_takes_no_temperature_step(monkeypatch):
     agent, _, _, log_alpha0, _ = _hand_update("a-sac", monkeypatch, autotune=False,
                                               init_alpha=0.35)
     assert agent.alpha.log_alpha.item() == log_alpha0 == pytest.approx(math.log(0.35))
     assert agent.alpha.log_alpha.grad is None and not agent.alpha_opt.state
-    assert agent.metrics()["alpha"] == pytest.approx(0.35)
+    assert agent.metrics()[0]["alpha"] == pytest.approx(0.35)
 
 
 @pytest.mark.parametrize("delay", [1, 4])
@@ -80,16 +85,16 @@ def test_networks_read_the_right_views(delay):
                          hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
     trial = Trial(config)
     trial.run()
-    actor_w, critic_w = widths_seen(trial.agent.actor), widths_seen(trial.agent.critic.q1)
+    actor_w, critic_w = widths_seen(trial.agent.actor), widths_seen(trial.agent.critic.net)
     trial.agent.update(trial.replay, 14)
-    trial.agent.act(trial.env.view(trial.delay), None, explore=True)
+    trial.agent.act(trial.envs[0].view(trial.delay)[None], None, explore=True)
     assert set(actor_w) == {S + delay * A}
     assert set(critic_w) == {S + delay * A + A}
     trial.close()
 
 
 def test_evaluation_is_deterministic_unless_eval_sample():
-    x = np.linspace(-1, 1, S + 3 * A).astype(np.float32)
+    x = np.linspace(-1, 1, S + 3 * A).astype(np.float32)[None]
     agent = _agent()
     assert np.array_equal(agent.act(x, None, explore=False), agent.act(x, None, explore=False))
     sampler = a_sac.build(tiny_config("a-sac", delay=3).replace(eval_sample=True),
@@ -103,6 +108,61 @@ def test_smoke(env, delay):
     config = TrialConfig(algo="a-sac", env=env, delay=delay, seed=2, total_steps=200,
                          eval_interval=200, eval_episodes=1,
                          hparams={"learning_starts": 100, "batch_size": 32, "hidden": (32, 32)})
-    (record,) = run_trial(config)
+    ((record,),) = run_trial(config)
     assert record.step == 200 and np.isfinite(record.return_mean)
     assert {"critic_loss", "q_mean", "actor_loss", "alpha"} <= set(record.metrics)
+
+
+# ----------------------------------------------------------------------------- blocks of seeds
+def test_a_seeds_initial_weights_are_its_own_in_a_block():
+    """Block [5, 6, 7] vs [6] alone: seed 6's weights, temperature and Adam states are the same
+    whatever its block mates."""
+    spaces = env_spaces("Pendulum-v1")
+    config = tiny_config("a-sac", delay=3)
+    block, alone = a_sac.build(config, spaces, (5, 6, 7)), a_sac.build(config, spaces, (6,))
+    got, want = seed_slices(block, 1), seed_slices(alone, 0)
+    assert got.keys() == want.keys() and all(torch.equal(got[n], want[n]) for n in want)
+    assert not torch.equal(got["critic.net.0.weight"], seed_slices(block, 0)["critic.net.0.weight"])
+
+
+@pytest.mark.parametrize("actor_every", [1, 2])
+def test_block_update_equals_single_seed_updates(actor_every):
+    """A K = 3 block updated on its per-seed batches = three single-seed agents on theirs."""
+    config = value_config("a-sac", delay=3, hidden=(8, 8), actor_every=actor_every)
+    check_block_equals_singles(a_sac, config, aux_delay=None)
+
+
+def test_a_block_trial_trains_each_seed_as_alone():
+    """Through the trial loop (envs, replay, acting, updates): seed 6 of the block [5, 6, 7]
+    gets the evaluations and metrics of seed 6 run alone."""
+    config = TrialConfig(algo="a-sac", env="Pendulum-v1", delay=2, seed=0, total_steps=120,
+                         eval_interval=60, eval_episodes=1,
+                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20})
+    block, (alone,) = run_trial(config, seeds=(5, 6, 7)), run_trial(config, seeds=(6,))
+    for got, want in zip(block[1], alone, strict=True):
+        assert got.return_mean == pytest.approx(want.return_mean, rel=1e-4)
+        assert got.metrics == pytest.approx(want.metrics, rel=1e-4)
+    assert block[0][-1].return_mean != block[1][-1].return_mean
+
+
+def test_state_dict_round_trip_of_a_block_resumes_exactly():
+    config = TrialConfig(algo="a-sac", env="Pendulum-v1", delay=2, seed=3, total_steps=40,
+                         eval_interval=100, eval_episodes=1,
+                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
+    seeds = (3, 4, 9)
+    trial = Trial(config, seeds)
+    trial.run()
+    state = copy.deepcopy(trial.agent.state_dict())  # as a checkpoint file would hold it
+    twin = a_sac.build(config, trial.spaces, seeds)
+    twin.load_state_dict(state)
+    x = np.stack([env.view(2) for env in trial.envs])
+    np.testing.assert_array_equal(trial.agent.act(x, None, explore=True),
+                                  twin.act(x, None, explore=True))
+    for _ in range(3):  # same replay, same RNGs → identical updates
+        trial.agent.update(trial.replay, 42)
+        twin.update(trial.replay, 42)
+    for k in range(len(seeds)):
+        got, want = seed_slices(twin, k), seed_slices(trial.agent, k)
+        assert all(torch.equal(got[n], want[n]) for n in want)
+    assert twin.metrics() == trial.agent.metrics()
+    trial.close()

@@ -1,4 +1,5 @@
-"""AD-SAC: one update by hand (both actors, both temperatures), views, behaviour rule, smoke."""
+"""AD-SAC: one update by hand (both actors, both temperatures), views, behaviour rule (with
+x^τ_t missing for some seeds of a block), a block of seeds against single seeds, smoke."""
 
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from tests.agents.sac_testing import (
     assert_grads,
     assert_params,
     batch_tensors_by_hand,
+    check_block_equals_singles,
     fix_sample,
     fixed_noise,
     grads,
@@ -34,6 +36,7 @@ from tests.agents.sac_testing import (
     loss_and_grads,
     params,
     polyak,
+    seed_slices,
     tiny_config,
     value_batch,
     value_config,
@@ -73,7 +76,7 @@ def test_one_update_by_hand(coin, monkeypatch):
     """
     agent = _value_agent()
     hand_set(agent)
-    agent.rng = FixedCoin(coin)
+    agent.coin = FixedCoin(coin)
     hp = agent.hp
     p0 = {name: params(getattr(agent, name)) for name in NETS}
     log_alpha0, log_aux_alpha0 = agent.alpha.log_alpha.item(), agent.aux_alpha.log_alpha.item()
@@ -81,7 +84,7 @@ def test_one_update_by_hand(coin, monkeypatch):
     assert alpha == pytest.approx(0.2) and aux_alpha == pytest.approx(AUX_ALPHA0)
     batch = value_batch(S, A, 3, 1)
     replay = FakeReplay(batch)
-    with fixed_noise(monkeypatch, agent.gen):
+    with fixed_noise(monkeypatch, agent.gens):
         agent.update(replay, 4)
     b = batch_tensors_by_hand(batch)
     x, xa, a, r = b["obs"], b["aux_obs"], b["action"], b["reward"]
@@ -101,7 +104,7 @@ def test_one_update_by_hand(coin, monkeypatch):
         return sum(((hand_q(p, h, xa, a) - y) ** 2).mean() for h in ("q1", "q2"))
 
     loss_q, g_q = loss_and_grads(p0["critic"], critic_loss)
-    assert agent.metrics()["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
+    assert agent.metrics()[0]["critic_loss"] == pytest.approx(loss_q, rel=1e-5)
     assert_grads(grads(agent.critic), g_q, "critic")
     q_after = adam_first_step(p0["critic"], g_q, hp.critic_lr)
     assert_params(params(agent.critic), q_after, "critic")
@@ -123,8 +126,8 @@ def test_one_update_by_hand(coin, monkeypatch):
     loss_pi, g_pi = loss_and_grads(p0[name], actor_loss)
     metric = "aux_actor_loss" if aux_step else "actor_loss"
     other_metric = "actor_loss" if aux_step else "aux_actor_loss"
-    assert agent.metrics()[metric] == pytest.approx(loss_pi, rel=1e-5)
-    assert other_metric not in agent.metrics()
+    assert agent.metrics()[0][metric] == pytest.approx(loss_pi, rel=1e-5)
+    assert other_metric not in agent.metrics()[0]
     assert_grads(grads(getattr(agent, name)), g_pi, name)
     assert_params(params(getattr(agent, name)), adam_first_step(p0[name], g_pi, hp.actor_lr),
                   name)
@@ -142,8 +145,8 @@ def test_one_update_by_hand(coin, monkeypatch):
     assert getattr(agent, lr_key).log_alpha.item() == pytest.approx(log_temp1, abs=1e-6)
     assert getattr(agent, other_key).log_alpha.item() == other_log0
     assert getattr(agent, other_key).log_alpha.grad is None
-    assert agent.metrics()[lr_key] == pytest.approx(math.exp(log_temp1), rel=1e-5)
-    assert agent.metrics()[other_key] == pytest.approx(math.exp(other_log0), rel=1e-6)
+    assert agent.metrics()[0][lr_key] == pytest.approx(math.exp(log_temp1), rel=1e-5)
+    assert agent.metrics()[0][other_key] == pytest.approx(math.exp(other_log0), rel=1e-6)
 
     assert_params(params(agent.critic_target), polyak(p0["critic_target"], q_after, hp.tau),
                   "critic_target")
@@ -153,14 +156,14 @@ def test_autotune_off_keeps_both_temperatures(monkeypatch):
     agent = _value_agent(autotune=False, init_alpha=0.35)
     hand_set(agent)  # α^τ = 0.7 by hand, α = 0.35
     for coin in (0.2, 0.8):
-        agent.rng = FixedCoin(coin)
-        with fixed_noise(monkeypatch, agent.gen):
+        agent.coin = FixedCoin(coin)
+        with fixed_noise(monkeypatch, agent.gens):
             agent.update(FakeReplay(value_batch(S, A, 3, 1)), 4)
     assert agent.alpha.log_alpha.item() == pytest.approx(math.log(0.35))
     assert agent.aux_alpha.log_alpha.item() == pytest.approx(math.log(AUX_ALPHA0))
     assert not agent.alpha_opt.state and not agent.aux_alpha_opt.state
-    assert agent.metrics()["alpha"] == pytest.approx(0.35)
-    assert agent.metrics()["aux_alpha"] == pytest.approx(AUX_ALPHA0)
+    assert agent.metrics()[0]["alpha"] == pytest.approx(0.35)
+    assert agent.metrics()[0]["aux_alpha"] == pytest.approx(AUX_ALPHA0)
 
 
 def test_critic_gets_no_gradient_from_the_policy_step():
@@ -183,9 +186,10 @@ def test_each_network_reads_its_own_view(delay, aux_delay):
     trial.run()
     agent = trial.agent
     actor_w, aux_w, critic_w = (widths_seen(m) for m in
-                                (agent.actor, agent.aux_actor, agent.critic.q1))
+                                (agent.actor, agent.aux_actor, agent.critic.net))
     agent.update(trial.replay, 14)  # even: critic and actor steps
-    agent.act(trial.env.view(delay), trial.env.view(aux_delay), explore=True)
+    env = trial.envs[0]
+    agent.act(env.view(delay)[None], env.view(aux_delay)[None], explore=True)
     assert set(actor_w) == {S + delay * A}
     assert set(aux_w) == {S + aux_delay * A}
     assert set(critic_w) == {S + aux_delay * A + A}
@@ -193,16 +197,16 @@ def test_each_network_reads_its_own_view(delay, aux_delay):
 
 
 def _linear_critic(agent, sign: float) -> None:
-    """Q_1 = Q_2 = sign · (a + 1): only the action input matters."""
+    """Q_1 = Q_2 = sign · (a + 1) for every seed: only the action input matters."""
+    net = agent.critic.net  # members: Q_1 of each seed, then Q_2 of each seed
     with torch.no_grad():
-        for q in (agent.critic.q1, agent.critic.q2):
-            for p in q.parameters():
-                p.zero_()
-            q[0].weight[0, -1] = 1.0
-            q[0].bias[0] = 1.0
-            q[2].weight[0, 0] = 1.0
-            q[2].bias[0] = 1.0
-            q[4].weight[0, 0] = sign
+        for p in net.parameters():
+            p.zero_()
+        net[0].weight[:, -1, 0] = 1.0  # (2K, D + A, hidden): the action's weight on unit 0
+        net[0].bias[:, 0, 0] = 1.0
+        net[2].weight[:, 0, 0] = 1.0
+        net[2].bias[:, 0, 0] = 1.0
+        net[4].weight[:, 0, 0] = sign
 
 
 @pytest.mark.parametrize(("behavior", "sign", "expected"),
@@ -216,25 +220,108 @@ def test_behaviour_rule_keeps_the_lower_valued_action(behavior, sign, expected):
     fix_sample(agent.actor, 0.5, 0.0)
     fix_sample(agent.aux_actor, -0.5, 0.0)
     _linear_critic(agent, sign)
-    a = agent.act(np.zeros(S + 3 * A, np.float32), np.zeros(S + A, np.float32), explore=True)
-    assert a.dtype == np.float32 and a.shape == (A,)
-    assert a[0] == pytest.approx(expected)
+    a = agent.act(np.zeros((1, S + 3 * A), np.float32), np.zeros((1, S + A), np.float32),
+                  explore=True)
+    assert a.dtype == np.float32 and a.shape == (1, A)
+    assert a[0, 0] == pytest.approx(expected)
+
+
+def _block(seeds=(5, 6, 7), **kw):
+    config = tiny_config("ad-sac", delay=3, aux_delay=1, **kw)
+    return ad_sac.build(config, env_spaces("Pendulum-v1"), seeds)
+
+
+def test_behaviour_rule_per_seed_acts_with_pi_where_x_aux_has_not_arrived():
+    """Rows of x_aux that are all NaN: x^τ_t has not arrived for that seed (random delays);
+    it acts with π(x_t) alone, the others keep the paper's rule, nothing turns NaN."""
+    agent = _block()
+    agent.step = 100
+    fix_sample(agent.actor, 0.5, 0.0)
+    fix_sample(agent.aux_actor, -0.5, 0.0)
+    _linear_critic(agent, 1.0)  # the rule keeps the lower-valued a^τ = −0.5 where it can
+    x = np.zeros((3, S + 3 * A), np.float32)
+    x_aux = np.zeros((3, S + A), np.float32)
+    x_aux[1] = np.nan
+    a = agent.act(x, x_aux, explore=True)
+    assert a.shape == (3, A) and np.isfinite(a).all()
+    np.testing.assert_allclose(a[:, 0], [-0.5, 0.5, -0.5])
+    x_aux[:] = np.nan  # none arrived: π for every seed
+    np.testing.assert_allclose(agent.act(x, x_aux, explore=True)[:, 0], [0.5, 0.5, 0.5])
+
+
+def test_missing_x_aux_draws_the_same_noise_as_the_seed_alone():
+    """A seed whose x^τ_t has not arrived draws no π^τ noise, in a block as alone; the block's
+    actions are the seeds' actions alone."""
+    seeds = (5, 6, 7)
+    block = _block(seeds)
+    singles = [_block((s,)) for s in seeds]
+    rng = np.random.default_rng(0)
+    for agent in (block, *singles):
+        agent.step = 100
+    for missing in ([1], [0, 2], [], [0, 1, 2]):
+        x = rng.normal(size=(3, S + 3 * A)).astype(np.float32)
+        x_aux = rng.normal(size=(3, S + A)).astype(np.float32)
+        x_aux[missing] = np.nan
+        actions = block.act(x, x_aux, explore=True)
+        for k, single in enumerate(singles):
+            np.testing.assert_allclose(actions[k], single.act(x[k:k + 1], x_aux[k:k + 1],
+                                                              explore=True)[0], rtol=1e-6)
+            assert torch.equal(block.gens[k].get_state(), single.gens[0].get_state())
+    # Sanity: a seed with x^τ_t draws twice (π, π^τ), one without once.
+    fresh = _block((6,))
+    fresh.step = 100
+    before = fresh.gens[0].get_state()
+    fresh.act(x[:1], np.full((1, S + A), np.nan, np.float32), explore=True)
+    once = fresh.gens[0].get_state()
+    fresh.gens[0].set_state(before)
+    fresh.act(x[:1], np.zeros((1, S + A), np.float32), explore=True)
+    assert not torch.equal(once, fresh.gens[0].get_state())
+
+
+def test_a_seeds_initial_weights_are_its_own_in_a_block():
+    """Block [5, 6, 7] vs [6] alone (and [7, 5]): seed 6's weights, temperatures and Adam
+    states are the same whatever its block mates."""
+    block, alone, other = _block((5, 6, 7)), _block((6,)), _block((7, 6))
+    for got in (seed_slices(block, 1), seed_slices(other, 1)):
+        want = seed_slices(alone, 0)
+        assert got.keys() == want.keys()
+        assert all(torch.equal(got[n], want[n]) for n in want)
+    assert not torch.equal(seed_slices(block, 0)["actor.body.0.weight"],
+                           seed_slices(block, 1)["actor.body.0.weight"])
+
+
+@pytest.mark.parametrize("actor_every", [1, 2])
+def test_block_update_equals_single_seed_updates(actor_every):
+    """One block of K = 3 seeds updated on its per-seed batches = three single-seed agents
+    updated on theirs (same coin sequence): parameters, Adam states, α, α^τ, metrics, noise."""
+    config = value_config("ad-sac", delay=3, aux_delay=1, hidden=(8, 8),
+                          actor_every=actor_every)
+    block, _ = check_block_equals_singles(ad_sac, config, aux_delay=1)
+    m = block.metrics()[0]
+    assert {"actor_loss", "aux_actor_loss", "alpha", "aux_alpha"} <= set(m)  # both branches
 
 
 def test_warm_up_is_uniform_and_touches_no_network():
-    agent = _agent()
+    agent = _block((5, 6, 7))
     calls = widths_seen(agent.actor) + widths_seen(agent.aux_actor)
-    actions = np.array([agent.act(np.zeros(S + 3 * A, np.float32), np.zeros(S + A, np.float32),
-                                  explore=True) for _ in range(200)])
+    actions = np.array([agent.act(np.zeros((3, S + 3 * A), np.float32),
+                                  np.zeros((3, S + A), np.float32), explore=True)
+                        for _ in range(200)])  # (200, K, A)
     assert calls == [] and actions.min() >= -2.0 and actions.max() <= 2.0
     assert actions.std() > 0.9  # uniform on [-2, 2] has std 1.15
+    assert not np.array_equal(actions[:, 0], actions[:, 1])  # each seed its own draws
+    alone = _block((6,))
+    np.testing.assert_array_equal(
+        actions[:, 1], [alone.act(np.zeros((1, S + 3 * A), np.float32), None,
+                                  explore=True)[0] for _ in range(200)])
 
 
 def test_evaluation_uses_the_delayed_actor_only():
     agent = _agent()
     aux_calls = widths_seen(agent.aux_actor)
-    x = np.linspace(-1, 1, S + 3 * A).astype(np.float32)
+    x = np.linspace(-1, 1, S + 3 * A).astype(np.float32)[None]
     a1, a2 = (agent.act(x, None, explore=False) for _ in range(2))
+    assert a1.shape == (1, A)
     expected = agent.actor.mode(torch.as_tensor(x)[None]).detach().numpy()[0]
     np.testing.assert_allclose(a1, expected, rtol=1e-6)
     np.testing.assert_array_equal(a1, a2)
@@ -245,22 +332,27 @@ def test_evaluation_uses_the_delayed_actor_only():
     assert aux_calls == []
 
 
-def test_state_dict_round_trip_resumes_exactly():
+def test_state_dict_round_trip_of_a_block_resumes_exactly():
     config = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=2, aux_delay=1, seed=3,
                          total_steps=40, eval_interval=100, eval_episodes=1,
                          hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
-    trial = Trial(config)
+    seeds = (3, 4, 9)
+    trial = Trial(config, seeds)
     trial.run()
     state = copy.deepcopy(trial.agent.state_dict())  # as a checkpoint file would hold it
-    twin = ad_sac.build(config, trial.spaces)
+    twin = ad_sac.build(config, trial.spaces, seeds)
     twin.load_state_dict(state)
-    x, xa = trial.env.view(2), trial.env.view(1)
+    x = np.stack([env.view(2) for env in trial.envs])
+    xa = np.stack([env.view(1) for env in trial.envs])
     np.testing.assert_array_equal(trial.agent.act(x, xa, explore=True),
                                   twin.act(x, xa, explore=True))
-    trial.agent.update(trial.replay, 42)  # same replay, same agent RNGs → identical update
-    twin.update(trial.replay, 42)
-    for p, q in zip(trial.agent.actor.parameters(), twin.actor.parameters(), strict=True):
-        assert torch.equal(p, q)
+    for _ in range(3):  # same replay, same agent RNGs and coin → identical updates
+        trial.agent.update(trial.replay, 42)
+        twin.update(trial.replay, 42)
+    for k in range(len(seeds)):
+        got, want = seed_slices(twin, k), seed_slices(trial.agent, k)
+        assert all(torch.equal(got[n], want[n]) for n in want)
+    assert twin.metrics() == trial.agent.metrics()
     trial.close()
 
 
@@ -271,7 +363,7 @@ SMOKE = {"learning_starts": 100, "batch_size": 32, "hidden": (32, 32)}
 def test_smoke_pendulum_is_reproducible():
     config = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=5, aux_delay=0, seed=1,
                          total_steps=200, eval_interval=100, eval_episodes=1, hparams=SMOKE)
-    first, second = run_trial(config), run_trial(config)
+    (first,), (second,) = run_trial(config), run_trial(config)
     assert [r.step for r in first] == [100, 200]
     assert [r.return_mean for r in first] == [r.return_mean for r in second]
     assert {"critic_loss", "q_mean", "alpha", "aux_alpha"} <= set(first[-1].metrics)
@@ -280,7 +372,7 @@ def test_smoke_pendulum_is_reproducible():
 def test_smoke_mujoco():
     config = TrialConfig(algo="ad-sac", env="InvertedPendulum-v4", delay=4, aux_delay=2, seed=1,
                          total_steps=200, eval_interval=200, eval_episodes=1, hparams=SMOKE)
-    (record,) = run_trial(config)
+    ((record,),) = run_trial(config)
     assert record.step == 200 and np.isfinite(record.return_mean)
     assert np.isfinite(record.metrics["critic_loss"])
 
@@ -304,13 +396,13 @@ def test_checkpoint_resume_through_the_trial(tmp_path):
                          hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20})
     saved = tmp_path / "ckpt"
 
-    def save_at_100(record, trial):
-        if record.step == 100:
+    def save_at_100(records, trial):
+        if records[0].step == 100:
             trial.save(saved)
 
-    run_trial(config, save_at_100)
-    restored = Trial.restore(config, saved)
+    run_trial(config, save_at_100, seeds=(4, 5))
+    restored = Trial.restore(config, saved, seeds=(4, 5))
     assert restored.step == 100 and restored.agent.step == 100
     records = restored.run()
-    assert [r.step for r in records] == [50, 100, 150]
+    assert [[r.step for r in mine] for mine in records] == [[50, 100, 150]] * 2
     restored.close()

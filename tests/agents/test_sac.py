@@ -28,9 +28,9 @@ def test_networks_read_the_true_state(delay):
                          hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
     trial = Trial(config)
     trial.run()
-    actor_w, critic_w = widths_seen(trial.agent.actor), widths_seen(trial.agent.critic.q1)
+    actor_w, critic_w = widths_seen(trial.agent.actor), widths_seen(trial.agent.critic.net)
     trial.agent.update(trial.replay, 14)
-    trial.agent.act(trial.env.view(trial.delay), None, explore=True)
+    trial.agent.act(trial.envs[0].view(trial.delay)[None], None, explore=True)
     assert set(actor_w) == {S}
     assert set(critic_w) == {S + A}
     trial.close()
@@ -41,7 +41,7 @@ def test_smoke(env, delay):
     config = TrialConfig(algo="sac", env=env, delay=delay, seed=2, total_steps=200,
                          eval_interval=200, eval_episodes=1,
                          hparams={"learning_starts": 100, "batch_size": 32, "hidden": (32, 32)})
-    (record,) = run_trial(config)
+    ((record,),) = run_trial(config)
     assert record.step == 200 and np.isfinite(record.return_mean)
     assert {"critic_loss", "q_mean", "actor_loss", "alpha"} <= set(record.metrics)
 
@@ -50,6 +50,6 @@ def test_runs_delay_free_whatever_the_tasks_delay():
     config = tiny_config("sac", delay=7)
     assert config.effective_delay == 0
     trial = Trial(config)
-    assert trial.env.observation_space.shape == (S,)
-    assert trial.agent.actor.body[0].in_features == S
+    assert trial.envs[0].observation_space.shape == (S,)
+    assert trial.agent.actor.body[0].weight.shape[1] == S  # (K, in, out)
     trial.close()

@@ -4,7 +4,8 @@ The issue's check: on a ~20k-step budget, ``sac`` and ``ad-sac`` clearly beat ``
 ``ad-sac`` with Δτ = 0 beats ``a-sac`` on the mean over 3 seeds. To fit a shared 2-core machine
 the networks are (128, 128) with batch 128 (the paper's defaults are (256, 256), 256); every
 other hyper-parameter is each algorithm's default (5k warm-up steps; n = 3 for ad-sac, n = 1 for
-sac and a-sac as in their source, docs/sac.md). The runs go two at a time.
+sac and a-sac as in their source, docs/sac.md). Each algorithm's 3 seeds train as one block
+(seed-stacked networks); the blocks go two at a time.
 Figures are printed (run with ``-s``) and written to ``$ADRL_LEARNING_OUT`` if set.
 """
 
@@ -30,28 +31,23 @@ RUNS = {  # name → (algo, aux_delay, hyper-parameter overrides)
 MARGIN = 500.0
 
 
-def _final_return(job: tuple[str, int]) -> float:
+def _final_returns(name: str) -> list[float]:
     import torch
 
     from adrl.config import TrialConfig
     from adrl.trial import run_trial
 
     torch.set_num_threads(1)
-    name, seed = job
     algo, aux, hp = RUNS[name]
-    config = TrialConfig(algo=algo, env=ENV, delay=DELAY, aux_delay=aux, seed=seed,
+    config = TrialConfig(algo=algo, env=ENV, delay=DELAY, aux_delay=aux, seed=SEEDS[0],
                          total_steps=STEPS, eval_interval=5_000, eval_episodes=10, hparams=hp)
-    return run_trial(config)[-1].return_mean
+    return [mine[-1].return_mean for mine in run_trial(config, seeds=SEEDS)]
 
 
 @pytest.fixture(scope="module")
 def returns() -> dict[str, list[float]]:
-    jobs = [(name, seed) for name in RUNS for seed in SEEDS]
     with ProcessPoolExecutor(max_workers=2) as pool:
-        finals = list(pool.map(_final_return, jobs))
-    out: dict[str, list[float]] = {name: [] for name in RUNS}
-    for (name, _), value in zip(jobs, finals, strict=True):
-        out[name].append(value)
+        out = dict(zip(RUNS, pool.map(_final_returns, RUNS), strict=True))
     for name, values in out.items():
         print(f"{name:10s} final return per seed {np.round(values, 1).tolist()} "
               f"mean {np.mean(values):.1f}")
