@@ -98,6 +98,7 @@ class TrajectoryReplay:
         self.total = np.zeros(k, np.int64)  # (K,) logical index of each seed's next row
         self._ep_t = np.zeros(k, np.int64)  # (K,) ep_step of each seed's next row
         self._kk = np.arange(k)[:, None]  # (K, 1) seed index for fancy indexing
+        self._one_hot = np.eye(max(spaces.action_dim, 1), dtype=np.float32)
 
     def seed(self, k: int) -> TrajectoryReplay:
         """Seed k's ring as a K = 1 replay sharing this block's memory (for per-seed
@@ -110,6 +111,7 @@ class TrajectoryReplay:
         view.total = self.total[k:k + 1]
         view._ep_t = self._ep_t[k:k + 1]
         view._kk = np.zeros((1, 1), np.int64)
+        view._one_hot = self._one_hot
         return view
 
     # ----------------------------------------------------------------------------- writing
@@ -196,9 +198,9 @@ class TrajectoryReplay:
         in_episode = offsets >= -back[..., None]  # (K, B, k); False: "before the episode"
         acts = out[..., s_dim:].reshape(n_seeds, b, delay, a_dim)  # a view into out
         if self.spaces.discrete:
-            acts.fill(0.0)
-            s, i, j = np.nonzero(in_episode)
-            acts[s, i, j, self.actions[s, act_rows[s, i, j]]] = 1.0  # one-hot, in place
+            # One-hot rows gathered from a small identity table, zeroed before the episode.
+            np.multiply(self._one_hot[self.actions[kk[..., None], act_rows]],
+                        in_episode[..., None], out=acts)
         else:
             np.multiply(self.actions[kk[..., None], act_rows], in_episode[..., None], out=acts)
         return out
@@ -237,41 +239,47 @@ class TrajectoryReplay:
     def sample_rows(self, batch_size: int, n_step: int, rngs: Sequence[np.random.Generator]
                     ) -> tuple[np.ndarray, np.ndarray]:
         """Uniformly sample sampleable rows of every seed, each seed from its own generator
-        (rejection sampling, vectorised per seed), so a seed draws the same rows alone or in
-        any block.
+        (rejection sampling), so a seed draws the same rows alone or in any block.
+
+        Every seed draws its candidates from its generator; the candidates of all seeds are
+        checked in one vectorised pass, and a seed keeps its first B valid ones. The few
+        seeds left short draw more rounds, exactly as they would alone.
 
         Returns:
             rows: (K, B) logical indices. m: (K, B) look-ahead lengths.
         """
         if len(rngs) != self.n_seeds:
             raise ValueError(f"{len(rngs)} generators for {self.n_seeds} seeds")
-        rows_k, m_k = [], []
-        for k, rng in enumerate(rngs):
-            rows, m = self.seed(k)._sample_seed_rows(batch_size, n_step, rng)
-            rows_k.append(rows)
-            m_k.append(m)
-        return np.stack(rows_k), np.stack(m_k)
-
-    def _sample_seed_rows(self, batch_size: int, n_step: int, rng: np.random.Generator
-                          ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`sample_rows` of a K = 1 replay: rows (B,), m (B,)."""
-        total, oldest = int(self.total[0]), int(self.oldest[0])
-        if total == 0:
+        if (self.total == 0).any():
             raise ValueError("cannot sample from an empty replay")
-        rows_out: list[np.ndarray] = []
-        m_out: list[np.ndarray] = []
-        have = 0
-        for _ in range(100):
-            # Few rows are unsampleable (end rows, the newest n, the oldest windows): a small
-            # surplus of candidates almost always fills the batch in one round.
-            cand = rng.integers(oldest, total, size=batch_size + batch_size // 4 + 8)
-            valid, m = self._lookahead(cand[None], n_step)
+        # Few rows are unsampleable (end rows, the newest n, the oldest windows): a small
+        # surplus of candidates almost always fills the batch in one round.
+        size = batch_size + batch_size // 4 + 8
+        cand = np.stack([rng.integers(lo, hi, size=size)
+                         for rng, lo, hi in zip(rngs, self.oldest, self.total, strict=True)])
+        valid, m = self._lookahead(cand, n_step)  # (K, size)
+        first = np.argsort(~valid, axis=1, kind="stable")[:, :batch_size]  # valid ones, in order
+        rows = np.take_along_axis(cand, first, axis=1)
+        m_rows = np.take_along_axis(m, first, axis=1)
+        for k in np.flatnonzero(valid.sum(axis=1) < batch_size):  # rare: more rounds
+            got = self.seed(k)._more_rows(batch_size, n_step, rngs[k], cand[k][valid[k]],
+                                          m[k][valid[k]])
+            rows[k], m_rows[k] = got
+        return rows, m_rows
+
+    def _more_rows(self, batch_size: int, n_step: int, rng: np.random.Generator,
+                   rows: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Further rejection rounds of a K = 1 replay after a first round gave ``rows``."""
+        size = batch_size + batch_size // 4 + 8
+        rows_out, m_out, have = [rows], [m], len(rows)
+        for _ in range(99):
+            cand = rng.integers(int(self.oldest[0]), int(self.total[0]), size=size)
+            valid, mm = self._lookahead(cand[None], n_step)
             rows_out.append(cand[valid[0]])
-            m_out.append(m[0][valid[0]])
+            m_out.append(mm[0][valid[0]])
             have += int(valid.sum())
             if have >= batch_size:
-                rows = np.concatenate(rows_out)[:batch_size]
-                return rows, np.concatenate(m_out)[:batch_size]
+                return np.concatenate(rows_out)[:batch_size], np.concatenate(m_out)[:batch_size]
         raise ValueError("replay holds too few complete transitions to sample from")
 
     def batch(self, rows: np.ndarray, m: np.ndarray, *, delay: int, aux_delay: int | None,

@@ -172,25 +172,25 @@ class Trial:
         t0 = time.perf_counter()
         last_eval_time, last_eval_step = t0, self.step
         replay.cut_episode()  # fresh episodes start; no view may bridge into them
-        xs: list[np.ndarray] = []
-        states: list[np.ndarray] = []
+        # The block's current x_t, s_t and s_{t+1}, one row per seed, written in place.
+        xs = np.empty((k, *envs[0].observation_space.shape), np.float32)
+        states = np.empty((k, self.spaces.state_dim), np.float32)
+        next_states = np.empty_like(states)
         for i, env in enumerate(envs):
-            x, info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
-            xs.append(x)
-            states.append(info["state"])
+            xs[i], info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+            states[i] = info["state"]
+        aux_width = None if aux is None else envs[0].view_space(aux).shape[0]
         rewards = np.zeros(k, np.float32)
         terms, truncs = np.zeros(k, bool), np.zeros(k, bool)
         end = cfg.total_steps if stop_at is None else min(stop_at, cfg.total_steps)
         while self.step < end:
-            x_aux = None if aux is None else _aux_views(envs, aux)
-            actions = agent.act(np.stack(xs), x_aux, explore=True)
-            next_states = []
+            x_aux = None if aux_width is None else _aux_views(envs, aux, aux_width)
+            actions = agent.act(xs, x_aux, explore=True)
             for i, env in enumerate(envs):
-                xs[i], r, terms[i], truncs[i], info = env.step(actions[i])
-                rewards[i] = r
-                next_states.append(info["state"])
-            replay.add(np.stack(states), actions, rewards, terms, truncs, np.stack(next_states))
-            states = next_states
+                xs[i], rewards[i], terms[i], truncs[i], info = env.step(actions[i])
+                next_states[i] = info["state"]
+            replay.add(states, actions, rewards, terms, truncs, next_states)
+            states, next_states = next_states, states
             self.step += 1
             agent.update(replay, self.step)
             for i in np.flatnonzero(terms | truncs):
@@ -216,7 +216,10 @@ class Trial:
     def _episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
         """(K, eval_episodes) undiscounted returns of π; seed s's episode j is seeded by
         (s, "eval", j). The seeds' episodes run side by side; a seed whose episode ended
-        waits (its last observation is still passed to ``act``, its action unused)."""
+        waits (its last observation is still passed to ``act``, its action unused). An agent
+        may draw at evaluation (the random agent, AD-QL's ties, SAC's ``eval_sample``), so a
+        waiting seed's own generators are put back, when the episode ends for all, to where
+        its episode ended: every seed draws exactly what it would draw alone."""
         cfg = self.config
         k = len(self.seeds)
         returns = np.zeros((k, cfg.eval_episodes))
@@ -224,12 +227,18 @@ class Trial:
             xs = [env.reset(seed=derived_seed(s, _EVAL_SEED_TAG, j))[0]
                   for s, env in zip(self.seeds, envs, strict=True)]
             running = np.ones(k, bool)
+            parked: list[tuple[list[Any], list[Any]]] = []  # a finished seed's streams, states
             while running.any():
                 actions = self.agent.act(np.stack(xs), None, explore=False)
                 for i in np.flatnonzero(running):
                     xs[i], reward, terminated, truncated, _ = envs[i].step(actions[i])
                     returns[i, j] += float(reward)
                     running[i] = not (terminated or truncated)
+                    if not running[i] and running.any():
+                        streams = list(_seed_streams(self.agent, int(i), k))
+                        parked.append((streams, _stream_states(streams)))
+            for streams, states in parked:
+                _set_stream_states(streams, states)
         return returns
 
     def _side_episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
@@ -242,16 +251,11 @@ class Trial:
         put back afterwards.
         """
         streams = list(_random_streams(self.agent))
-        saved = [g.bit_generator.state if isinstance(g, np.random.Generator) else g.get_state()
-                 for g in streams]
+        saved = _stream_states(streams)
         try:
             return self._episodes(envs)
         finally:
-            for g, state in zip(streams, saved, strict=True):
-                if isinstance(g, np.random.Generator):
-                    g.bit_generator.state = state
-                else:
-                    g.set_state(state)
+            _set_stream_states(streams, saved)
 
     def _evaluate(self, wall_s: float, rate: float) -> list[EvalRecord]:
         cfg = self.config
@@ -343,13 +347,14 @@ class Trial:
             env.close()
 
 
-def _aux_views(envs: list[ObservationDelay], aux: int) -> np.ndarray:
+def _aux_views(envs: list[ObservationDelay], aux: int, width: int) -> np.ndarray:
     """(K, S + Δτ·A) x^τ_t of every seed; a row is NaN where s_{t−Δτ} has not arrived yet
     (random delays), which the AD agents read as "act on x_t alone" for that seed."""
-    views = [env.view(aux) for env in envs]
-    width = envs[0].view_space(aux).shape[0]
-    return np.stack([v if v is not None else np.full(width, np.nan, np.float32)
-                     for v in views])
+    out = np.empty((len(envs), width), np.float32)
+    for i, env in enumerate(envs):
+        view = env.view(aux)
+        out[i] = np.nan if view is None else view
+    return out
 
 
 def _random_streams(agent: object) -> Iterator[np.random.Generator | Any]:
@@ -363,6 +368,37 @@ def _random_streams(agent: object) -> Iterator[np.random.Generator | Any]:
                 yield item
             elif hasattr(item, "act") and hasattr(item, "update"):  # a per-seed sub-agent
                 yield from _random_streams(item)
+
+
+def _seed_streams(agent: object, k: int, n_seeds: int
+                  ) -> Iterator[np.random.Generator | Any]:
+    """The generators of seed k of a block of ``n_seeds`` an agent holds: item k of every
+    per-seed list of generators (``rngs``, ``gens``) and every stream of the k-th per-seed
+    sub-agent (:class:`~adrl.agents.per_seed.PerSeed`). Generators the block shares (a coin)
+    are not seed k's."""
+    import torch
+
+    for value in vars(agent).values():
+        if not isinstance(value, (list, tuple)) or len(value) != n_seeds:
+            continue
+        item = value[k]
+        if isinstance(item, (np.random.Generator, torch.Generator)):
+            yield item
+        elif hasattr(item, "act") and hasattr(item, "update"):
+            yield from _random_streams(item)
+
+
+def _stream_states(streams: Sequence[Any]) -> list[Any]:
+    return [g.bit_generator.state if isinstance(g, np.random.Generator) else g.get_state()
+            for g in streams]
+
+
+def _set_stream_states(streams: Sequence[Any], states: Sequence[Any]) -> None:
+    for g, state in zip(streams, states, strict=True):
+        if isinstance(g, np.random.Generator):
+            g.bit_generator.state = state
+        else:
+            g.set_state(state)
 
 
 def _device(device: Any) -> Any:

@@ -61,19 +61,20 @@ def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
     """Count the sweep and (optionally) time a short run of its first candidate."""
     trials = len(spec.groups) * spec.num_samples
     seed_runs = trials * len(spec.seeds)
-    # A trial runs its seeds in lockstep on one CPU, so its env steps per second (all seeds
-    # together) are one seed's: the probe's rate is the trial's, in the same unit as
-    # `env_steps` (steps summed over seeds).
+    # A trial runs its seed block as one batched agent on one worker: the probe times such a
+    # block and reports env steps per second summed over its seeds, the unit of `env_steps`.
     rate = probe_throughput(spec, probe_steps) if probe else None
     return Plan(len(spec.groups), trials, seed_runs, seed_runs * spec.budget.total_steps,
                 workers, rate)
 
 
 def probe_throughput(spec: SweepSpec, steps: int = 300) -> float:
-    """Training env steps per second of one seed of the first candidate, learning included.
+    """Training env steps per second (summed over the block's seeds) of the first
+    candidate's first seed block, learning included.
 
     Runs ``learning_starts`` warm-up steps, then ``steps`` timed steps (one evaluation
-    episode at the end is excluded from the timing).
+    episode at the end is excluded from the timing). The block is the race's first one
+    (``seeds_min`` seeds) or, without the race, all the spec's seeds.
     """
     from adrl.trial import Trial
 
@@ -82,7 +83,8 @@ def probe_throughput(spec: SweepSpec, steps: int = 300) -> float:
     starts = int(getattr(base.hparams, "learning_starts", 0))
     total = min(spec.budget.total_steps, starts + steps)
     config = base.replace(total_steps=total, eval_interval=total, eval_episodes=1)
-    trial = Trial(config)
+    block = spec.seeds[:spec.race.seeds_min] if spec.race is not None else spec.seeds
+    trial = Trial(config, block, spec.device)
     marks: list[tuple[int, float]] = []
 
     class _Clock:
@@ -100,7 +102,7 @@ def probe_throughput(spec: SweepSpec, steps: int = 300) -> float:
     if len(marks) < 2 or marks[-1][0] <= marks[0][0]:
         return float("nan")
     (s0, t0), (s1, t1) = marks[0], marks[-1]
-    return (s1 - s0) / max(t1 - t0, 1e-9)
+    return len(block) * (s1 - s0) / max(t1 - t0, 1e-9)
 
 
 def _hms(seconds: float) -> str:

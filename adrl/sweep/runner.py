@@ -230,7 +230,7 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
     root = store.tune_root(sweep_dir)
     exp_dir = root / group.key
     trainable = tune.with_resources(
-        tune.with_parameters(train_candidate, spec=spec, group=group), {"cpu": 1})
+        tune.with_parameters(train_candidate, spec=spec, group=group), dict(spec.resources))
     monitor.start_group(group)
     if tune.Tuner.can_restore(str(exp_dir)):
         print(f"[sweep] {group.key}: resuming from {exp_dir}", file=monitor.stream, flush=True)
@@ -304,7 +304,7 @@ def _run_race_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int
     ckpt_root = store.race_root(sweep_dir) / group.key
     trainable = tune.with_resources(
         tune.with_parameters(train_segment, spec=spec, group=group,
-                             ckpt_root=str(ckpt_root)), {"cpu": 1})
+                             ckpt_root=str(ckpt_root)), dict(spec.resources))
     monitor.start_group(group)
     failed = store.read_failed(ckpt_root)
     launched: set[Any] = set()  # the segments of the round just run

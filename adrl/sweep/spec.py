@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -63,6 +64,7 @@ _TOP_KEYS = {
     "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
     "checkpoint_every", "description", "score", "env_kwargs", "train_delay", "eval_delay",
+    "device", "resources",
 }
 _REQUIRED = ("algo", "envs", "delays")
 
@@ -134,6 +136,10 @@ class SweepSpec:
         race: the race's settings when ``pruner`` is ``race``.
         env_kwargs: env constructor arguments of every trial (e.g. a toy's ``q``).
         train_delay, eval_delay: "constant" or "random" (TrialConfig's fields).
+        device: where each trial's networks live: "auto", "cpu" or "cuda[:i]" (resolved on
+            the worker that runs the trial).
+        resources: what one trial (a candidate's seed block) asks Ray for, e.g.
+            ``{"cpu": 1, "gpu": 0.25}`` packs four trials on a GPU.
     """
 
     name: str
@@ -155,6 +161,8 @@ class SweepSpec:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     train_delay: str = "constant"
     eval_delay: str = "constant"
+    device: str = "cpu"
+    resources: Mapping[str, float] = field(default_factory=lambda: {"cpu": 1.0})
 
     @property
     def window(self) -> int:
@@ -184,6 +192,8 @@ class SweepSpec:
         out = dataclasses.asdict(self)
         out.pop("name")
         out.pop("checkpoint_every")  # changes when checkpoints are taken, not the results
+        out.pop("resources")  # where trials run, not what they compute
+        out.pop("device")
         return json.loads(json.dumps(out, default=str))
 
 
@@ -326,6 +336,8 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         env_kwargs=_env_kwargs(data.get("env_kwargs")),
         train_delay=str(data.get("train_delay", "constant")),
         eval_delay=str(data.get("eval_delay", "constant")),
+        device=_device(data.get("device", "cpu")),
+        resources=_resources(data.get("resources")),
     )
     check_trials(spec)
     from adrl.sweep.pruners import make_pruner
@@ -536,3 +548,33 @@ def _float_list(key: str, value: Any) -> list[float]:
         return [float(v) for v in _as_list(key, value)]
     except (TypeError, ValueError) as err:
         raise ConfigError(f"spec key {key!r} must be a list of numbers") from err
+
+
+def _device(value: Any) -> str:
+    """``device``: auto, cpu, cuda or cuda:N (checked for form here; availability is checked
+    on the worker, which may have a GPU the driver lacks)."""
+    text = str(value)
+    if text in ("auto", "cpu", "cuda") or (text.startswith("cuda:") and text[5:].isdigit()):
+        return text
+    raise ConfigError(f"spec key 'device'={value!r} must be auto, cpu, cuda or cuda:N")
+
+
+def _resources(value: Any) -> dict[str, float]:
+    """``resources``: {cpu: c, gpu: g} per trial; c > 0, g ≥ 0 (fractions pack trials)."""
+    if value is None:
+        return {"cpu": 1.0}
+    if not isinstance(value, Mapping) or set(value) - {"cpu", "gpu"}:
+        raise ConfigError(f"spec key 'resources'={value!r} must be a mapping with keys cpu "
+                          "and/or gpu, e.g. {cpu: 1, gpu: 0.25}")
+    out: dict[str, float] = {}
+    for key, low_ok in (("cpu", False), ("gpu", True)):
+        if key not in value:
+            continue
+        v = value[key]
+        if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                or v < 0 or (v == 0 and not low_ok)):
+            bound = ">= 0" if low_ok else "> 0"
+            raise ConfigError(f"spec key 'resources.{key}'={v!r} must be a number {bound}")
+        out[key] = float(v)
+    out.setdefault("cpu", 1.0)
+    return out

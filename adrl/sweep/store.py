@@ -164,14 +164,14 @@ def write_failed(group_root: Path, failed: set[Any]) -> None:
 
 
 def prune_checkpoints(group_root: Path) -> None:
-    """Keep only each seed's latest rung checkpoint (the race never goes back a rung).
+    """Keep only each seed block's latest rung checkpoint (the race never goes back a rung).
 
     Called only after a round finished completely, so every checkpoint the next round may
-    start from is the latest of its seed.
+    start from is the latest of its block.
     """
     import shutil
 
-    for seed_dir in group_root.glob("dt*/seed*"):
+    for seed_dir in group_root.glob("dt*/block*"):
         steps = sorted((int(p.name[4:]), p) for p in seed_dir.glob("step*")
                        if p.name[4:].isdigit())
         for _, path in steps[:-1]:

@@ -1,16 +1,17 @@
-"""The Ray Tune function trainable: one Δτ candidate, all its seeds, in lockstep.
+"""The Ray Tune function trainables: one Δτ candidate's seed block as one batched trial.
 
-A Tune trial is one *candidate* (Δτ plus any searched hyper-parameters). It runs
-:func:`adrl.trial.run_trial` once per seed, each in its own thread; every seed's evaluation
-sink waits at a barrier, so when all seeds have evaluated step s the trainable reports
+A Tune trial is one *candidate* (Δτ plus any searched hyper-parameters). Its seeds train as
+one block (:class:`adrl.trial.Trial` with ``seeds``): K envs in lockstep and one agent whose
+networks are stacked over the seeds, so when the block has evaluated step s the trainable
+reports
 
     score = mean over seeds of return_mean at s        (what the pruner and Optuna see)
     seeds = JSON list of the per-seed records         (what the results table stores)
 
-together with one checkpoint holding every seed's trial state. The seeds share one CPU (the
-threads interleave; each trial uses one torch thread), so a trial needs exactly one CPU and a
-pruning decision is always taken on all seeds at the same step. Resuming restores every seed
-from that checkpoint; the step counters agree because the checkpoint is taken at a barrier.
+together with one checkpoint of the block. A trial needs the resources of one block
+(``resources`` in the spec: 1 CPU by default, a GPU fraction where the spec asks for one) and
+a pruning decision is always taken on all seeds at the same step. Resuming restores the block
+from that checkpoint.
 """
 
 from __future__ import annotations
@@ -18,9 +19,8 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
-import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -47,131 +47,55 @@ def candidate_params(config: Mapping[str, Any]) -> tuple[int | None, dict[str, A
     return config.get("aux_delay"), extra
 
 
-class _Lockstep:
-    """Barriers that hold every seed at an evaluation until the reporter has read them all."""
-
-    def __init__(self, n: int):
-        self.arrive = threading.Barrier(n + 1)
-        self.leave = threading.Barrier(n + 1)
-        self.records: list[Any] = [None] * n
-        self.error: BaseException | None = None
-
-    def fail(self, err: BaseException) -> None:
-        if self.error is None:
-            self.error = err
-        self.arrive.abort()
-        self.leave.abort()
-
-    def wait(self, barrier: threading.Barrier) -> None:
-        try:
-            barrier.wait()
-        except threading.BrokenBarrierError:
-            if self.error is not None:
-                raise self.error from None
-            raise
-
-
 def candidate_id(aux: int | None) -> str:
     """A candidate's id in the results table and on disk (one id over all its seed blocks)."""
     return f"dt{'-' if aux is None else aux}"
-
-
-def _in_lockstep(n: int, names: list[str], run_seed: Callable[[int, Callable[[Any], None]], None],
-                 todo: list[int], report: Callable[[int, list[Any]], None]) -> None:
-    """Run ``run_seed(i, sink)`` for each of ``n`` seeds in its own thread, in lockstep.
-
-    Each seed hands every evaluation after its start to ``sink`` and waits there; once all
-    seeds have evaluated step s of ``todo``, ``report(s, records)`` runs (the seeds still held),
-    then they go on. An error in a seed thread surfaces here; a stop inside ``report``
-    (Tune ends a pruned session in ``tune.report``) releases the seed threads so none keeps
-    training in a reused actor.
-    """
-    lock = _Lockstep(n)
-
-    def seed_loop(i: int) -> None:
-        def sink(record: Any) -> None:
-            lock.records[i] = record
-            lock.wait(lock.arrive)
-            lock.wait(lock.leave)
-
-        try:
-            run_seed(i, sink)
-        except BaseException as err:  # surfaces in the reporting thread, which raises it
-            lock.fail(err)
-
-    threads = [threading.Thread(target=seed_loop, args=(i,), daemon=True, name=names[i])
-               for i in range(n)]
-    for t in threads:
-        t.start()
-    try:
-        for step in todo:
-            lock.wait(lock.arrive)  # every seed has evaluated `step` (and saved if due)
-            records = list(lock.records)
-            assert all(r.step == step for r in records), [r.step for r in records]
-            report(step, records)
-            lock.wait(lock.leave)
-    except BaseException as err:
-        lock.fail(err)
-        raise
-    for t in threads:
-        t.join()
-    if lock.error is not None:
-        raise lock.error
 
 
 def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) -> None:
     """Tune function trainable (see the module docstring)."""
     from ray import tune
 
-    from adrl.trial import run_trial
+    from adrl.trial import Trial
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     aux, extra = candidate_params(config)
-    configs = [spec.trial_config(group, aux, seed, extra) for seed in spec.seeds]
+    base = spec.trial_config(group, aux, spec.seeds[0], extra)
     work = Path(tempfile.mkdtemp(prefix="adrl-trial-"))
     try:
-        resume_dirs: list[Path | None] = [None] * len(configs)
         start = 0
         checkpoint = tune.get_checkpoint()
         if checkpoint is not None:
             with checkpoint.as_directory() as src:
                 shutil.copytree(src, work / "resume")
-            meta = json.loads((work / "resume" / "meta.json").read_text())
-            start = int(meta["step"])
-            resume_dirs = [work / "resume" / f"seed{s}" for s in spec.seeds]
+            start = int(json.loads((work / "resume" / "meta.json").read_text())["step"])
         todo = [s for s in eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
                 if s > start]
         if not todo:
             return
-        stage = work / "stage"
+        trial = (Trial.restore(base, work / "resume" / "block", spec.seeds, spec.device)
+                 if start else Trial(base, spec.seeds, spec.device))
 
-        def run_seed(i: int, sink: Callable[[Any], None]) -> None:
-            def on_eval(record: Any, trial: Any) -> None:
-                if record.step <= start:
-                    return
-                if _wants_checkpoint(record.step, todo, spec.checkpoint_every):
-                    trial.save(stage / f"seed{spec.seeds[i]}")
-                sink(record)
-
-            run_trial(configs[i], on_eval, resume_from=resume_dirs[i])
-
-        def report(step: int, records: list[Any]) -> None:
+        def on_eval(records: list[Any], trial: Trial) -> None:
+            step = records[0].step
             metrics = _metrics(step, records, spec.seeds)
             # Wall and CPU seconds of this trainable so far (benchmarks: overhead,
             # utilisation); a resumed trial counts from its restart.
             metrics["trial_wall_s"] = time.perf_counter() - t0
             metrics["trial_cpu_s"] = time.process_time() - cpu0
             if _wants_checkpoint(step, todo, spec.checkpoint_every):
-                (stage / "meta.json").write_text(json.dumps({"step": step}))
                 snapshot = work / f"ckpt{step}"
-                shutil.copytree(stage, snapshot)
+                trial.save(snapshot / "block")
+                (snapshot / "meta.json").write_text(json.dumps({"step": step}))
                 tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(snapshot)))
                 shutil.rmtree(snapshot, ignore_errors=True)
             else:
                 tune.report(metrics)
 
-        _in_lockstep(len(configs), [f"adrl-seed{s}" for s in spec.seeds], run_seed, todo,
-                     report)
+        try:
+            trial.run(on_eval)
+        finally:
+            trial.close()
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
@@ -200,58 +124,54 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
 
 
 # ---------------------------------------------------------------------------- race segments
-def segment_checkpoint(root: Path, aux: int | None, seed: int, step: int) -> Path:
-    """Where a race segment leaves a seed's trial state at a rung (``root``: the group's)."""
-    return Path(root) / candidate_id(aux) / f"seed{seed}" / f"step{step}"
+def segment_checkpoint(root: Path, aux: int | None, block: int, step: int) -> Path:
+    """Where a race segment leaves a seed block's trial state at a rung (``root``: the
+    group's): ``dt<Δτ>/block<b>/step<n>``."""
+    return Path(root) / candidate_id(aux) / f"block{block}" / f"step{step}"
 
 
 def train_segment(config: dict[str, Any], *, spec: SweepSpec, group: Group,
                   ckpt_root: str) -> None:
     """Tune function trainable of the race: one seed block of one candidate, rung to rung.
 
-    ``config["work"]`` holds ``aux_delay``, ``block``, ``seeds``, ``start`` and ``stop``. Each
-    seed restores its trial state saved at ``start`` (none at 0), trains to ``stop`` and, unless
-    ``stop`` is the budget, saves its state at ``stop`` *before* that evaluation is reported, so
-    a row in the results table at a rung step always has its checkpoint. A segment always
-    starts from a rung checkpoint (Tune checkpoints are not used: a retried or resumed segment
-    restarts from its rung), so every run of the race restores at the same steps and its
-    values do not depend on interruptions, retries or the worker count.
+    ``config["work"]`` holds ``aux_delay``, ``block``, ``seeds``, ``start`` and ``stop``. The
+    block restores its trial state saved at ``start`` (none at 0), trains to ``stop`` and,
+    unless ``stop`` is the budget, saves its state at ``stop`` *before* that evaluation is
+    reported, so a row in the results table at a rung step always has its checkpoint. A
+    segment always starts from a rung checkpoint (Tune checkpoints are not used: a retried or
+    resumed segment restarts from its rung), so every run of the race restores at the same
+    steps and its values do not depend on interruptions, retries or the worker count.
     """
     from ray import tune
 
-    from adrl.trial import run_trial
+    from adrl.trial import Trial
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     work = config["work"]
     aux, extra = candidate_params(config)
     seeds = tuple(int(s) for s in work["seeds"])
-    start, stop = int(work["start"]), int(work["stop"])
-    configs = [spec.trial_config(group, aux, seed, extra) for seed in seeds]
+    block, start, stop = int(work["block"]), int(work["start"]), int(work["stop"])
+    base = spec.trial_config(group, aux, seeds[0], extra)
     root = Path(ckpt_root)
-    resume = [segment_checkpoint(root, aux, s, start) if start > 0 else None for s in seeds]
-    for seed, path in zip(seeds, resume, strict=True):
-        if path is not None and not (path / "trial.pt").exists():
-            raise FileNotFoundError(f"race checkpoint of Δτ={aux} seed {seed} at step {start} "
-                                    f"is missing: {path}")
-    todo = [s for s in eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
-            if start < s <= stop]
+    resume = segment_checkpoint(root, aux, block, start) if start > 0 else None
+    if resume is not None and not (resume / "trial.pt").exists():
+        raise FileNotFoundError(f"race checkpoint of Δτ={aux} block {block} (seeds "
+                                f"{list(seeds)}) at step {start} is missing: {resume}")
     final = stop >= spec.budget.total_steps
+    trial = (Trial.restore(base, resume, seeds, spec.device) if resume is not None
+             else Trial(base, seeds, spec.device))
 
-    def run_seed(i: int, sink: Callable[[Any], None]) -> None:
-        def on_eval(record: Any, trial: Any) -> None:
-            if record.step <= start:
-                return
-            if record.step == stop and not final:
-                trial.save(segment_checkpoint(root, aux, seeds[i], stop))
-            sink(record)
-
-        run_trial(configs[i], on_eval, resume_from=resume[i], stop_at=stop)
-
-    def report(step: int, records: list[Any]) -> None:
+    def on_eval(records: list[Any], trial: Trial) -> None:
+        step = records[0].step
+        if step == stop and not final:
+            trial.save(segment_checkpoint(root, aux, block, stop))
         metrics = _metrics(step, records, seeds)
-        metrics.update(candidate=candidate_id(aux), aux_delay=aux, block=int(work["block"]),
+        metrics.update(candidate=candidate_id(aux), aux_delay=aux, block=block,
                        trial_wall_s=time.perf_counter() - t0,
                        trial_cpu_s=time.process_time() - cpu0)
         tune.report(metrics)
 
-    _in_lockstep(len(configs), [f"adrl-seed{s}" for s in seeds], run_seed, todo, report)
+    try:
+        trial.run(on_eval, stop_at=stop)
+    finally:
+        trial.close()
