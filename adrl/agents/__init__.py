@@ -1,20 +1,29 @@
 """Agents: one module per algorithm, found by its ``--algo`` name in :data:`adrl.algos.ALGOS`.
 
-Agents share functions (``adrl.agents.nets`` and friends), never a base class. Each agent module
-exposes:
+Agents share functions (``adrl.agents.nets`` and friends), never a base class. An agent is a
+*block* of K seeds (K = 1 for a single trial): the trial steps K envs in lockstep and the agent
+acts, learns and reports for all K at once. Torch agents stack their K networks on a leading
+seed axis (``nets.StackedLinear``), so the update math reads as for one seed with a leading K
+axis on every tensor. Each agent module exposes:
 
     Hyperparams                 frozen dataclass of the algorithm's hyper-parameters, with
                                 defaults and validation in ``__post_init__`` (ConfigError naming
                                 the field); may define ``learning_starts``.
-    build(config, spaces) -> Agent
+    BATCHED = True              build() takes the block (modules without it — the tabular
+                                learners — are built once per seed and run side by side by
+                                :class:`adrl.agents.per_seed.PerSeed`)
+    build(config, spaces, seeds=None, device=None) -> Agent
 
 and the returned agent object provides (duck-typed, see :class:`Agent`):
 
-    act(x, x_aux, *, explore) -> action      x: (S + Δ·A,) x_t; x_aux: (S + Δτ·A,) x^τ_t or None
+    act(x, x_aux, *, explore) -> actions     x: (K, S + Δ·A) x_t; x_aux: (K, S + Δτ·A) x^τ_t or
+                                             None (a NaN row: that seed's x^τ_t has not
+                                             arrived); returns (K,) ints or (K, A) floats
     update(replay, step) -> None             called after every env step; the agent keeps
                                              its own schedule (learning starts, train frequency)
-    metrics() -> dict[str, float]            latest losses etc., read at evaluation time
-    state_dict() / load_state_dict(d)        everything needed to resume (nets, optimisers, RNGs)
+    metrics() -> list[dict[str, float]]      per seed: latest losses etc., read at evaluation
+    state_dict() / load_state_dict(d)        everything needed to resume the block (nets,
+                                             optimisers, every seed's random streams)
 """
 
 from __future__ import annotations
@@ -29,11 +38,11 @@ from adrl.replay import TrajectoryReplay
 class Agent(Protocol):
     """What the trial runner calls; see the module docstring."""
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> Any: ...
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray: ...
 
     def update(self, replay: TrajectoryReplay, step: int) -> None: ...
 
-    def metrics(self) -> dict[str, float]: ...
+    def metrics(self) -> list[dict[str, float]]: ...
 
     def state_dict(self) -> dict[str, Any]: ...
 
