@@ -15,7 +15,7 @@ class Plan:
     Attributes:
         groups: (env, Δ, p, algo) groups = Optuna studies.
         trials: Tune trials (candidates) over all groups.
-        seed_runs: trials × seeds (each one a full ``run_trial``).
+        seed_runs: trials × seeds (each seed a full run, trained within its trial's block).
         env_steps: seed_runs × total_steps (training steps; evaluation excluded).
         workers: concurrent trials.
         steps_per_s: measured training env steps per second of one trial, summed over its

@@ -26,7 +26,7 @@ Soundness rules (see docs/sweep.md):
 
 * one study per (env, Δ, p, algo) group, so only like is compared with like;
 * one Optuna trial per Δτ *candidate*, whose intermediate value at step s is the **mean over
-  all its seeds** of the evaluation return at s (the trainable runs the seeds in lockstep) —
+  all its seeds** of the evaluation return at s (the trainable runs the seeds as one block) —
   the pruner never sees a single seed;
 * the reference candidate Δτ=0 (BPQL-equivalent) is never pruned, and no trial is pruned at
   its final evaluation (it has finished; pruning would only hide a result).
