@@ -90,10 +90,10 @@ def one_rep(seed: int, clock: Clock) -> dict[str, float]:
     timer = LoopTimer(clock)
     trial.run(progress=timer)  # type: ignore[arg-type]
     loop_rate = timer.rate
-    agent, replay, env = trial.agent, trial.replay, trial.env
+    agent, replay, env = trial.agent, trial.replay, trial.envs[0]
     hp = cfg.hparams
     x, _ = env.reset(seed=1)
-    x_aux = env.view(0)
+    x, x_aux = x[None], env.view(0)[None]  # a block of one seed
     t_act = _per_call(lambda: agent.act(x, x_aux, explore=True), 3000, clock)
     step = WARM + STEPS  # a train step (multiple of train_freq); not a target-copy step
     step += hp.train_freq if step % hp.target_update_freq == 0 else 0

@@ -30,7 +30,8 @@ def fill(replay: TrajectoryReplay, steps: int, rng: np.random.Generator) -> None
         nxt = rng.normal(size=sp.state_dim).astype(np.float32)
         action = rng.uniform(-1, 1, sp.action_dim).astype(np.float32)
         end = t % 1000 == 999
-        replay.add(state, action, float(rng.normal()), False, end, nxt)
+        replay.add(state[None], action[None], np.array([rng.normal()]), np.array([False]),
+                   np.array([end]), nxt[None])
         state = nxt
 
 
@@ -96,11 +97,11 @@ def main() -> bool:
     replay = TrajectoryReplay(CAPACITY, sp, max_delay=50)
     fill(replay, 20_000, rng)
     for _ in range(10):
-        replay.sample(256, delay=50, aux_delay=5, n_step=3, gamma=0.99, rng=rng)
+        replay.sample(256, delay=50, aux_delay=5, n_step=3, gamma=0.99, rngs=[rng])
     reps = 200
     t0 = time.perf_counter()
     for _ in range(reps):
-        replay.sample(256, delay=50, aux_delay=5, n_step=3, gamma=0.99, rng=rng)
+        replay.sample(256, delay=50, aux_delay=5, n_step=3, gamma=0.99, rngs=[rng])
     sample_s = (time.perf_counter() - t0) / reps
     update_s = sac_sized_update_seconds(sp.obs_dim(50), sp.action_dim)
     share = sample_s / update_s
