@@ -61,14 +61,14 @@ def test_env_kwargs_reach_the_env_and_are_checked_before_any_compute():
 
     cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
                       total_steps=100, env_kwargs={"q": 0.3})
-    trial = Trial(cfg)
-    assert trial.env.unwrapped.q == 0.3 and trial.eval_env.unwrapped.q == 0.3
+    trial = Trial(cfg, seeds=(0, 1))
+    assert [e.unwrapped.q for e in (*trial.envs, *trial.eval_envs)] == [0.3] * 4
     assert cfg.to_dict()["env_kwargs"] == {"q": 0.3}
     assert TrialConfig.from_dict(cfg.to_dict()) == cfg
     plain = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
                         total_steps=100)
     assert "env_kwargs" not in plain.to_dict()  # configs written before the field still match
-    assert Trial(plain).env.unwrapped.q == 0.1
+    assert Trial(plain).envs[0].unwrapped.q == 0.1
     with pytest.raises(ConfigError, match=r"env_kwargs .*'qq'"):
         TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
                     total_steps=100, env_kwargs={"qq": 0.3})

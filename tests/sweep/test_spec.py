@@ -125,3 +125,30 @@ def test_env_kwargs_reach_every_trial_config_and_the_identity():
         parse_spec({**_base(), "env_kwargs": {"qq": 0.3}})
     with pytest.raises(ConfigError, match="'env_kwargs' must map"):
         parse_spec({**_base(), "env_kwargs": [1]})
+
+
+def test_device_and_resources_default_parse_and_are_checked_naming_the_key():
+    spec = parse_spec(_base())
+    assert spec.device == "cpu" and dict(spec.resources) == {"cpu": 1.0}
+    spec = parse_spec(_base(device="cuda:0", resources={"cpu": 2, "gpu": 0.25}))
+    assert spec.device == "cuda:0" and dict(spec.resources) == {"cpu": 2.0, "gpu": 0.25}
+    assert dict(parse_spec(_base(resources={"gpu": 0.5})).resources) == {"cpu": 1.0, "gpu": 0.5}
+    for device in ("auto", "cpu", "cuda", "cuda:3"):  # checked for form only, not for a GPU
+        assert parse_spec(_base(device=device)).device == device
+    for bad, key in [({"device": "gpu"}, "'device'"), ({"device": "cuda:x"}, "'device'"),
+                     ({"resources": {"gpu": -1}}, "'resources.gpu'"),
+                     ({"resources": {"cpu": 0}}, "'resources.cpu'"),
+                     ({"resources": {"cpu": True}}, "'resources.cpu'"),
+                     ({"resources": {"gpu": "half"}}, "'resources.gpu'"),
+                     ({"resources": {"tpu": 1}}, "'resources'"),
+                     ({"resources": [1, 0.5]}, "'resources'")]:
+        with pytest.raises(ConfigError, match=f"spec key {key}"):
+            parse_spec(_base(**bad))
+
+
+def test_device_and_resources_do_not_enter_the_identity():
+    """Where trials run is not what they compute: a sweep resumed on a GPU is the same sweep."""
+    a = parse_spec(_base())
+    b = parse_spec(_base(device="cuda", resources={"cpu": 2, "gpu": 0.25}))
+    assert b.identity() == a.identity()
+    assert "device" not in a.identity() and "resources" not in a.identity()

@@ -1,4 +1,5 @@
-"""The lockstep trainable, run in-process with ``tune.report`` captured (no Ray session)."""
+"""The block trainable (a candidate's seeds as one batched trial), run in-process with
+``tune.report`` captured (no Ray session)."""
 
 from __future__ import annotations
 
@@ -52,22 +53,33 @@ def test_metrics_are_seed_means():
     assert [s["seed"] for s in json.loads(m["seeds"])] == [4, 9]
 
 
-def test_seeds_report_together_and_match_solo_runs(tmp_path, monkeypatch):
+def test_seeds_report_together_and_match_a_direct_block_run(tmp_path, monkeypatch):
     spec = _spec()
     cap = _Capture(tmp_path)
     monkeypatch.setattr(ray.tune, "report", cap.report)
     monkeypatch.setattr(ray.tune, "get_checkpoint", cap.get_checkpoint)
     train_candidate({"aux_delay": 1}, spec=spec, group=spec.groups[0])
     assert [r["step"] for r in cap.reports] == [100, 200, 250]
-    # Lockstep changes nothing about a seed's own run: same returns as running it alone.
-    for seed in spec.seeds:
-        solo = run_trial(spec.trial_config(spec.groups[0], 1, seed))
-        got = [next(s for s in json.loads(r["seeds"]) if s["seed"] == seed)["return_mean"]
+    # The trainable changes nothing about the block's run: every seed's records are those of
+    # the block run directly, and (the tabular learners run per seed) of the seed alone.
+    config = spec.trial_config(spec.groups[0], 1, spec.seeds[0])
+    block = run_trial(config, seeds=spec.seeds)
+    for seed, mine in zip(spec.seeds, block, strict=True):
+        got = [next(s for s in json.loads(r["seeds"]) if s["seed"] == seed)
                for r in cap.reports]
-        assert got == [r.return_mean for r in solo]
+        assert [g["return_mean"] for g in got] == [r.return_mean for r in mine]
+        assert [g["return_std"] for g in got] == [r.return_std for r in mine]
+        assert [g["metrics"] for g in got] == [r.metrics for r in mine]
+        (solo,) = run_trial(spec.trial_config(spec.groups[0], 1, seed))
+        assert [r.return_mean for r in solo] == [r.return_mean for r in mine]
+    for report, step in zip(cap.reports, (100, 200, 250), strict=True):
+        recs = [mine[[100, 200, 250].index(step)] for mine in block]
+        expected = _metrics(step, recs, spec.seeds)
+        assert report["score"] == expected["score"] and report["env_steps"] == 2 * step
     ckpt = tmp_path / "step200"
     assert json.loads((ckpt / "meta.json").read_text()) == {"step": 200}
-    assert (ckpt / "seed4" / "trial.pt").exists() and (ckpt / "seed9" / "trial.pt").exists()
+    assert (ckpt / "block" / "trial.pt").exists()  # one checkpoint of the whole block
+    assert not (ckpt / "seed4").exists() and not (ckpt / "seed9").exists()
 
 
 def test_resume_from_a_checkpoint_reports_only_the_remaining_steps(tmp_path, monkeypatch):
@@ -86,22 +98,23 @@ def test_resume_from_a_checkpoint_reports_only_the_remaining_steps(tmp_path, mon
     assert [r["step"] for r in second.reports] == [200, 250]
 
 
-def test_a_seed_that_raises_fails_the_trial(tmp_path, monkeypatch):
+def test_a_seed_that_diverges_fails_the_trial(tmp_path, monkeypatch):
     spec = _spec()
     cap = _Capture(tmp_path)
     monkeypatch.setattr(ray.tune, "report", cap.report)
     monkeypatch.setattr(ray.tune, "get_checkpoint", cap.get_checkpoint)
     import adrl.trial
 
-    real = adrl.trial.run_trial
+    real = adrl.trial.build_agent
 
-    def flaky(config, on_eval=None, **kw):
-        if config.seed == 9:
-            raise DivergenceError("ad-ql diverged at step 1: non-finite ['td']")
-        return real(config, on_eval, **kw)
+    def flaky(config, spaces, seeds, device=None):
+        agent = real(config, spaces, seeds, device)
+        poisoned = agent.agents[list(seeds).index(9)]  # the tabular block: one per seed
+        poisoned.metrics = lambda: {"td_abs": float("nan")}
+        return agent
 
-    monkeypatch.setattr(adrl.trial, "run_trial", flaky)
-    with pytest.raises(DivergenceError, match="diverged"):
+    monkeypatch.setattr(adrl.trial, "build_agent", flaky)
+    with pytest.raises(DivergenceError, match="seed 9 diverged"):
         train_candidate({"aux_delay": 0}, spec=spec, group=spec.groups[0])
     assert cap.reports == []  # no half-seeded score ever reaches the pruner
 

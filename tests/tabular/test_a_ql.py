@@ -44,7 +44,7 @@ def test_learns_the_optimal_delayed_policy_on_the_stochastic_toy():
                       total_steps=12000, eval_interval=12000, eval_episodes=1)
     trial = Trial(cfg)
     trial.run()
-    q = trial.agent.q
+    q = trial.agent.agents[0].q  # the block's only seed (tabular learners: PerSeed)
     pol = so.policy_from_lookup(mdp, delay, lambda x: (
         int(np.argmax(q.rows[x.tobytes()])) if x.tobytes() in q.rows else None))
     got = so.start_value(mdp, so.policy_value(mdp, delay, pol, gamma=1.0, horizon=100))

@@ -63,19 +63,49 @@ def test_behaviour_rule_keeps_the_action_q_aux_values_lower():
 def test_smoke_and_reproducible():
     cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=3,
                       total_steps=1500, eval_interval=500, eval_episodes=2)
-    a, b = run_trial(cfg), run_trial(cfg)
+    (a,), (b,) = run_trial(cfg), run_trial(cfg)  # one seed: one list of records
     assert [r.return_mean for r in a] == [r.return_mean for r in b]
     assert a[-1].metrics["updates"] == 1500  # every transition learned from, exactly once
     assert a[-1].metrics["q_aux_states"] <= 2 * 4**3 + 2 * (4**2 + 4 + 1)
+
+
+def test_a_block_of_seeds_learns_each_seed_as_it_would_alone():
+    """The tabular learners do not batch: a block runs one learner per seed side by side
+    (PerSeed), each on its own ring of the block's replay, so a seed's records are its solo
+    run's, diagnostics included."""
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=4, aux_delay=2, seed=0,
+                      total_steps=900, eval_interval=300, eval_episodes=2)
+
+    def summary(records):
+        return [(r.step, r.return_mean, r.return_std, r.metrics) for r in records]
+
+    block = run_trial(cfg, seeds=(3, 4))
+    assert len(block) == 2
+    for seed, mine in zip((3, 4), block, strict=True):
+        (solo,) = run_trial(cfg.replace(seed=seed))
+        assert summary(mine) == summary(solo), seed
+    assert summary(block[0]) != summary(block[1])
 
 
 def test_checkpoint_resume_restores_the_tables(tmp_path):
     cfg = TrialConfig(algo="ad-ql", env="toy-stochastic", delay=3, aux_delay=1, seed=0,
                       total_steps=400, eval_interval=200, eval_episodes=1)
     trial = Trial(cfg)
-    trial.run(lambda rec, tr: tr.save(tmp_path / "ck") if rec.step == 200 else None)
+    saved: dict[str, dict[bytes, list[float]]] = {}
+
+    def save_at_200(recs, tr):
+        if recs[0].step == 200:
+            tr.save(tmp_path / "ck")
+            (agent,) = tr.agent.agents
+            saved.update(q={k: v.tolist() for k, v in agent.q.rows.items()},
+                         q_aux={k: v.tolist() for k, v in agent.q_aux.rows.items()})
+
+    trial.run(save_at_200)
     back = Trial.restore(cfg, tmp_path / "ck")
-    assert back.step == 200 and len(back.agent.q) > 0
+    (agent,) = back.agent.agents
+    assert back.step == 200 and len(agent.q) > 0
+    assert {k: v.tolist() for k, v in agent.q.rows.items()} == saved["q"]
+    assert {k: v.tolist() for k, v in agent.q_aux.rows.items()} == saved["q_aux"]
     back.run()
     assert back.step == 400
 
@@ -105,7 +135,7 @@ def test_learns_the_stochastic_fixed_point():
                           seed=0, total_steps=6000, eval_interval=6000, eval_episodes=1)
         trial = Trial(cfg)
         trial.run()
-        q = trial.agent.q
+        q = trial.agent.agents[0].q
         pol = so.policy_from_lookup(mdp, delay, lambda x, q=q: (
             int(np.argmax(q.rows[x.tobytes()])) if x.tobytes() in q.rows else None))
         got = so.start_value(mdp, so.policy_value(mdp, delay, pol, gamma=1.0, horizon=100))
@@ -129,7 +159,7 @@ def test_stochastic_delay10_learners_approach_the_solver():
                           total_steps=steps, eval_interval=steps, eval_episodes=1)
         trial = Trial(cfg)
         trial.run()
-        assert _exact_return(mdp, delay, trial.agent.q) >= 0.98 * 90.1, (algo, aux)
+        assert _exact_return(mdp, delay, trial.agent.agents[0].q) >= 0.98 * 90.1, (algo, aux)
 
 
 @pytest.mark.slow
@@ -145,7 +175,7 @@ def test_tradeoff_learners_reach_the_fixed_point_ranking():
                           total_steps=200_000, eval_interval=200_000, eval_episodes=1)
         trial = Trial(cfg)
         trial.run()
-        got[aux] = _exact_return(mdp, delay, trial.agent.q)
+        got[aux] = _exact_return(mdp, delay, trial.agent.agents[0].q)
     assert min(got[3], got[4]) > max(got[0], got[1], got[2]), got
 
 
@@ -214,7 +244,8 @@ def test_table_updates_per_env_step(monkeypatch, algo, aux):
                       total_steps=steps, eval_interval=steps, eval_episodes=1)
     trial = Trial(cfg)
     trial.run()
-    tables = [trial.agent.q] + ([trial.agent.q_aux] if aux is not None else [])
+    (agent,) = trial.agent.agents
+    tables = [agent.q] + ([agent.q_aux] if aux is not None else [])
     assert [counts.get(id(t), 0) for t in tables] == [steps] * len(tables)
     assert sum(counts.values()) == steps * len(tables)
-    assert trial.agent.updates == steps
+    assert agent.updates == steps

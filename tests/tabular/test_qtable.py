@@ -69,33 +69,52 @@ def test_epsilon_greedy_rate():
 @pytest.mark.parametrize(("env_id", "delay", "aux"), [("toy-tradeoff", 3, 1),
                                                        ("toy-deterministic", 2, 0)])
 def test_step_tracker_emits_every_transition_once_with_the_env_views(env_id, delay, aux):
-    """Ground truth straight from the env: (x_t, x^τ_t, a_t, r_t, x_{t+1}, x^τ_{t+1})."""
-    env = make_env(env_id, delay=delay, seed=0)
+    """Ground truth straight from the env: (x_t, x^τ_t, a_t, r_t, x_{t+1}, x^τ_{t+1}).
+
+    Two seeds step in lockstep into one block replay (K = 2); each seed's tracker reads its
+    own ring through ``replay.seed(k)``, as the tabular learners do inside a block."""
+    k = 2
+    envs = [make_env(env_id, delay=delay, seed=i) for i in range(k)]
     spaces = env_spaces(env_id)
-    replay = TrajectoryReplay(1024, spaces, delay)
-    tracker = StepTracker(delay, aux, gamma=0.9)
-    rng = np.random.default_rng(0)
-    truth, got = [], []
-    x, info = env.reset(seed=0)
-    state = info["state"]
+    replay = TrajectoryReplay(1024, spaces, delay, n_seeds=k)
+    trackers = [StepTracker(delay, aux, gamma=0.9) for _ in range(k)]
+    rngs = [np.random.default_rng(i) for i in range(k)]
+    truth: list[list[tuple]] = [[] for _ in range(k)]
+    got: list[list[tuple]] = [[] for _ in range(k)]
+    xs, states = [], []
+    for i, env in enumerate(envs):
+        x, info = env.reset(seed=i)
+        xs.append(x)
+        states.append(info["state"])
     for _ in range(250):  # 2.5 episodes
-        x_aux = env.view(aux)
-        a = int(rng.integers(spaces.n_actions))
-        tracker.observe(x, x_aux, a)
-        x2, r, term, trunc, info = env.step(a)
-        truth.append((x.tobytes(), x_aux.tobytes(), a, float(np.float32(r)), 0.0 if term else 0.9,
-                      x2.tobytes(), env.view(aux).tobytes()))
-        replay.add(state, a, float(r), term, trunc, info["state"])
-        state = info["state"]
-        got += [(t.x, t.x_aux, t.action, t.reward, t.cont, t.x_next, t.x_aux_next)
-                for t in tracker.collect(replay)]
-        x = x2
-        if term or trunc:
-            x, info = env.reset()
-            state = info["state"]
-    # every transition of a finished episode has been emitted, in order
-    assert got == truth[: len(got)] and len(got) >= len(truth) - 1
-    assert any(t[4] == 0.0 for t in truth) == (env_id == "toy-deterministic")
+        acts, rewards, terms, truncs, nexts = [], [], [], [], []
+        for i, env in enumerate(envs):
+            x_aux = env.view(aux)
+            a = int(rngs[i].integers(spaces.n_actions))
+            trackers[i].observe(xs[i], x_aux, a)
+            x2, r, term, trunc, info = env.step(a)
+            truth[i].append((xs[i].tobytes(), x_aux.tobytes(), a, float(np.float32(r)),
+                             0.0 if term else 0.9, x2.tobytes(), env.view(aux).tobytes()))
+            acts.append(a)
+            rewards.append(r)
+            terms.append(term)
+            truncs.append(trunc)
+            nexts.append(info["state"])
+            xs[i] = x2
+        replay.add(np.stack(states), np.array(acts), np.array(rewards, np.float32),
+                   np.array(terms), np.array(truncs), np.stack(nexts))
+        states = nexts
+        for i in range(k):
+            got[i] += [(t.x, t.x_aux, t.action, t.reward, t.cont, t.x_next, t.x_aux_next)
+                       for t in trackers[i].collect(replay.seed(i))]
+            if terms[i] or truncs[i]:
+                xs[i], info = envs[i].reset()
+                states[i] = info["state"]
+    for i in range(k):
+        # every transition of a finished episode has been emitted, in order
+        assert got[i] == truth[i][: len(got[i])] and len(got[i]) >= len(truth[i]) - 1
+        assert any(t[4] == 0.0 for t in truth[i]) == (env_id == "toy-deterministic")
+    assert got[0] != got[1]  # the seeds' own streams, not one seed's twice
 
 
 def test_step_tracker_skips_steps_it_did_not_see():
@@ -103,8 +122,10 @@ def test_step_tracker_skips_steps_it_did_not_see():
     replay = TrajectoryReplay(64, spaces, 2)
     tracker = StepTracker(2, None, gamma=0.9)
     s = np.eye(2, dtype=np.float32)[0]
-    replay.add(s, 1, 1.0, False, False, s)
+    no = np.array([False])
+    replay.add(s[None], np.array([1]), np.array([1.0]), no, no, s[None])
     assert tracker.collect(replay) == []  # no observe(): nothing to emit, no crash
     tracker.observe(np.zeros(10, np.float32), None, 3)
-    replay.add(s, 2, 1.0, False, False, s)  # the replay holds another action than observed
+    # the replay holds another action than observed
+    replay.add(s[None], np.array([2]), np.array([1.0]), no, no, s[None])
     assert tracker.collect(replay) == []
