@@ -108,9 +108,9 @@ class ASAC:
                                  init_generators(self.seeds, _Q2_TAG)).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.alpha = Temperature(hp.init_alpha, len(self.seeds)).to(self.device)
-        self.actor_opt = adam(self.actor.parameters(), hp.actor_lr)
-        self.critic_opt = adam(self.critic.parameters(), hp.critic_lr)
-        self.alpha_opt = adam(self.alpha.parameters(), hp.alpha_lr)
+        # π and α step together (sac_parts.adam_step), each at its own learning rate.
+        self.actor_opt = adam((self.actor, hp.actor_lr), (self.alpha, hp.alpha_lr))
+        self.critic_opt = adam((self.critic, hp.critic_lr))
         self.step = 0
         self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
 
@@ -154,10 +154,8 @@ class ASAC:
                 with frozen(self.critic):
                     a_new, logp = self.actor.sample(x, self.gens)
                     loss_pi = actor_loss(logp, self.critic.min_q(x, a_new), self.alpha.alpha)
-                    adam_step(self.actor_opt, loss_pi)
-                if hp.autotune:
-                    adam_step(self.alpha_opt,
-                              temperature_loss(self.alpha, logp, self.target_entropy))
+                    loss_alpha = temperature_loss(self.alpha, logp, self.target_entropy)
+                    adam_step(self.actor_opt, loss_pi + loss_alpha if hp.autotune else loss_pi)
             self._metrics.update(detached(actor_loss=loss_pi, alpha=self.alpha.alpha))
 
         soft_update(self.critic_target, self.critic, hp.tau)
@@ -174,7 +172,7 @@ class ASAC:
 
 
 _MODULES = ("actor", "critic", "critic_target", "alpha")
-_OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
+_OPTIMIZERS = ("actor_opt", "critic_opt")
 
 
 def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,

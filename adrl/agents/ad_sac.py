@@ -116,11 +116,10 @@ class ADSAC:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.alpha = Temperature(hp.init_alpha, k).to(self.device)
         self.aux_alpha = Temperature(hp.init_alpha, k).to(self.device)
-        self.actor_opt = adam(self.actor.parameters(), hp.actor_lr)
-        self.aux_actor_opt = adam(self.aux_actor.parameters(), hp.actor_lr)
-        self.critic_opt = adam(self.critic.parameters(), hp.critic_lr)
-        self.alpha_opt = adam(self.alpha.parameters(), hp.alpha_lr)
-        self.aux_alpha_opt = adam(self.aux_alpha.parameters(), hp.alpha_lr)
+        # Each actor steps together with its temperature (sac_parts.adam_step).
+        self.actor_opt = adam((self.actor, hp.actor_lr), (self.alpha, hp.alpha_lr))
+        self.aux_actor_opt = adam((self.aux_actor, hp.actor_lr), (self.aux_alpha, hp.alpha_lr))
+        self.critic_opt = adam((self.critic, hp.critic_lr))
         self.step = 0  # env steps seen by update(); act() reads it for the warm-up
         self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
 
@@ -193,19 +192,17 @@ class ADSAC:
                         a_new, logp = self.aux_actor.sample(xa, self.gens)
                         loss_pi = actor_loss(logp, self.critic.min_q(xa, a_new),
                                              self.aux_alpha.alpha)
-                        adam_step(self.aux_actor_opt, loss_pi)
-                        if hp.autotune:
-                            adam_step(self.aux_alpha_opt,
-                                      temperature_loss(self.aux_alpha, logp, self.target_entropy))
+                        loss_alpha = temperature_loss(self.aux_alpha, logp, self.target_entropy)
+                        adam_step(self.aux_actor_opt,
+                                  loss_pi + loss_alpha if hp.autotune else loss_pi)
                         self._metrics.update(detached(aux_actor_loss=loss_pi))
                     else:
                         a_new, logp = self.actor.sample(x, self.gens)
                         loss_pi = actor_loss(logp, self.critic.min_q(xa, a_new),
                                              self.alpha.alpha)
-                        adam_step(self.actor_opt, loss_pi)
-                        if hp.autotune:
-                            adam_step(self.alpha_opt,
-                                      temperature_loss(self.alpha, logp, self.target_entropy))
+                        loss_alpha = temperature_loss(self.alpha, logp, self.target_entropy)
+                        adam_step(self.actor_opt,
+                                  loss_pi + loss_alpha if hp.autotune else loss_pi)
                         self._metrics.update(detached(actor_loss=loss_pi))
             self._metrics.update(alpha=self.alpha.alpha, aux_alpha=self.aux_alpha.alpha)
 
@@ -224,7 +221,7 @@ class ADSAC:
 
 
 _MODULES = ("actor", "aux_actor", "critic", "critic_target", "alpha", "aux_alpha")
-_OPTIMIZERS = ("actor_opt", "aux_actor_opt", "critic_opt", "alpha_opt", "aux_alpha_opt")
+_OPTIMIZERS = ("actor_opt", "aux_actor_opt", "critic_opt")
 
 
 def build(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int] | None = None,

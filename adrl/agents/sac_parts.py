@@ -333,14 +333,22 @@ def frozen(module: nn.Module) -> Iterator[None]:
             p.requires_grad_(True)
 
 
-def adam(params: Iterator[nn.Parameter], lr: float) -> torch.optim.Adam:
-    """Adam over a module's stacked parameters (element-wise: K exact per-seed Adams); fused,
-    one kernel for all its tensors (several times cheaper than the per-tensor loop on a CPU)."""
-    return torch.optim.Adam(params, lr=lr, fused=True)
+def adam(*groups: tuple[nn.Module, float]) -> torch.optim.Adam:
+    """One Adam over the stacked parameters of (module, learning rate) groups — element-wise,
+    so K exact per-seed Adams; fused: one kernel for all its tensors (several times cheaper
+    than the per-tensor loop on a CPU)."""
+    return torch.optim.Adam([{"params": list(m.parameters()), "lr": lr} for m, lr in groups],
+                            fused=True)
 
 
 def adam_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
-    """zero_grad → backward of the seeds' summed losses (K,) → step."""
+    """zero_grad → backward of the seeds' summed losses (K,) → step.
+
+    A policy step passes L_π + J(α) to the one Adam of its actor and temperature: the two
+    losses share no parameter (α enters L_π detached, log π enters J(α) detached), so that is
+    exactly the two separate steps, with one backward and one optimiser call instead of two
+    (a temperature's own step cost ~0.35 ms of dispatch for K numbers). A parameter without a
+    gradient (log α when autotune is off) is left alone by Adam."""
     optimizer.zero_grad(set_to_none=True)
     loss.sum().backward()
     optimizer.step()

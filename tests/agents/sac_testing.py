@@ -430,26 +430,27 @@ def check_sac_update(agent: Any, p0: dict[str, dict[str, torch.Tensor]], b: dict
 # ------------------------------------------------------------------------- blocks of seeds
 def seed_slices(agent: Any, k: int) -> dict[str, torch.Tensor]:
     """Everything of seed k that a block agent stacks: every module's parameters (a twin
-    critic's members k and K + k, a temperature's entry k) and its optimiser's Adam moments and
-    step counts, by name."""
+    critic's members k and K + k, a temperature's entry k) and, for every parameter an
+    optimiser holds, its Adam moments and step count, by name."""
     n = len(agent.seeds)
     out: dict[str, torch.Tensor] = {}
+    where: dict[int, tuple[str, list[int]]] = {}  # id(parameter) → (its name, seed k's rows)
     for name, module in vars(agent).items():
         if not isinstance(module, (TanhGaussianActor, TwinCritic, Temperature)):
             continue
         members = [k, n + k] if isinstance(module, TwinCritic) else [k]
         for pname, p in module.named_parameters():
             out[f"{name}.{pname}"] = p.detach()[members].clone()
-        opt = getattr(agent, f"{name}_opt", None)
-        if opt is None:  # a target critic
+            where[id(p)] = (f"{name}.{pname}", members)
+    for opt_name, opt in vars(agent).items():
+        if not isinstance(opt, torch.optim.Optimizer):
             continue
-        for i, p in enumerate(opt.param_groups[0]["params"]):
-            state = opt.state.get(p, {})
-            for key in ("exp_avg", "exp_avg_sq"):
-                if key in state:
-                    out[f"{name}_opt.{i}.{key}"] = state[key][members].clone()
-            if "step" in state:
-                out[f"{name}_opt.{i}.step"] = torch.as_tensor(state["step"]).clone()
+        for group in opt.param_groups:
+            for p in group["params"]:
+                name, members = where[id(p)]
+                for key, value in opt.state.get(p, {}).items():
+                    out[f"{opt_name}[{name}].{key}"] = (
+                        value[members].clone() if key != "step" else value.clone())
     return out
 
 

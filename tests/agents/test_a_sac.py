@@ -74,7 +74,8 @@ def test_autotune_off_keeps_alpha_and_takes_no_temperature_step(monkeypatch):
     agent, _, _, log_alpha0, _ = _hand_update("a-sac", monkeypatch, autotune=False,
                                               init_alpha=0.35)
     assert agent.alpha.log_alpha.item() == log_alpha0 == pytest.approx(math.log(0.35))
-    assert agent.alpha.log_alpha.grad is None and not agent.alpha_opt.state
+    assert agent.alpha.log_alpha.grad is None
+    assert agent.alpha.log_alpha not in agent.actor_opt.state  # no Adam step taken
     assert agent.metrics()[0]["alpha"] == pytest.approx(0.35)
 
 

@@ -161,7 +161,9 @@ def test_autotune_off_keeps_both_temperatures(monkeypatch):
             agent.update(FakeReplay(value_batch(S, A, 3, 1)), 4)
     assert agent.alpha.log_alpha.item() == pytest.approx(math.log(0.35))
     assert agent.aux_alpha.log_alpha.item() == pytest.approx(math.log(AUX_ALPHA0))
-    assert not agent.alpha_opt.state and not agent.aux_alpha_opt.state
+    assert agent.alpha.log_alpha not in agent.actor_opt.state  # no Adam step taken
+    assert agent.aux_alpha.log_alpha not in agent.aux_actor_opt.state
+    assert agent.alpha.log_alpha.grad is None and agent.aux_alpha.log_alpha.grad is None
     assert agent.metrics()[0]["alpha"] == pytest.approx(0.35)
     assert agent.metrics()[0]["aux_alpha"] == pytest.approx(AUX_ALPHA0)
 

@@ -63,35 +63,31 @@ def test_cli_set_n_step_is_recorded(tmp_path):
     assert hparams["n_step"] == 3
 
 
-def _count_steps(agent, names):
-    counts = dict.fromkeys(names, 0)
-    for name in names:
-        opt = getattr(agent, name)
-        real = opt.step
-
-        def step(*args, _real=real, _name=name, **kwargs):
-            counts[_name] += 1
-            return _real(*args, **kwargs)
-
-        opt.step = step
-    return counts
-
-
 N_UPDATES = 100
 
 
-def _run(algo: str, module, names, aux: int | None, **hp):
+def _adam_steps(opt, params) -> int:
+    """The Adam steps taken on ``params`` (all the same count; 0 if never stepped)."""
+    steps = {int(opt.state[p]["step"]) if p in opt.state else 0 for p in params}
+    assert len(steps) == 1, steps
+    return steps.pop()
+
+
+def _run(algo: str, module, aux: int | None, **hp) -> dict[str, int]:
+    """Adam steps per network (and per temperature) over N_UPDATES updates."""
     config = TrialConfig(algo=algo, env="Pendulum-v1", delay=3, aux_delay=aux, seed=0,
                          total_steps=1000,
                          hparams={"hidden": (4,), "batch_size": 3, "learning_starts": 4, **hp})
     agent = module.build(config, env_spaces("Pendulum-v1"))
-    counts = _count_steps(agent, names)
     replay = FakeReplay(value_batch(S, A, agent.delay,
                                     aux if algo != "bpql" else 0))
     for step in range(0, 4 + N_UPDATES):  # 4 warm-up steps, then N_UPDATES updates
         agent.update(replay, step)
     assert len(replay.calls) == N_UPDATES
-    return counts
+    nets = [("critic", "critic_opt"), ("actor", "actor_opt"), ("alpha", "actor_opt"),
+            ("aux_actor", "aux_actor_opt"), ("aux_alpha", "aux_actor_opt")]
+    return {name: _adam_steps(getattr(agent, opt), list(getattr(agent, name).parameters()))
+            for name, opt in nets if hasattr(agent, name)}
 
 
 @pytest.mark.parametrize("actor_every", [1, 2])
@@ -99,22 +95,20 @@ def test_same_gradient_descent_for_every_method_and_half_the_actor_steps_for_pi(
     """Per env step after the warm-up: one critic step (both twins) for every method; one
     policy step for every method — a baseline's actor takes them all, AD-SAC splits them by a
     fair coin between π and π^τ, so π gets half; each temperature steps with its actor."""
-    ad = _run("ad-sac", ad_sac, ("critic_opt", "actor_opt", "aux_actor_opt", "alpha_opt",
-                                 "aux_alpha_opt"), 0, actor_every=actor_every)
-    baselines = {algo: _run(algo, module, ("critic_opt", "actor_opt", "alpha_opt"), None,
-                            actor_every=actor_every)
+    ad = _run("ad-sac", ad_sac, 0, actor_every=actor_every)
+    baselines = {algo: _run(algo, module, None, actor_every=actor_every)
                  for algo, module in (("a-sac", a_sac), ("sac", a_sac), ("bpql", bpql))}
     n = N_UPDATES
     for counts in baselines.values():
-        assert counts == {"critic_opt": n, "actor_opt": n, "alpha_opt": n}
-    assert ad["critic_opt"] == n
-    assert ad["actor_opt"] + ad["aux_actor_opt"] == n  # the same total of policy steps
-    assert 0.4 * n <= ad["actor_opt"] <= 0.6 * n  # π: about half a baseline actor's steps
-    assert ad["alpha_opt"] == ad["actor_opt"] and ad["aux_alpha_opt"] == ad["aux_actor_opt"]
+        assert counts == {"critic": n, "actor": n, "alpha": n}
+    assert ad["critic"] == n
+    assert ad["actor"] + ad["aux_actor"] == n  # the same total of policy steps
+    assert 0.4 * n <= ad["actor"] <= 0.6 * n  # π: about half a baseline actor's steps
+    assert ad["alpha"] == ad["actor"] and ad["aux_alpha"] == ad["aux_actor"]
 
 
 def test_autotune_off_takes_no_temperature_steps():
-    ad = _run("ad-sac", ad_sac, ("alpha_opt", "aux_alpha_opt", "actor_opt"), 0, autotune=False)
-    base = _run("bpql", bpql, ("alpha_opt", "actor_opt"), None, autotune=False)
-    assert ad["alpha_opt"] == ad["aux_alpha_opt"] == base["alpha_opt"] == 0
-    assert ad["actor_opt"] > 0 and base["actor_opt"] == N_UPDATES
+    ad = _run("ad-sac", ad_sac, 0, autotune=False)
+    base = _run("bpql", bpql, None, autotune=False)
+    assert ad["alpha"] == ad["aux_alpha"] == base["alpha"] == 0
+    assert ad["actor"] > 0 and base["actor"] == N_UPDATES
