@@ -131,6 +131,10 @@ class TrajectoryReplay:
             truncated: (K,) the episode was cut by a time limit (bootstrap from s_{t+1}).
             next_state: (K, S) encoded s_{t+1}.
         """
+        if np.shape(state) != (self.n_seeds, self.spaces.state_dim) or np.shape(reward) != (
+                self.n_seeds,):
+            raise ValueError(f"add takes one row per seed: state {np.shape(state)} and reward "
+                             f"{np.shape(reward)} for {self.n_seeds} seeds")
         kk = self._kk[:, 0]
         i = self.total % self.capacity
         self.states[kk, i] = state
@@ -261,7 +265,7 @@ class TrajectoryReplay:
         first = np.argsort(~valid, axis=1, kind="stable")[:, :batch_size]  # valid ones, in order
         rows = np.take_along_axis(cand, first, axis=1)
         m_rows = np.take_along_axis(m, first, axis=1)
-        for k in np.flatnonzero(valid.sum(axis=1) < batch_size):  # rare: more rounds
+        for k in np.flatnonzero(valid.sum(axis=1) < batch_size).tolist():  # rare: more rounds
             got = self.seed(k)._more_rows(batch_size, n_step, rngs[k], cand[k][valid[k]],
                                           m[k][valid[k]])
             rows[k], m_rows[k] = got

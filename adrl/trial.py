@@ -173,7 +173,7 @@ class Trial:
         last_eval_time, last_eval_step = t0, self.step
         replay.cut_episode()  # fresh episodes start; no view may bridge into them
         # The block's current x_t, s_t and s_{t+1}, one row per seed, written in place.
-        xs = np.empty((k, *envs[0].observation_space.shape), np.float32)
+        xs = np.empty((k, self.spaces.obs_dim(self.delay)), np.float32)
         states = np.empty((k, self.spaces.state_dim), np.float32)
         next_states = np.empty_like(states)
         for i, env in enumerate(envs):
@@ -184,7 +184,8 @@ class Trial:
         terms, truncs = np.zeros(k, bool), np.zeros(k, bool)
         end = cfg.total_steps if stop_at is None else min(stop_at, cfg.total_steps)
         while self.step < end:
-            x_aux = None if aux_width is None else _aux_views(envs, aux, aux_width)
+            x_aux = None if aux is None or aux_width is None else _aux_views(envs, aux,
+                                                                             aux_width)
             actions = agent.act(xs, x_aux, explore=True)
             for i, env in enumerate(envs):
                 xs[i], rewards[i], terms[i], truncs[i], info = env.step(actions[i])
@@ -193,7 +194,7 @@ class Trial:
             states, next_states = next_states, states
             self.step += 1
             agent.update(replay, self.step)
-            for i in np.flatnonzero(terms | truncs):
+            for i in np.flatnonzero(terms | truncs).tolist():
                 self.episodes[i] += 1
                 xs[i], info = envs[i].reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
                 states[i] = info["state"]
@@ -588,6 +589,13 @@ def train_in_dir(config: TrialConfig, out: str | Path, *,
     block = tuple(seeds) if seeds is not None else (config.seed,)
     dirs = [out] if seeds is None else [out / f"seed{s}" for s in block]
     configs = [replace(config, seed=s) for s in block]
+    # One checkpoint per directory: a single run and a block must not share one.
+    if seeds is None and any(out.glob("seed*/config.json")):
+        raise ConfigError(f"--out {out} holds a block of seeds (seed*/); choose another "
+                          "directory or pass --seeds")
+    if seeds is not None and (out / "config.json").exists():
+        raise ConfigError(f"--out {out} holds a single-seed run; choose another directory "
+                          "for a block of seeds")
     for d, cfg in zip(dirs, configs, strict=True):
         check_run_dir(d, cfg)
     from adrl.tb import TB_DIR, ScalarWriter

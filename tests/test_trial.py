@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from adrl.config import TrialConfig
+from adrl.errors import ConfigError
 from adrl.trial import Trial, run_trial
 
 
@@ -461,3 +462,18 @@ def test_cli_refuses_bad_seeds_and_devices_before_any_compute(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert flag in err and "error" in err
     assert not out.exists()
+
+
+def test_a_single_run_and_a_block_never_share_a_run_directory(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Each directory holds one checkpoint: a block refuses a single run's directory and a
+    single run refuses a block's, before any compute."""
+    from adrl.trial import train_in_dir
+
+    cfg = TrialConfig(algo="random", env="CartPole-v1", delay=1, seed=0, total_steps=20,
+                      eval_interval=20, eval_episodes=1)
+    train_in_dir(cfg, tmp_path / "one")
+    with pytest.raises(ConfigError, match="single-seed run"):
+        train_in_dir(cfg, tmp_path / "one", seeds=(0, 1))
+    train_in_dir(cfg, tmp_path / "block", seeds=(0, 1))
+    with pytest.raises(ConfigError, match="block of seeds"):
+        train_in_dir(cfg, tmp_path / "block")

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from adrl.agents.nets import as_tensor, mlp
+from adrl.agents.nets import StackedLinear, as_tensor, mlp
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TransitionBatch
 
@@ -274,10 +274,10 @@ class Actor:
         self.net = net
         first = next(net.parameters())
         self.device = first.device
-        self.layers = None
+        self.layers: list[tuple[np.ndarray, np.ndarray]] | None = None
         if first.device.type == "cpu":
             self.layers = [(m.weight.detach().numpy(), m.bias.detach().numpy())
-                           for m in net if hasattr(m, "weight")]
+                           for m in net if isinstance(m, StackedLinear)]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.layers is None:
