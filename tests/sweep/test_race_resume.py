@@ -164,24 +164,26 @@ class _Killed(Exception):
     pass
 
 
-def _segment(cfg: TrialConfig, root: Path, start: int, stop: int,
-             kill_at: int | None = None) -> tuple[list[float], Any]:
-    """What train_segment does for one seed: restore at ``start``, train, save at ``stop``."""
-    resume = segment_checkpoint(root, cfg.aux_delay, cfg.seed, start) if start else None
+def _segment(cfg: TrialConfig, seeds: tuple[int, ...], root: Path, start: int, stop: int,
+             kill_at: int | None = None) -> tuple[list[list[float]], Any]:
+    """What train_segment does for one seed block: restore at ``start``, train, save at
+    ``stop``."""
+    resume = segment_checkpoint(root, cfg.aux_delay, 0, start) if start else None
     final = stop >= cfg.total_steps
     out: dict[str, Any] = {}
 
-    def on_eval(record: Any, trial: Any) -> None:
-        if record.step == kill_at:
+    def on_eval(records: list[Any], trial: Any) -> None:
+        step = records[0].step
+        if step == kill_at:
             raise _Killed
-        if record.step == stop and not final:
-            trial.save(segment_checkpoint(root, cfg.aux_delay, cfg.seed, stop))
-        if record.step == stop:
+        if step == stop and not final:
+            trial.save(segment_checkpoint(root, cfg.aux_delay, 0, stop))
+        if step == stop:
             out["agent"] = copy.deepcopy(trial.agent.state_dict())
             out["replay"] = copy.deepcopy(trial.replay.state_dict())
 
-    records = run_trial(cfg, on_eval, resume_from=resume, stop_at=stop)
-    return [r.return_mean for r in records if r.step > start], out
+    records = run_trial(cfg, on_eval, resume_from=resume, stop_at=stop, seeds=seeds)
+    return [[r.return_mean for r in mine if r.step > start] for mine in records], out
 
 
 def _same(a: Any, b: Any, where: str = "") -> list[str]:
@@ -210,15 +212,17 @@ def test_rung_segments_continue_identically(tmp_path, family):
     replay (what a resumed race relies on; the table's returns alone may hide a difference)."""
     spec = parse_spec(FAMILIES[family])
     group = spec.groups[0]
-    cfg = spec.trial_config(group, group.aux_delays[-1], spec.seeds[1])
+    seeds = tuple(spec.seeds[:2])  # a seed block, restored as a whole
+    cfg = spec.trial_config(group, group.aux_delays[-1], seeds[0])
     rung, total = _rung_steps(FAMILIES[family])
     interval = spec.budget.eval_interval
-    a0, _ = _segment(cfg, tmp_path / "a", 0, rung)
-    a1, end_a = _segment(cfg, tmp_path / "a", rung, total)
+    a0, _ = _segment(cfg, seeds, tmp_path / "a", 0, rung)
+    a1, end_a = _segment(cfg, seeds, tmp_path / "a", rung, total)
     with pytest.raises(_Killed):  # killed after its first evaluation, before the rung
-        _segment(cfg, tmp_path / "b", 0, rung, kill_at=interval + interval * (rung > interval))
-    b0, _ = _segment(cfg, tmp_path / "b", 0, rung)
-    b1, end_b = _segment(cfg, tmp_path / "b", rung, total)
+        _segment(cfg, seeds, tmp_path / "b", 0, rung,
+                 kill_at=interval + interval * (rung > interval))
+    b0, _ = _segment(cfg, seeds, tmp_path / "b", 0, rung)
+    b1, end_b = _segment(cfg, seeds, tmp_path / "b", rung, total)
     assert (b0, b1) == (a0, a1)
     assert _same(end_a["agent"], end_b["agent"], "agent") == []
     assert _same(end_a["replay"], end_b["replay"], "replay") == []
