@@ -153,6 +153,73 @@ def versus_baseline(warm: int, steps: int) -> float | None:
     return ratio
 
 
+# ----------------------------------------------------------------------------- breakdown
+def sac_breakdown(warm: int, steps: int) -> dict[str, float]:
+    """CPU µs per env step of a single AD-SAC seed (HalfCheetah-v4, Δ=25) by part: env step,
+    act, replay sample, critic (target, loss, backward, Adam), actor (policy and temperature
+    steps, Polyak update). Timed by wrapping the trial's env, agent and replay methods and the
+    agent module's ``adam_step`` (which marks the end of the critic step)."""
+    from collections import Counter
+
+    from adrl.agents import ad_sac
+
+    total = warm + steps + 1
+    cfg = TrialConfig(algo="ad-sac", env="HalfCheetah-v4", delay=25, aux_delay=0, seed=0,
+                      total_steps=total, eval_interval=total, eval_episodes=1,
+                      hparams={"learning_starts": warm})
+    trial = Trial(cfg)
+    trial.run(stop_at=warm)
+    clock, acc = time.process_time, Counter[str]()
+    agent, replay, env = trial.agent, trial.replay, trial.envs[0]
+    marks: dict[str, float] = {}
+
+    def timed(obj: object, name: str, key: str) -> None:
+        inner = getattr(obj, name)
+
+        def call(*args: object, **kwargs: object) -> object:
+            t0 = clock()
+            out = inner(*args, **kwargs)
+            acc[key] += clock() - t0
+            return out
+
+        setattr(obj, name, call)
+
+    timed(env, "step", "env")
+    timed(agent, "act", "act")
+    timed(replay, "sample", "sample")
+    real_adam, real_update = ad_sac.adam_step, agent.update
+
+    def adam(optimizer: object, loss: object) -> None:
+        real_adam(optimizer, loss)  # type: ignore[arg-type]
+        if optimizer is getattr(agent, "critic_opt", None):
+            marks["critic_done"] = clock()
+
+    def update(replay_: object, step: int) -> None:
+        sample0, t0 = acc["sample"], clock()
+        marks.pop("critic_done", None)
+        real_update(replay_, step)  # type: ignore[arg-type]
+        t1 = clock()
+        done = marks.get("critic_done", t1)
+        acc["critic"] += done - t0 - (acc["sample"] - sample0)
+        acc["actor"] += t1 - done
+
+    ad_sac.adam_step = adam  # type: ignore[assignment]
+    agent.update = update  # type: ignore[method-assign]
+    try:
+        t0 = clock()
+        trial.run(stop_at=warm + steps)
+        whole = clock() - t0
+    finally:
+        ad_sac.adam_step = real_adam
+        trial.close()
+    parts = {k: acc[k] / steps * 1e6 for k in ("env", "act", "sample", "critic", "actor")}
+    parts["loop"] = whole / steps * 1e6 - sum(parts.values())
+    print("-- single AD-SAC seed, HalfCheetah-v4 Δ=25: CPU µs per env step — "
+          + ", ".join(f"{k} {v:.0f}" for k, v in parts.items())
+          + f" (total {whole / steps * 1e6:.0f})")
+    return parts
+
+
 # ----------------------------------------------------------------------------- memory
 _RSS_SCRIPT = """
 import resource, torch
@@ -195,6 +262,7 @@ def main() -> bool:
                          warm=300, steps=150 if QUICK else 400, hparams={})
     ok &= sac[3] / sac[1] >= 1.1
     print(f"   target: 3 seeds ≥ 1.1× ({sac[3] / sac[1]:.2f}×)")
+    sac_breakdown(warm=300, steps=150 if QUICK else 300)
     ratio = versus_baseline(warm=300, steps=150 if QUICK else 400)
     ok &= ratio is None or ratio >= 1.25
     ok &= peak_rss() < 5.0
