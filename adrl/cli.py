@@ -37,6 +37,7 @@ def _train(args: argparse.Namespace) -> int:
         env_kwargs=parse_env_kwargs(args.env_kwargs),
         train_delay=args.train_delay,
         eval_delay=args.eval_delay,
+        action_encoding=args.action_encoding,
     )
     # Imported late: the trial runner pulls in torch, which --help and bad flags don't need.
     from adrl.trial import Progress, train_in_dir
@@ -119,6 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "uniform in [1, Δ])")
     train.add_argument("--eval-delay", choices=("constant", "random"), default="constant",
                        help="random: every evaluation also runs under random delays")
+    train.add_argument("--action-encoding", choices=("onehot", "index"), default="onehot",
+                       help="discrete actions in the augmented state: one-hot (n slots) or "
+                            "their index (1 slot, as the AD-RL reference code; docs/dqn.md)")
     train.set_defaults(func=_train)
 
     report = sub.add_parser("report", help="write SWEEP_DIR/report (tables, plots, index.html)",
@@ -159,6 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="env constructor argument for every trial, e.g. q=0.3 (repeatable)")
     sw.add_argument("--train-delay", choices=("constant", "random"), default=None)
     sw.add_argument("--eval-delay", choices=("constant", "random"), default=None)
+    sw.add_argument("--action-encoding", choices=("onehot", "index"), default=None,
+                    help="discrete actions in the augmented state: onehot or index")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="fixed hyper-parameter override (repeatable)")
     sw.add_argument("--workers", type=int, default=None,

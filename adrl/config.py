@@ -14,6 +14,7 @@ from typing import Any
 
 from adrl.algos import ALGOS
 from adrl.errors import ConfigError, int_at_least
+from adrl.spaces import ACTION_ENCODINGS
 
 BEHAVIORS = ("paper", "delayed")
 # How the env delays observations (adrl.envs.RandomDelay: Δ with probability 0.9, else uniform
@@ -109,6 +110,9 @@ class TrialConfig:
             acts on the freshest arrived state; it still learns from the replay's Δ views).
         eval_delay: "constant", or "random": every evaluation also runs under random delays
             (same start states), stored beside the constant-delay returns.
+        action_encoding: how a Discrete action fills its slots of the augmented state:
+            "onehot" (n slots, the default) or "index" (one slot holding the index, as the
+            AD-RL reference code does; Discrete actions only). See docs/dqn.md.
     """
 
     algo: str
@@ -127,6 +131,7 @@ class TrialConfig:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     train_delay: str = "constant"
     eval_delay: str = "constant"
+    action_encoding: str = "onehot"
 
     def __post_init__(self) -> None:
         from adrl.envs import env_spaces
@@ -167,7 +172,13 @@ class TrialConfig:
                 f"aux_delay={self.aux_delay} is only used by AD algorithms; "
                 f"algo={self.algo} takes none"
             )
+        if self.action_encoding not in ACTION_ENCODINGS:
+            raise ConfigError(f"action_encoding={self.action_encoding!r} must be one of "
+                              f"{list(ACTION_ENCODINGS)}")
         spaces = env_spaces(self.env)  # raises ConfigError for unknown / unavailable ids
+        if self.action_encoding == "index" and not spaces.discrete:
+            raise ConfigError(f"action_encoding=index needs Discrete actions; env={self.env} "
+                              "has continuous actions (use onehot, which flattens them)")
         object.__setattr__(self, "env_kwargs", check_env_kwargs(self.env, self.env_kwargs))
         kind = "discrete" if spaces.discrete else "continuous"
         if kind not in spec.actions:
@@ -210,6 +221,8 @@ class TrialConfig:
         for name in ("train_delay", "eval_delay"):  # likewise for the default "constant"
             if out[name] == "constant":
                 del out[name]
+        if out["action_encoding"] == "onehot":  # likewise: earlier configs keep their identity
+            del out["action_encoding"]
         return out
 
     @classmethod

@@ -201,7 +201,12 @@ class TrajectoryReplay:
         act_rows = (rows[..., None] + offsets) % self.capacity  # (K, B, k)
         in_episode = offsets >= -back[..., None]  # (K, B, k); False: "before the episode"
         acts = out[..., s_dim:].reshape(n_seeds, b, delay, a_dim)  # a view into out
-        if self.spaces.discrete:
+        if self.spaces.discrete and self.spaces.action_encoding == "index":
+            # One slot per action holding its index (as ObservationDelay's "index" encoding);
+            # zero before the episode, like action 0.
+            np.multiply(self.actions[kk[..., None], act_rows][..., None],
+                        in_episode[..., None], out=acts)
+        elif self.spaces.discrete:
             # One-hot rows gathered from a small identity table, zeroed before the episode.
             np.multiply(self._one_hot[self.actions[kk[..., None], act_rows]],
                         in_episode[..., None], out=acts)

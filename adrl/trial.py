@@ -127,14 +127,15 @@ class Trial:
         self.configs = [replace(config, seed=s) for s in self.seeds]
         self.config = self.configs[0]
         _set_torch_threads(config.torch_threads)
-        self.spaces: EnvSpaces = env_spaces(config.env)
+        self.spaces: EnvSpaces = env_spaces(config.env, config.action_encoding)
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
         k = len(self.seeds)
 
         def envs(**kw: Any) -> list[ObservationDelay]:
             return [make_env(config.env, delay=self.delay, noise_p=config.noise, **kw,
-                             **config.env_kwargs) for _ in range(k)]
+                             action_encoding=config.action_encoding, **config.env_kwargs)
+                    for _ in range(k)]
 
         self.envs = envs(random_delay=config.train_delay == "random")
         self.eval_envs = envs()
@@ -530,12 +531,27 @@ def _hms(seconds: float) -> str:
 DELAY_SEMANTICS = {
     "observation": "x_t = concat(s_{t-D}, a_{t-D}, ..., a_{t-1}), actions oldest first, "
     "discrete actions one-hot",
+    "action_encoding": "onehot",
     "padding": "before D steps have passed the state slot holds s_0 and pre-episode action "
     "slots are zeros",
     "undelayed": "reward, terminated and truncated arrive undelayed",
     "action_noise": "with probability p the executed action is uniform; the intended one is "
     "stored",
 }
+
+
+def delay_semantics(config: TrialConfig) -> dict[str, str]:
+    """:data:`DELAY_SEMANTICS` as they hold for ``config`` (its action encoding)."""
+    if config.action_encoding == "onehot":
+        return dict(DELAY_SEMANTICS)
+    return {
+        **DELAY_SEMANTICS,
+        "observation": "x_t = concat(s_{t-D}, a_{t-D}, ..., a_{t-1}), actions oldest first, "
+        "discrete actions as their index (one slot each, float)",
+        "action_encoding": config.action_encoding,
+        "padding": DELAY_SEMANTICS["padding"] + " (with index encoding a zero pad reads as "
+        "action 0)",
+    }
 
 
 def check_run_dir(out: str | Path, config: TrialConfig) -> None:
@@ -565,7 +581,7 @@ def run_metadata(config: TrialConfig) -> dict[str, Any]:
         "config": _resolved(config),
         "effective_delay": config.effective_delay,
         "behavior": config.behavior,
-        "delay_semantics": DELAY_SEMANTICS,
+        "delay_semantics": delay_semantics(config),
         "provenance": provenance(),
     }
 

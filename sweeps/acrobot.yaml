@@ -6,6 +6,8 @@ envs: [Acrobot-v1]
 delays: [10]
 noises: [0.1]
 aux_delays: auto
+# Actions as 1-slot indices like the reference code (docs/dqn.md, "Action encoding": parity ablation).
+action_encoding: index
 profile: quick
 profiles:
   # CI: seconds per trial; nothing learns, it only exercises the plumbing.

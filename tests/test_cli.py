@@ -46,3 +46,23 @@ def test_bad_input_is_one_line_before_compute(tmp_path, capsys) -> None:
 def test_set_overrides_are_typed(tmp_path, capsys) -> None:
     assert train(tmp_path / "r", "--set", "learning_starts=abc") == 2
     assert "learning_starts='abc' must be of type int" in capsys.readouterr().err
+
+
+def test_train_with_index_action_encoding(tmp_path) -> None:
+    from adrl.config import TrialConfig
+    from adrl.trial import Trial
+
+    out = tmp_path / "run"
+    assert main(["train", "--algo", "ad-dqn", "--env", "Acrobot-v1", "--delay", "3",
+                 "--action-encoding", "index", "--steps", "300", "--eval-interval", "300",
+                 "--eval-episodes", "1", "--set", "learning_starts=100",
+                 "--set", "batch_size=8", "--set", "hidden=16",
+                 "--out", str(out), "--quiet"]) == 0
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["config"]["action_encoding"] == "index"
+    assert meta["delay_semantics"]["action_encoding"] == "index"
+    trial = Trial(TrialConfig.from_dict(meta["config"]))
+    assert trial.spaces.action_dim == 1 and trial.spaces.n_actions == 3
+    assert trial.envs[0].observation_space.shape == (6 + 3 * 1,)
+    weight = trial.agent.q.net[0].weight  # type: ignore[attr-defined]  # (K, in, out)
+    assert tuple(weight.shape) == (1, 6 + 3 * 1, 16)

@@ -79,3 +79,15 @@ def test_env_kwargs_reach_the_env_and_are_checked_before_any_compute():
         "q": 0.3, "horizon": 50, "gamma": 0.9}
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         parse_env_kwargs(["q"])
+
+
+def test_action_encoding_is_validated_and_enters_identity() -> None:
+    with pytest.raises(ConfigError, match="action_encoding=index needs Discrete actions"):
+        make(action_encoding="index")  # Pendulum-v1: Box actions
+    with pytest.raises(ConfigError, match="action_encoding='binary' must be one of"):
+        make(env="Acrobot-v1", action_encoding="binary")
+    onehot = make(env="Acrobot-v1")
+    index = make(env="Acrobot-v1", action_encoding="index")
+    assert "action_encoding" not in onehot.to_dict()  # default: earlier identities unchanged
+    assert index.to_dict()["action_encoding"] == "index" and index != onehot
+    assert TrialConfig.from_dict(index.to_dict()) == index

@@ -11,7 +11,10 @@ from adrl.spaces import EnvSpaces
 S = 2
 
 
-def spaces_for(discrete: bool) -> EnvSpaces:
+def spaces_for(discrete: bool, action_encoding: str = "onehot") -> EnvSpaces:
+    if discrete and action_encoding == "index":
+        return EnvSpaces(S, 1, True, 3, np.zeros(1, np.float32), np.full(1, 2, np.float32),
+                         action_encoding="index")
     if discrete:
         return EnvSpaces(S, 3, True, 3, np.zeros(3, np.float32), np.ones(3, np.float32))
     return EnvSpaces(S, 2, False, 0, -np.ones(2, np.float32), np.ones(2, np.float32))
@@ -67,6 +70,8 @@ def brute_view(log, row: int, delay: int, sp: EnvSpaces) -> np.ndarray:
     for j in range(row - delay, row):
         if j < start:
             slots.append(np.zeros(sp.action_dim, np.float32))
+        elif sp.discrete and sp.action_encoding == "index":
+            slots.append(np.array([log[j][3]], np.float32))
         elif sp.discrete:
             slots.append(np.eye(sp.n_actions, dtype=np.float32)[log[j][3]])
         else:
@@ -85,15 +90,16 @@ def brute_nstep(log, row: int, n: int, gamma: float):
     return ret, m, 0.0
 
 
-@pytest.mark.parametrize("discrete", [True, False])
+@pytest.mark.parametrize(("discrete", "encoding"),
+                         [(True, "onehot"), (True, "index"), (False, "onehot")])
 @pytest.mark.parametrize("seed", range(4))
-def test_sampled_views_match_brute_force(discrete: bool, seed: int) -> None:
+def test_sampled_views_match_brute_force(discrete: bool, encoding: str, seed: int) -> None:
     rng = np.random.default_rng(seed)
     delay = int(rng.integers(0, 9))
     aux = int(rng.integers(0, delay + 1))
     n = int(rng.integers(1, 5))
     gamma = 0.9
-    sp = spaces_for(discrete)
+    sp = spaces_for(discrete, encoding)
     capacity = 150
     replay = TrajectoryReplay(capacity, sp, max_delay=delay)
     log = fill(replay, 400, rng)  # wraps the ring more than twice
@@ -237,3 +243,32 @@ def test_a_block_is_its_seeds_side_by_side(discrete: bool) -> None:
     before = int(block.seed(1).total[0])
     block.add(*(np.stack([np.asarray(c[-1][f]) for c in calls]) for f in range(6)))
     assert int(block.seed(1).total[0]) == before + 1 + int(calls[1][-1][3] or calls[1][-1][4])
+
+
+@pytest.mark.parametrize("encoding", ["onehot", "index"])
+def test_replay_views_equal_the_wrappers_observations(encoding: str) -> None:
+    """The replay's vectorised views are the env wrapper's x_t and x^τ_t, row by row."""
+    from adrl.envs import env_spaces, make_env
+
+    delay, steps = 4, 30
+    sp = env_spaces("Acrobot-v1", encoding)
+    assert sp.action_encoding == encoding and sp.n_actions == 3
+    assert sp.action_dim == (1 if encoding == "index" else 3)
+    env = make_env("Acrobot-v1", delay=delay, seed=3, action_encoding=encoding)
+    _, info = env.reset(seed=3)
+    replay = TrajectoryReplay(64, sp, max_delay=delay)
+    rng = np.random.default_rng(0)
+    views = []  # views[t][k]: the wrapper's delay-k view at step t
+    state = info["state"]
+    for _ in range(steps):
+        views.append([env.view(k) for k in range(delay + 1)])
+        action = int(rng.integers(3))
+        _, reward, term, trunc, info = env.step(action)
+        add1(replay, state, action, float(reward), term, trunc, info["state"])
+        state = info["state"]
+        assert not (term or trunc)
+    rows = np.arange(steps)[None]
+    for k in range(delay + 1):
+        got = replay.view(rows, k)[0]
+        assert got.shape == (steps, sp.obs_dim(k))
+        np.testing.assert_array_equal(got, np.stack([v[k] for v in views]))

@@ -6,7 +6,13 @@ s_{t-Δ} and its own last Δ actions, so it acts on
     x_t = concat(s_{t-Δ}, a_{t-Δ}, a_{t-Δ+1}, ..., a_{t-1})        shape (S + Δ·A,)
 
 actions oldest first. S is the flat state size (a Discrete state is one-hot), A the flat action
-size (a Discrete action is one-hot, a Box action is flattened).
+size (a Box action is flattened; a Discrete action is one-hot, A = n, by default).
+
+Action encoding (``action_encoding``, Discrete actions only): "onehot" (default) gives each
+action n slots; "index" gives it one slot holding float(a - start) ∈ [0, n-1], as the AD-RL
+reference code does (docs/dqn.md, "Action encoding"). With "index" a pre-episode zero pad is
+indistinguishable from action 0 — the reference has the same ambiguity (its pads are random
+actions instead of zeros); with "onehot" a pad is the all-zero slot, which no action encodes.
 
 Padding rule (before Δ steps of the episode have passed, t < Δ): the state slot holds s_0 and
 the action slots of "before the episode" (a_{-Δ}, ..., a_{-1}) are zeros. So x_t always
@@ -28,6 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from adrl.errors import ConfigError
+from adrl.spaces import ACTION_ENCODINGS
 
 
 def _space_size(space: gym.Space[Any], what: str) -> int:
@@ -40,9 +47,27 @@ def _space_size(space: gym.Space[Any], what: str) -> int:
     )
 
 
-def _space_bounds(space: gym.Space[Any]) -> tuple[np.ndarray, np.ndarray]:
+def check_action_encoding(space: gym.Space[Any], action_encoding: str) -> str:
+    """``action_encoding`` if valid for an action ``space`` ("index" needs Discrete actions)."""
+    if action_encoding not in ACTION_ENCODINGS:
+        raise ConfigError(f"action_encoding={action_encoding!r} must be one of "
+                          f"{list(ACTION_ENCODINGS)}")
+    if action_encoding == "index" and not isinstance(space, spaces.Discrete):
+        raise ConfigError(f"action_encoding=index needs Discrete actions; the action space is "
+                          f"{space}")
+    return action_encoding
+
+
+def _action_size(space: gym.Space[Any], action_encoding: str) -> int:
+    return 1 if action_encoding == "index" else _space_size(space, "action")
+
+
+def _space_bounds(space: gym.Space[Any], action_encoding: str = "onehot"
+                  ) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(space, spaces.Discrete):
         n = int(space.n)
+        if action_encoding == "index":
+            return np.zeros(1, np.float32), np.full(1, n - 1, np.float32)
         return np.zeros(n, np.float32), np.ones(n, np.float32)
     assert isinstance(space, spaces.Box)
     return (
@@ -51,9 +76,12 @@ def _space_bounds(space: gym.Space[Any]) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def encode(space: gym.Space[Any], value: Any) -> np.ndarray:
-    """Flat float32 encoding of a value of ``space``: one-hot for Discrete, flattened for Box."""
+def encode(space: gym.Space[Any], value: Any, action_encoding: str = "onehot") -> np.ndarray:
+    """Flat float32 encoding of a value of ``space``: one-hot (or, with ``action_encoding``
+    "index", the 1-slot index value - start) for Discrete, flattened for Box."""
     if isinstance(space, spaces.Discrete):
+        if action_encoding == "index":
+            return np.array([int(value) - int(space.start)], np.float32)
         out = np.zeros(int(space.n), np.float32)
         out[int(value) - int(space.start)] = 1.0
         return out
@@ -66,22 +94,26 @@ class ObservationDelay(gym.Wrapper[np.ndarray, Any, Any, Any]):
     Args:
         env: any env with a Box or Discrete observation space and action space.
         delay: Δ ≥ 0. Δ = 0 gives the plain (flattened, float32) observation.
+        action_encoding: "onehot" or "index" (Discrete actions only; module docs).
 
     Attributes:
         delay: Δ.
         state_dim: S, flat size of one encoded state.
-        action_dim: A, flat size of one encoded action.
+        action_dim: A, flat size of one encoded action (1 with "index").
+        action_encoding: how a Discrete action fills its slot.
     """
 
-    def __init__(self, env: gym.Env[Any, Any], delay: int):
+    def __init__(self, env: gym.Env[Any, Any], delay: int, action_encoding: str = "onehot"):
         super().__init__(env)
         if int(delay) != delay or delay < 0:
             raise ConfigError(f"delay={delay} must be an integer >= 0")
         self.delay = int(delay)
         self.state_dim = _space_size(env.observation_space, "observation")
-        self.action_dim = _space_size(env.action_space, "action")
+        _space_size(env.action_space, "action")  # refuses unsupported action spaces
+        self.action_encoding = check_action_encoding(env.action_space, action_encoding)
+        self.action_dim = _action_size(env.action_space, action_encoding)
         self._state_low, self._state_high = _space_bounds(env.observation_space)
-        self._action_low, self._action_high = _space_bounds(env.action_space)
+        self._action_low, self._action_high = _space_bounds(env.action_space, action_encoding)
         self.observation_space = self.view_space(self.delay)
         # Ring-free history: row -1 is the newest. states[-(k+1)] = s_{t-k}, actions[-k:] =
         # a_{t-k..t-1}. Filled by reset() with the padding rule, shifted by one per step.
@@ -131,7 +163,7 @@ class ObservationDelay(gym.Wrapper[np.ndarray, Any, Any, Any]):
         s, reward, terminated, truncated, info = self.env.step(action)
         if self.delay > 0:
             self._actions[:-1] = self._actions[1:]
-            self._actions[-1] = encode(self.env.action_space, action)
+            self._actions[-1] = encode(self.env.action_space, action, self.action_encoding)
         self._states[:-1] = self._states[1:]
         self._states[-1] = encode(self.env.observation_space, s)
         self._t += 1
@@ -165,6 +197,7 @@ class RandomDelay(ObservationDelay):
         max_delay: the largest delay, ≥ 1.
         p_max: probability that a state has the largest delay.
         min_delay: smallest delay of the uniform part, 0 ≤ min_delay ≤ max_delay.
+        action_encoding: "onehot" or "index" (as in :class:`ObservationDelay`).
     """
 
     def __init__(
@@ -173,6 +206,7 @@ class RandomDelay(ObservationDelay):
         max_delay: int,
         p_max: float = 0.9,
         min_delay: int = 1,
+        action_encoding: str = "onehot",
     ):
         if max_delay < 1:
             raise ConfigError(f"max_delay={max_delay} must be >= 1")
@@ -180,7 +214,7 @@ class RandomDelay(ObservationDelay):
             raise ConfigError(f"p_max={p_max} must be in [0, 1]")
         if not 0 <= min_delay <= max_delay:
             raise ConfigError(f"min_delay={min_delay} must be in [0, max_delay={max_delay}]")
-        super().__init__(env, max_delay)
+        super().__init__(env, max_delay, action_encoding)
         self.p_max = float(p_max)
         self.min_delay = int(min_delay)
         # _delays[-(k+1)] is d_{t-k}, aligned with _states.

@@ -56,6 +56,7 @@ def make_env(
     noise_p: float = 0.0,
     seed: int | None = None,
     random_delay: bool = False,
+    action_encoding: str = "onehot",
     **env_kwargs: Any,
 ) -> ObservationDelay:
     """Build ObservationDelay(ActionNoise(gymnasium env)) and reset it once with ``seed``.
@@ -66,6 +67,7 @@ def make_env(
         noise_p: probability that the executed action is replaced by a uniform one.
         seed: seeds the first reset of the env, the noise and the delay draws.
         random_delay: use :class:`RandomDelay` (Δ with prob. 0.9, else uniform in [1, Δ]).
+        action_encoding: "onehot" or "index" (Discrete actions; see :mod:`adrl.envs.delay`).
         **env_kwargs: passed to ``gym.make``.
 
     Returns:
@@ -73,8 +75,9 @@ def make_env(
     """
     base = _gym_make(env_id, **env_kwargs)
     noisy = ActionNoise(base, noise_p)
-    env: ObservationDelay = RandomDelay(noisy, delay) if random_delay else ObservationDelay(
-        noisy, delay
+    env: ObservationDelay = (
+        RandomDelay(noisy, delay, action_encoding=action_encoding) if random_delay
+        else ObservationDelay(noisy, delay, action_encoding)
     )
     env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -82,15 +85,26 @@ def make_env(
 
 
 @lru_cache(maxsize=64)
-def env_spaces(env_id: str) -> EnvSpaces:
-    """Probe an env id once (cached) for its spaces; raises ConfigError if it can't be made."""
-    env = ObservationDelay(_gym_make(env_id), 0)
+def env_spaces(env_id: str, action_encoding: str = "onehot") -> EnvSpaces:
+    """Probe an env id once (cached per encoding) for its spaces.
+
+    Raises:
+        ConfigError: the id can't be made, or ``action_encoding`` is unknown or "index" for
+            an env without Discrete actions.
+    """
+    base = _gym_make(env_id)
+    try:
+        env = ObservationDelay(base, 0, action_encoding)
+    except ConfigError:
+        base.close()
+        raise
     try:
         act = env.action_space
         discrete = isinstance(act, spaces.Discrete)
-        if discrete:
+        if isinstance(act, spaces.Discrete):
             low = np.zeros(env.action_dim, np.float32)
-            high = np.ones(env.action_dim, np.float32)
+            high = (np.full(1, int(act.n) - 1, np.float32) if action_encoding == "index"
+                    else np.ones(env.action_dim, np.float32))
         else:
             assert isinstance(act, spaces.Box)
             low, high = act.low.reshape(-1), act.high.reshape(-1)
@@ -101,6 +115,7 @@ def env_spaces(env_id: str) -> EnvSpaces:
             n_actions=int(act.n) if isinstance(act, spaces.Discrete) else 0,
             action_low=low.astype(np.float32),
             action_high=high.astype(np.float32),
+            action_encoding=action_encoding,
         )
     finally:
         env.close()

@@ -75,6 +75,7 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
         "name": args.name,
         "train_delay": getattr(args, "train_delay", None),
         "eval_delay": getattr(args, "eval_delay", None),
+        "action_encoding": getattr(args, "action_encoding", None),
     }
     if args.pruner:
         out["pruner"] = {"type": args.pruner}

@@ -17,6 +17,7 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
     env_kwargs: {q: 0.3}      # env constructor arguments (e.g. a toy's parameters)
     eval_delay: random        # also evaluate under random delays (constant | random)
     train_delay: constant     # act on randomly delayed observations while training
+    action_encoding: index    # discrete actions in x_t: onehot (default) | index (1 slot)
     search:                   # optional: extra hyper-parameters searched by TPE
       lr: {type: loguniform, low: 1.0e-4, high: 1.0e-2}
     num_samples: 12           # candidates per group when `search` is given
@@ -64,7 +65,7 @@ _TOP_KEYS = {
     "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
     "checkpoint_every", "description", "score", "env_kwargs", "train_delay", "eval_delay",
-    "device", "resources",
+    "device", "resources", "action_encoding",
 }
 _REQUIRED = ("algo", "envs", "delays")
 
@@ -136,6 +137,7 @@ class SweepSpec:
         race: the race's settings when ``pruner`` is ``race``.
         env_kwargs: env constructor arguments of every trial (e.g. a toy's ``q``).
         train_delay, eval_delay: "constant" or "random" (TrialConfig's fields).
+        action_encoding: "onehot" or "index" (TrialConfig's field).
         device: where each trial's networks live: "auto", "cpu" or "cuda[:i]" (resolved on
             the worker that runs the trial).
         resources: what one trial (a candidate's seed block) asks Ray for, e.g.
@@ -161,6 +163,7 @@ class SweepSpec:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     train_delay: str = "constant"
     eval_delay: str = "constant"
+    action_encoding: str = "onehot"
     device: str = "cpu"
     resources: Mapping[str, float] = field(default_factory=lambda: {"cpu": 1.0})
 
@@ -184,7 +187,7 @@ class SweepSpec:
             eval_interval=self.budget.eval_interval, eval_episodes=self.budget.eval_episodes,
             behavior=self.behavior, hparams={**self.hparams, **(extra or {})},
             env_kwargs=dict(self.env_kwargs), train_delay=self.train_delay,
-            eval_delay=self.eval_delay,
+            eval_delay=self.eval_delay, action_encoding=self.action_encoding,
         )
 
     def identity(self) -> dict[str, Any]:
@@ -194,6 +197,8 @@ class SweepSpec:
         out.pop("checkpoint_every")  # changes when checkpoints are taken, not the results
         out.pop("resources")  # where trials run, not what they compute
         out.pop("device")
+        if out["action_encoding"] == "onehot":  # absent, as in sweeps made before the key
+            out.pop("action_encoding")
         return json.loads(json.dumps(out, default=str))
 
 
@@ -336,6 +341,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         env_kwargs=_env_kwargs(data.get("env_kwargs")),
         train_delay=str(data.get("train_delay", "constant")),
         eval_delay=str(data.get("eval_delay", "constant")),
+        action_encoding=str(data.get("action_encoding", "onehot")),
         device=_device(data.get("device", "cpu")),
         resources=_resources(data.get("resources")),
     )

@@ -151,3 +151,49 @@ def test_random_delay_view_exists_only_once_its_state_has_arrived() -> None:
                 missing += 1
     assert missing > 50  # the leak the constant view would have had is common here
     assert rand.view(delay) is not None  # the maximal age has always arrived
+
+
+@pytest.mark.parametrize("delay", [1, 3])
+def test_index_encoding_on_acrobot_holds_action_indices_and_zero_pads(delay: int) -> None:
+    import gymnasium as gym
+
+    env = ObservationDelay(gym.make("Acrobot-v1"), delay, action_encoding="index")
+    assert env.action_dim == 1 and env.observation_space.shape == (6 + delay,)
+    np.testing.assert_array_equal(env.observation_space.low[6:], 0.0)
+    np.testing.assert_array_equal(env.observation_space.high[6:], 2.0)
+    x, info = env.reset(seed=0)
+    np.testing.assert_array_equal(x[:6], info["state"])
+    np.testing.assert_array_equal(x[6:], np.zeros(delay))  # pre-episode pads are 0
+    assert env.observation_space.contains(x)
+    states, actions = [info["state"]], []
+    for a in [2, 1, 0, 2, 2, 1]:
+        x, *_, info = env.step(a)
+        states.append(info["state"])
+        actions.append(a)
+        t = len(actions)
+        want_actions = [actions[i] if i >= 0 else 0 for i in range(t - delay, t)]
+        np.testing.assert_array_equal(x[6:], np.array(want_actions, np.float32))
+        np.testing.assert_array_equal(x[:6], states[max(t - delay, 0)])
+        assert env.observation_space.contains(x)
+        for k in range(delay + 1):
+            assert env.view(k).shape == (6 + k,)
+            np.testing.assert_array_equal(env.view(k)[6:], want_actions[delay - k:])
+
+
+def test_index_encoding_subtracts_the_discrete_start_and_random_delay_takes_it() -> None:
+    space = spaces.Discrete(4, start=2)
+    np.testing.assert_array_equal(encode(space, 5, "index"), [3.0])
+    env = RandomDelay(CounterEnv(length=20, discrete=True), 3, p_max=1.0,
+                      action_encoding="index")
+    x, _ = env.reset(seed=1)
+    assert x.shape == (2 + 3,)
+    for a in (2, 1, 2):
+        x, *_ = env.step(a)
+    np.testing.assert_array_equal(x[2:], [2, 1, 2])
+
+
+def test_index_encoding_is_refused_for_box_actions_and_unknown_names() -> None:
+    with pytest.raises(ConfigError, match="action_encoding=index"):
+        ObservationDelay(CounterEnv(length=5, discrete=False), 2, action_encoding="index")
+    with pytest.raises(ConfigError, match="action_encoding='binary'"):
+        ObservationDelay(CounterEnv(length=5, discrete=True), 2, action_encoding="binary")

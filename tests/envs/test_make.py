@@ -42,3 +42,16 @@ def test_pusher_v4_error_names_the_working_alternative() -> None:
 def test_unknown_env() -> None:
     with pytest.raises(ConfigError, match="env='Nope-v0'"):
         make_env("Nope-v0", delay=1)
+
+
+def test_env_spaces_is_cached_per_action_encoding() -> None:
+    from adrl.envs import env_spaces
+    from adrl.errors import ConfigError
+
+    onehot, index = env_spaces("Acrobot-v1"), env_spaces("Acrobot-v1", "index")
+    assert (onehot.action_dim, onehot.n_actions, onehot.action_encoding) == (3, 3, "onehot")
+    assert (index.action_dim, index.n_actions, index.action_encoding) == (1, 3, "index")
+    assert index.obs_dim(10) == 6 + 10 and onehot.obs_dim(10) == 6 + 30
+    np.testing.assert_array_equal(index.action_high, [2.0])
+    with pytest.raises(ConfigError, match="action_encoding=index"):
+        env_spaces("Pendulum-v1", "index")

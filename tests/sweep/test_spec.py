@@ -152,3 +152,31 @@ def test_device_and_resources_do_not_enter_the_identity():
     b = parse_spec(_base(device="cuda", resources={"cpu": 2, "gpu": 0.25}))
     assert b.identity() == a.identity()
     assert "device" not in a.identity() and "resources" not in a.identity()
+
+
+def test_action_encoding_reaches_every_trial_config_and_the_identity():
+    base = {"algo": "ad-dqn", "envs": ["Acrobot-v1"], "delays": [3], "profile": "smoke",
+            "hparams": {"learning_starts": 100}}
+    onehot = parse_spec(base)
+    index = parse_spec({**base, "action_encoding": "index"})
+    assert onehot.action_encoding == "onehot" and index.action_encoding == "index"
+    group = index.groups[0]
+    config = index.trial_config(group, group.aux_delays[0], index.seeds[0])
+    assert config.action_encoding == "index"
+    assert index.identity()["action_encoding"] == "index"
+    assert "action_encoding" not in onehot.identity()  # earlier sweeps keep their identity
+    assert parse_spec(base, {"action_encoding": "index"}).identity() == index.identity()
+    with pytest.raises(ConfigError, match="action_encoding"):
+        parse_spec({**base, "envs": ["Pendulum-v1"], "algo": "ad-sac",
+                    "action_encoding": "index"})
+
+
+def test_shipped_acrobot_spec_uses_index_actions_and_the_cli_overrides_it():
+    from adrl.cli import build_parser
+    from adrl.sweep.command import resolve
+
+    args = build_parser().parse_args(["sweep", "--spec", "acrobot", "--profile", "smoke"])
+    assert resolve(args)[0].action_encoding == "index"
+    args = build_parser().parse_args(["sweep", "--spec", "acrobot", "--profile", "smoke",
+                                      "--action-encoding", "onehot"])
+    assert resolve(args)[0].action_encoding == "onehot"
