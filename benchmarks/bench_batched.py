@@ -61,8 +61,11 @@ class Timer:
 def block_rate(algo: str, env: str, delay: int, seeds: tuple[int, ...], warm: int,
                steps: int, hparams: dict[str, object]) -> tuple[float, float]:
     """(aggregate env steps per CPU second, per wall second) of a block in steady state."""
+    from adrl.algos import ALGOS
+
     total = warm + steps + 1
-    cfg = TrialConfig(algo=algo, env=env, delay=delay, aux_delay=0, seed=seeds[0],
+    aux = 0 if ALGOS[algo].uses_aux_delay else None
+    cfg = TrialConfig(algo=algo, env=env, delay=delay, aux_delay=aux, seed=seeds[0],
                       total_steps=total, eval_interval=total, eval_episodes=1,
                       hparams={"learning_starts": warm, **hparams})
     trial = Trial(cfg, seeds)
