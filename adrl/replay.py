@@ -98,6 +98,12 @@ class TrajectoryReplay:
         self.total = np.zeros(k, np.int64)  # (K,) logical index of each seed's next row
         self._ep_t = np.zeros(k, np.int64)  # (K,) ep_step of each seed's next row
         self._kk = np.arange(k)[:, None]  # (K, 1) seed index for fancy indexing
+        # Seed-major flat views of the rings (row i of seed k at k·capacity + i % capacity):
+        # one 1-D index per array makes the per-step add cheap.
+        self._base = np.arange(k, dtype=np.int64) * capacity
+        self._flat = {name: getattr(self, name).reshape(k * capacity,
+                                                        *getattr(self, name).shape[2:])
+                      for name in _ARRAYS}
         self._one_hot = np.eye(max(spaces.action_dim, 1), dtype=np.float32)
 
     def seed(self, k: int) -> TrajectoryReplay:
@@ -111,6 +117,10 @@ class TrajectoryReplay:
         view.total = self.total[k:k + 1]
         view._ep_t = self._ep_t[k:k + 1]
         view._kk = np.zeros((1, 1), np.int64)
+        view._base = np.zeros(1, np.int64)
+        view._flat = {name: getattr(view, name).reshape(self.capacity,
+                                                        *getattr(view, name).shape[2:])
+                      for name in _ARRAYS}
         view._one_hot = self._one_hot
         return view
 
@@ -135,27 +145,27 @@ class TrajectoryReplay:
                 self.n_seeds,):
             raise ValueError(f"add takes one row per seed: state {np.shape(state)} and reward "
                              f"{np.shape(reward)} for {self.n_seeds} seeds")
-        kk = self._kk[:, 0]
-        i = self.total % self.capacity
-        self.states[kk, i] = state
-        self.actions[kk, i] = action
-        self.rewards[kk, i] = reward
-        self.terminated[kk, i] = terminated
-        self.truncated[kk, i] = truncated
-        self.is_end[kk, i] = False
-        self.ep_step[kk, i] = self._ep_t
+        flat = self._flat
+        i = self._base + self.total % self.capacity  # (K,) flat slots of the new rows
+        flat["states"][i] = state
+        flat["actions"][i] = action
+        flat["rewards"][i] = reward
+        flat["terminated"][i] = terminated
+        flat["truncated"][i] = truncated
+        flat["is_end"][i] = False
+        flat["ep_step"][i] = self._ep_t
         self.total += 1
         self._ep_t += 1
         ended = np.flatnonzero(np.asarray(terminated) | np.asarray(truncated))
         if ended.size:
-            j = self.total[ended] % self.capacity
-            self.states[ended, j] = np.asarray(next_state)[ended]
-            self.actions[ended, j] = 0
-            self.rewards[ended, j] = 0.0
-            self.terminated[ended, j] = False
-            self.truncated[ended, j] = False
-            self.is_end[ended, j] = True
-            self.ep_step[ended, j] = self._ep_t[ended]
+            j = self._base[ended] + self.total[ended] % self.capacity
+            flat["states"][j] = np.asarray(next_state)[ended]
+            flat["actions"][j] = 0
+            flat["rewards"][j] = 0.0
+            flat["terminated"][j] = False
+            flat["truncated"][j] = False
+            flat["is_end"][j] = True
+            flat["ep_step"][j] = self._ep_t[ended]
             self.total[ended] += 1
             self._ep_t[ended] = 0
 
@@ -267,13 +277,14 @@ class TrajectoryReplay:
         cand = np.stack([rng.integers(lo, hi, size=size)
                          for rng, lo, hi in zip(rngs, self.oldest, self.total, strict=True)])
         valid, m = self._lookahead(cand, n_step)  # (K, size)
-        first = np.argsort(~valid, axis=1, kind="stable")[:, :batch_size]  # valid ones, in order
-        rows = np.take_along_axis(cand, first, axis=1)
-        m_rows = np.take_along_axis(m, first, axis=1)
-        for k in np.flatnonzero(valid.sum(axis=1) < batch_size).tolist():  # rare: more rounds
-            got = self.seed(k)._more_rows(batch_size, n_step, rngs[k], cand[k][valid[k]],
-                                          m[k][valid[k]])
-            rows[k], m_rows[k] = got
+        rows = np.empty((self.n_seeds, batch_size), np.int64)
+        m_rows = np.empty((self.n_seeds, batch_size), np.int64)
+        for k in range(self.n_seeds):  # each seed keeps its first B valid candidates
+            got_rows, got_m = cand[k][valid[k]], m[k][valid[k]]
+            if len(got_rows) < batch_size:  # rare: more rounds, as alone
+                got_rows, got_m = self.seed(k)._more_rows(batch_size, n_step, rngs[k],
+                                                          got_rows, got_m)
+            rows[k], m_rows[k] = got_rows[:batch_size], got_m[:batch_size]
         return rows, m_rows
 
     def _more_rows(self, batch_size: int, n_step: int, rng: np.random.Generator,

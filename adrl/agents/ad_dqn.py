@@ -124,10 +124,12 @@ class ADDQNAgent:
     def _paper_rule(self, x: np.ndarray, x_aux: np.ndarray) -> np.ndarray:
         # A NaN row: that seed's x^τ_t has not arrived (random delays); it acts on Q(x_t).
         arrived = ~np.isnan(x_aux[:, 0])
-        if not arrived.all():
+        everyone = bool(arrived.all())
+        if not everyone:
             x_aux = np.where(arrived[:, None], x_aux, 0.0).astype(np.float32)
         chosen, a_delayed, a_aux = conservative_action(self._greedy(x), self._greedy_aux(x_aux))
-        chosen = np.where(arrived, chosen, a_delayed)
+        if not everyone:
+            chosen = np.where(arrived, chosen, a_delayed)
         differ = arrived & (a_delayed != a_aux)
         self._greedy_steps += arrived
         self._disagree += differ

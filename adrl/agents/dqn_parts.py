@@ -284,6 +284,13 @@ class Actor:
             with torch.no_grad():
                 xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, D)
                 return self.net(xt)[:, 0].cpu().numpy()
+        if len(x) == 1:  # one seed: plain vector-matrix products (3× cheaper than batched)
+            v = x[0]
+            for w, b in self.layers[:-1]:
+                v = v @ w[0] + b[0, 0]
+                np.maximum(v, 0.0, out=v)
+            w, b = self.layers[-1]
+            return (v @ w[0] + b[0, 0])[None]
         h = x[:, None, :]  # (K, 1, D)
         for w, b in self.layers[:-1]:
             h = np.matmul(h, w) + b
