@@ -135,13 +135,13 @@ class ADSAC:
                 acts with π(x_t) alone (and draws no π^τ noise).
             explore: training (warm-up, then the behaviour rule) vs evaluation (π alone).
         """
+        if explore and self.step < self.hp.learning_starts:
+            return uniform_actions(self.rngs, self.low, self.high)
         xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, S + Δ·A)
         if not explore:
             a = (self.actor.sample(xt, self.gens)[0] if self.eval_sample
                  else self.actor.mode(xt))
             return to_env_actions(a, self.low, self.high)
-        if self.step < self.hp.learning_starts:
-            return uniform_actions(self.rngs, self.low, self.high)
         a, _ = self.actor.sample(xt, self.gens)  # (K, 1, A)
         arrived = None if x_aux is None else ~np.isnan(x_aux).all(axis=-1)  # (K,)
         if self.behavior == "delayed" or arrived is None or not arrived.any():
