@@ -95,9 +95,9 @@ class _Floor:
         t1 = _now()
         for _ in range(n):
             replay.sample(hp.batch_size, delay=agent.delay, aux_delay=aux, n_step=hp.n_step,
-                          gamma=hp.gamma, rng=agent.rng)
+                          gamma=hp.gamma, rngs=agent.rngs)
         t2 = _now()
-        x, xa = env.view(trial.delay), env.view(aux)
+        x, xa = env.view(trial.delay)[None], env.view(aux)[None]  # a block of one seed
         for _ in range(n):
             agent.act(x, xa, explore=True)
         t3 = _now()
@@ -185,9 +185,10 @@ rng = np.random.default_rng(0)
 states = rng.standard_normal((1000, replay.spaces.state_dim)).astype(np.float32)
 acts = rng.uniform(-1, 1, (1000, replay.spaces.action_dim)).astype(np.float32)
 # Fill the ring to capacity with 1000-step episodes (time-limit truncated), like Ant's.
-while replay.total < replay.capacity:
-    t = replay.total % 1000
-    replay.add(states[t], acts[t], 1.0, False, t == 998, states[(t + 1) % 1000])
+while replay.total[0] < replay.capacity:
+    t = int(replay.total[0]) % 1000
+    replay.add(states[t][None], acts[t][None], np.ones(1), np.zeros(1, bool),
+               np.array([t == 998]), states[(t + 1) % 1000][None])
 replay.cut_episode()
 clock = b._StepClock(10**9, 400)
 try:
