@@ -122,6 +122,10 @@ class ADSAC:
         self.critic_opt = adam((self.critic, hp.critic_lr))
         self.step = 0  # env steps seen by update(); act() reads it for the warm-up
         self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
+        # Behaviour-rule counts since the last metrics() read, per seed: steps the rule
+        # decided (x^τ_t arrived, past the warm-up) and steps it executed π^τ's action.
+        self._rule_steps = np.zeros(k)
+        self._aux_taken = np.zeros(k)
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -154,6 +158,8 @@ class ADSAC:
         # The conservative pick: the candidate the auxiliary critics value lower (π where
         # x^τ_t has not arrived).
         take_aux = (q[:, 1] < q[:, 0]) & as_tensor(arrived, torch.bool, self.device)
+        self._rule_steps += arrived
+        self._aux_taken += take_aux.cpu().numpy()
         return to_env_actions(torch.where(take_aux[:, None, None], a_aux, a),
                               self.low, self.high)
 
@@ -210,8 +216,15 @@ class ADSAC:
 
     # ------------------------------------------------------------------ bookkeeping
     def metrics(self) -> list[dict[str, float]]:
-        """Per seed: the latest critic / actor losses, mean Q(x^τ_t, a_t), α and α^τ."""
-        return per_seed(len(self.seeds), dict(metrics_arrays(self._metrics)))
+        """Per seed: the latest critic / actor losses, mean Q(x^τ_t, a_t), α and α^τ, and,
+        under the "paper" rule, ``aux_taken``: the fraction of the rule's steps since the
+        last read that executed π^τ's candidate (docs/sac.md, the behaviour rule's bias)."""
+        out = dict(metrics_arrays(self._metrics))
+        if self._rule_steps.any():
+            out["aux_taken"] = self._aux_taken / np.maximum(self._rule_steps, 1)
+            self._rule_steps[:] = 0
+            self._aux_taken[:] = 0
+        return per_seed(len(self.seeds), out)
 
     def state_dict(self) -> dict[str, Any]:
         return agent_state(self, _MODULES, _OPTIMIZERS)

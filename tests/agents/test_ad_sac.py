@@ -251,6 +251,34 @@ def test_behaviour_rule_per_seed_acts_with_pi_where_x_aux_has_not_arrived():
     np.testing.assert_allclose(agent.act(x, x_aux, explore=True)[:, 0], [0.5, 0.5, 0.5])
 
 
+def test_aux_taken_counts_the_rule_steps_that_executed_pi_tau_per_seed():
+    """``aux_taken`` = executed π^τ candidates / rule steps since the last read, per seed;
+    a seed whose x^τ_t had not arrived counts no rule step; reads reset the counts, and the
+    "delayed" behaviour reports none."""
+    agent = _block(seeds=(5, 6))
+    agent.step = 100
+    fix_sample(agent.actor, 0.5, 0.0)
+    fix_sample(agent.aux_actor, -0.5, 0.0)
+    x = np.zeros((2, S + 3 * A), np.float32)
+    x_aux = np.zeros((2, S + A), np.float32)
+    _linear_critic(agent, 1.0)  # Q grows with a: the lower-valued a^τ = −0.5 is executed
+    agent.act(x, x_aux, explore=True)
+    x_aux[1] = np.nan  # seed 6: not arrived, acts with π, no rule step
+    agent.act(x, x_aux, explore=True)
+    _linear_critic(agent, -1.0)  # Q falls with a: π's 0.5 is the lower-valued one
+    x_aux[1] = 0.0
+    agent.act(x, x_aux, explore=True)
+    m = agent.metrics()
+    assert m[0]["aux_taken"] == pytest.approx(2 / 3)  # 2 of seed 5's 3 rule steps took π^τ
+    assert m[1]["aux_taken"] == pytest.approx(1 / 2)  # seed 6: 1 of its 2 rule steps
+    assert "aux_taken" not in agent.metrics()[0]  # counts reset per read
+    delayed = ad_sac.build(tiny_config("ad-sac", delay=3, aux_delay=1).replace(
+        behavior="delayed"), env_spaces("Pendulum-v1"))
+    delayed.step = 100
+    delayed.act(x[:1], x_aux[:1], explore=True)
+    assert "aux_taken" not in delayed.metrics()[0]
+
+
 def test_missing_x_aux_draws_the_same_noise_as_the_seed_alone():
     """A seed whose x^τ_t has not arrived draws no π^τ noise, in a block as alone; the block's
     actions are the seeds' actions alone."""
