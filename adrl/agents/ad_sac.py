@@ -219,7 +219,7 @@ class ADSAC:
         """Per seed: the latest critic / actor losses, mean Q(x^τ_t, a_t), α and α^τ, and,
         under the "paper" rule, ``aux_taken``: the fraction of the rule's steps since the
         last read that executed π^τ's candidate (docs/sac.md, the behaviour rule's bias)."""
-        out = dict(metrics_arrays(self._metrics))
+        out: dict[str, np.ndarray | float] = dict(metrics_arrays(self._metrics))
         if self._rule_steps.any():
             out["aux_taken"] = self._aux_taken / np.maximum(self._rule_steps, 1)
             self._rule_steps[:] = 0
