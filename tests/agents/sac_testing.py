@@ -507,3 +507,48 @@ def check_block_equals_singles(module: Any, config: TrialConfig, aux_delay: int 
     # The seeds really differ (their batches and weights do): not a trivial pass.
     assert metrics[0]["critic_loss"] != metrics[1]["critic_loss"]
     return block, singles
+
+
+def check_block_trial_matches_alone(algo: str) -> None:
+    """Through the trial loop (envs, replay, acting, updates): seed 6 of the block [5, 6, 7]
+    gets the evaluations and metrics of seed 6 run alone; its block mates differ."""
+    from adrl.trial import run_trial
+
+    config = TrialConfig(algo=algo, env="Pendulum-v1", delay=2, seed=0, total_steps=120,
+                         eval_interval=60, eval_episodes=1,
+                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20})
+    block, (alone,) = run_trial(config, seeds=(5, 6, 7)), run_trial(config, seeds=(6,))
+    for got, want in zip(block[1], alone, strict=True):
+        assert got.return_mean == pytest.approx(want.return_mean, rel=1e-4)
+        assert got.metrics == pytest.approx(want.metrics, rel=1e-4)
+    assert block[0][-1].return_mean != block[1][-1].return_mean
+
+
+def check_block_state_dict_round_trip(module: Any, algo: str, aux_delay: int | None) -> None:
+    """A block trained a little, its state copied into a fresh block of the same seeds: both
+    act alike and take identical updates (same replay, agent RNGs and coin)."""
+    import copy
+
+    from adrl.trial import Trial
+
+    config = TrialConfig(algo=algo, env="Pendulum-v1", delay=2, aux_delay=aux_delay, seed=3,
+                         total_steps=40, eval_interval=100, eval_episodes=1,
+                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
+    seeds = (3, 4, 9)
+    trial = Trial(config, seeds)
+    trial.run()
+    state = copy.deepcopy(trial.agent.state_dict())  # as a checkpoint file would hold it
+    twin = module.build(config, trial.spaces, seeds)
+    twin.load_state_dict(state)
+    x = np.stack([env.view(2) for env in trial.envs])
+    xa = None if aux_delay is None else np.stack([env.view(aux_delay) for env in trial.envs])
+    np.testing.assert_array_equal(trial.agent.act(x, xa, explore=True),
+                                  twin.act(x, xa, explore=True))
+    for _ in range(3):
+        trial.agent.update(trial.replay, 42)
+        twin.update(trial.replay, 42)
+    for k in range(len(seeds)):
+        got, want = seed_slices(twin, k), seed_slices(trial.agent, k)
+        assert all(torch.equal(got[n], want[n]) for n in want)
+    assert twin.metrics() == trial.agent.metrics()
+    trial.close()

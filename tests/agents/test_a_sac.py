@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -17,6 +16,8 @@ from tests.agents.sac_testing import (
     FakeReplay,
     batch_tensors_by_hand,
     check_block_equals_singles,
+    check_block_state_dict_round_trip,
+    check_block_trial_matches_alone,
     check_sac_update,
     fixed_noise,
     hand_set,
@@ -134,36 +135,8 @@ def test_block_update_equals_single_seed_updates(actor_every):
 
 
 def test_a_block_trial_trains_each_seed_as_alone():
-    """Through the trial loop (envs, replay, acting, updates): seed 6 of the block [5, 6, 7]
-    gets the evaluations and metrics of seed 6 run alone."""
-    config = TrialConfig(algo="a-sac", env="Pendulum-v1", delay=2, seed=0, total_steps=120,
-                         eval_interval=60, eval_episodes=1,
-                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20})
-    block, (alone,) = run_trial(config, seeds=(5, 6, 7)), run_trial(config, seeds=(6,))
-    for got, want in zip(block[1], alone, strict=True):
-        assert got.return_mean == pytest.approx(want.return_mean, rel=1e-4)
-        assert got.metrics == pytest.approx(want.metrics, rel=1e-4)
-    assert block[0][-1].return_mean != block[1][-1].return_mean
+    check_block_trial_matches_alone("a-sac")
 
 
 def test_state_dict_round_trip_of_a_block_resumes_exactly():
-    config = TrialConfig(algo="a-sac", env="Pendulum-v1", delay=2, seed=3, total_steps=40,
-                         eval_interval=100, eval_episodes=1,
-                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
-    seeds = (3, 4, 9)
-    trial = Trial(config, seeds)
-    trial.run()
-    state = copy.deepcopy(trial.agent.state_dict())  # as a checkpoint file would hold it
-    twin = a_sac.build(config, trial.spaces, seeds)
-    twin.load_state_dict(state)
-    x = np.stack([env.view(2) for env in trial.envs])
-    np.testing.assert_array_equal(trial.agent.act(x, None, explore=True),
-                                  twin.act(x, None, explore=True))
-    for _ in range(3):  # same replay, same RNGs → identical updates
-        trial.agent.update(trial.replay, 42)
-        twin.update(trial.replay, 42)
-    for k in range(len(seeds)):
-        got, want = seed_slices(twin, k), seed_slices(trial.agent, k)
-        assert all(torch.equal(got[n], want[n]) for n in want)
-    assert twin.metrics() == trial.agent.metrics()
-    trial.close()
+    check_block_state_dict_round_trip(a_sac, "a-sac", aux_delay=None)

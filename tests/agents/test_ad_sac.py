@@ -3,7 +3,6 @@ x^τ_t missing for some seeds of a block), a block of seeds against single seeds
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 
@@ -27,6 +26,7 @@ from tests.agents.sac_testing import (
     assert_params,
     batch_tensors_by_hand,
     check_block_equals_singles,
+    check_block_state_dict_round_trip,
     fix_sample,
     fixed_noise,
     grads,
@@ -363,27 +363,7 @@ def test_evaluation_uses_the_delayed_actor_only():
 
 
 def test_state_dict_round_trip_of_a_block_resumes_exactly():
-    config = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=2, aux_delay=1, seed=3,
-                         total_steps=40, eval_interval=100, eval_episodes=1,
-                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 5})
-    seeds = (3, 4, 9)
-    trial = Trial(config, seeds)
-    trial.run()
-    state = copy.deepcopy(trial.agent.state_dict())  # as a checkpoint file would hold it
-    twin = ad_sac.build(config, trial.spaces, seeds)
-    twin.load_state_dict(state)
-    x = np.stack([env.view(2) for env in trial.envs])
-    xa = np.stack([env.view(1) for env in trial.envs])
-    np.testing.assert_array_equal(trial.agent.act(x, xa, explore=True),
-                                  twin.act(x, xa, explore=True))
-    for _ in range(3):  # same replay, same agent RNGs and coin → identical updates
-        trial.agent.update(trial.replay, 42)
-        twin.update(trial.replay, 42)
-    for k in range(len(seeds)):
-        got, want = seed_slices(twin, k), seed_slices(trial.agent, k)
-        assert all(torch.equal(got[n], want[n]) for n in want)
-    assert twin.metrics() == trial.agent.metrics()
-    trial.close()
+    check_block_state_dict_round_trip(ad_sac, "ad-sac", aux_delay=1)
 
 
 # ----------------------------------------------------------------------------- smoke
