@@ -83,13 +83,6 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         t.lerp_(s, tau)
 
 
-@torch.no_grad()
-def hard_update(target: nn.Module, source: nn.Module) -> None:
-    """Copy θ̂ ← θ, in place."""
-    for t, s in zip(target.parameters(), source.parameters(), strict=True):
-        t.copy_(s)
-
-
 def as_tensor(x: np.ndarray, dtype: torch.dtype = torch.float32,
               device: torch.device | str | None = None) -> torch.Tensor:
     """numpy → torch (zero-copy on the CPU where the dtype already matches)."""
