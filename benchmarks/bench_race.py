@@ -25,6 +25,7 @@ regenerates it; regenerate with ``python benchmarks/bench_race.py generate``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -236,39 +237,199 @@ def replay_calibration(fixture, settings, n_sets: int = 200, seeds_max: int = 10
 
 # ---------------------------------------------------------------------------- c. the bench
 SEEDS_MAX = 10
-TARGETS = {"plausible_opt": 0.95, "best_opt": 0.80, "spend_mean": 0.40}
+TARGETS = {"plausible_opt": 0.95, "best_opt": 0.80, "spend_mean": 0.40}  # the toy-only bench
 STRETCH_SPEND = 0.25
+# Issue 20's targets, judged at seeds_max = 10 on every fixture with its spec's own race:
+COVERAGE = 0.95  # plausible set ∋ a ground-truth optimum (also at the quick profile's size)
+POWER = 0.80  # clear losers (trail by > ε and by ≥ 1 sd of the paired differences) excluded
+SPEND = {"toy": 0.45, "real": 0.60}  # mean spend; stretch 0.40 everywhere
+SPEND_STRETCH = 0.40
+ACROBOT_SPEC = HERE.parent / "sweeps" / "acrobot.yaml"
 
 
-def shipped_settings(seeds_max: int = SEEDS_MAX):
-    """sweeps/toy.yaml's race (rungs, confidence, ε; default seed blocks) at ``seeds_max``."""
+class Fixture(NamedTuple):
+    """A stored full grid and whose race settings replay on it.
+
+    ``optimal`` is the exact solver's optimal set (toys); None for a real environment, whose
+    ground truth is the pool's own pick (highest IQM over every stored seed).
+    """
+
+    file: str
+    what: str
+    spec: Path
+    overrides: dict
+    optimal: frozenset[int] | None
+    today: dict = {}  # race settings the spec had before issue 20, where they differ
+
+
+FIXTURES = (
+    Fixture("toy_tradeoff_d5_200k.parquet", "AD-QL toy-tradeoff Δ=5 (q=0.1)", SPEC,
+            {"profile": "quick"}, OPTIMAL, {"rungs": (0.5, 0.75, 1.0)}),
+    Fixture("toy_tradeoff_d4_150k.parquet", "AD-QL toy-tradeoff Δ=4 (q=0.1)", SPEC,
+            {"profile": "quick"}, OPTIMAL_D4, {"rungs": (0.5, 0.75, 1.0)}),
+    Fixture("acrobot_d10_p0.1_100k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 100k",
+            ACROBOT_SPEC, {"profile": "quick"}, None),
+    Fixture("acrobot_d10_p0.1_300k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 300k",
+            ACROBOT_SPEC, {"profile": "quick"}, None),
+    # No shipped CartPole spec: AD-DQN's (acrobot.yaml's) race, ε in CartPole's return units.
+    Fixture("cartpole_d4_p0.1_150k.parquet", "AD-DQN CartPole-v1 p=0.1 Δ=4, 150k",
+            ACROBOT_SPEC, {"profile": "quick"}, None),
+)
+
+
+def spec_race(fixture: Fixture, seeds_max: int):
+    """The fixture's spec's race settings at ``seeds_max`` seeds, and its quick seed count."""
     from adrl.sweep.race import parse_race
     from adrl.sweep.spec import load_spec
 
-    spec = load_spec(SPEC, {"profile": "quick"})
-    return parse_race(dict(spec.pruner_args), seeds_max, spec.score_window)
+    spec = load_spec(fixture.spec, fixture.overrides)
+    return parse_race(dict(spec.pruner_args), seeds_max, spec.score_window), len(spec.seeds)
+
+
+def today(settings, **spec_then):
+    """The race before issue 20 (α split evenly over the looks, per pair, futility from the
+    first look, the spec's settings of then): printed first, beside the shipped race, on the
+    same seed sets."""
+    return replace(settings, spending="bonferroni", holm=False, pool=False,
+                   futility_min_seeds=2, **spec_then)
+
+
+def clear_losers(curves, steps: Sequence[int], pool: Sequence[int], best: int,
+                 epsilon: float, window: int) -> dict[int, tuple[float, float]]:
+    """Candidates trailing ``best`` over the whole pool by > ε and by ≥ one sd of the paired
+    seed differences (effect size ≥ 1): candidate → (mean difference, its sd)."""
+    from adrl.results import seed_score
+
+    def scores(c: int) -> np.ndarray:
+        return np.array([seed_score([curves[c][s][t] for t in steps], window) for s in pool])
+
+    out = {}
+    for c in sorted(curves):
+        if c == best:
+            continue
+        d = scores(best) - scores(c)
+        mean, sd = float(d.mean()), float(d.std(ddof=1))
+        if mean > epsilon and mean >= sd:
+            out[c] = (mean, sd)
+    return out
+
+
+class Figures(NamedTuple):
+    """One race setting on one family of seed sets (fractions in [0, 1])."""
+
+    runs: int
+    coverage: float
+    power: float  # NaN when the fixture has no clear loser
+    spend: float
+    spend_max: float
+    plausible_size: float
+    decisive: float
+
+
+def figures(settings, curves, steps: Sequence[int], sets: Sequence[Sequence[int]],
+            optimal: frozenset[int], losers: Sequence[int]) -> Figures:
+    from adrl.sweep.race import run_race
+
+    cands = sorted(curves)
+    cov, excl, spend, size, dec = [], [], [], [], []
+    for seeds in sets:
+        res = run_race(settings, cands, list(seeds), list(steps), curves)
+        if not res.finished:
+            raise RuntimeError(f"the race on seeds {list(seeds)} wants data the fixture "
+                               f"lacks: {res.pending[:1]}")
+        cov.append(bool(optimal & set(res.plausible)))
+        excl += [c not in res.plausible for c in losers]
+        spend.append(res.spend)
+        size.append(len(res.plausible))
+        dec.append(res.decisive)
+    return Figures(len(sets), float(np.mean(cov)), float(np.mean(excl)) if excl else math.nan,
+                   float(np.mean(spend)), float(np.max(spend)), float(np.mean(size)),
+                   float(np.mean(dec)))
+
+
+def _fig_row(label: str, smax: int, kind: str, f: Figures) -> str:
+    power = "   -" if math.isnan(f.power) else f"{f.power:>4.0%}"
+    return (f"  {label:<8} seeds {smax:>2} {kind:<8} {f.runs:>4} runs: coverage {f.coverage:>4.0%}"
+            f"  power {power}  spend {f.spend:>4.0%} (max {f.spend_max:>4.0%})"
+            f"  |plausible| {f.plausible_size:.2f}  decisive {f.decisive:>4.0%}")
+
+
+def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
+    """Print today's race and the shipped one on one fixture; whether the targets hold
+    (None: the fixture is not stored)."""
+    from adrl.sweep.race import score_window
+
+    path = HERE / "fixtures" / fixture.file
+    if not path.exists():
+        print(f"{fixture.file}: not stored (see benchmarks/fixtures/specs/); skipped")
+        return None
+    curves, steps, pool = load_curves(path)
+    base, quick = spec_race(fixture, min(SEEDS_MAX, len(pool)))
+    window = score_window(base, steps)
+    best = grid_winner(curves, sorted(curves), pool, steps, window)
+    optimal = fixture.optimal if fixture.optimal is not None else frozenset({best})
+    losers = clear_losers(curves, steps, pool, best, base.epsilon, window)
+    real = fixture.optimal is None
+    print(f"{fixture.file}: {fixture.what}; Δτ {sorted(curves)}, {len(pool)} seeds, "
+          f"{steps[-1]} steps; ground truth Δτ {sorted(optimal)} "
+          f"({'best over all seeds' if real else 'exact solver'}); clear losers "
+          + (", ".join(f"{c} (trails by {m:.1f} ± {sd:.1f})" for c, (m, sd) in losers.items())
+             or "none")
+          + f"; race: {base.spending}, Holm {base.holm}, pool {base.pool}, rungs "
+            f"{list(base.rungs)}, ε={base.epsilon:g}, seeds {base.seeds_min}+{base.seeds_step}")
+    ok = True
+    for smax in sorted({min(SEEDS_MAX, len(pool)), min(quick, len(pool))}, reverse=True):
+        new, _ = spec_race(fixture, smax)
+        sets = seed_sets(pool, smax, n_sets, 0)
+        for kind in ("disjoint", "random"):
+            if not sets[kind]:
+                continue
+            old = figures(today(new, **fixture.today), curves, steps, sets[kind], optimal, list(losers))
+            now = figures(new, curves, steps, sets[kind], optimal, list(losers))
+            print(_fig_row("today", smax, kind, old))
+            print(_fig_row("shipped", smax, kind, now))
+            ok = ok and now.coverage >= COVERAGE
+            if smax == SEEDS_MAX:
+                ok = ok and (math.isnan(now.power) or now.power >= POWER)
+                ok = ok and now.spend <= SPEND["real" if real else "toy"]
+    print(f"  → targets {'met' if ok else 'missed'} (coverage ≥ {COVERAGE:.0%}; at "
+          f"{SEEDS_MAX} seeds power ≥ {POWER:.0%}, spend ≤ "
+          f"{SPEND['real' if real else 'toy']:.0%})")
+    return ok
+
+
+def main(n_sets: int = 200) -> bool:
+    """Every stored fixture, today's race beside the shipped one; all targets must hold."""
+    t0 = time.perf_counter()
+    results = [bench_fixture(f, n_sets) for f in FIXTURES]
+    print(f"race calibration: {sum(r is not None for r in results)} fixtures in "
+          f"{time.perf_counter() - t0:.0f} s; 'disjoint' sets are independent, 'random' "
+          f"subsets overlap (not independent)")
+    return all(r is not False for r in results)
+
+
+def explore(fixture: Fixture = FIXTURES[0], n_sets: int = 200) -> None:
+    """Other race settings on one fixture, for choosing the shipped one (not a target)."""
+    data = load_curves(HERE / "fixtures" / fixture.file)
+    base, _ = spec_race(fixture, SEEDS_MAX)
+    optimal = fixture.optimal or frozenset({grid_winner(data[0], sorted(data[0]), data[2],
+                                                        data[1], 1)})
+    for name, settings in variants(base):
+        for kind, cal in replay_calibration(data, settings, n_sets, SEEDS_MAX,
+                                            optimal=optimal).items():
+            print(_row(name, kind, cal))
 
 
 def variants(base) -> list[tuple[str, object]]:
-    """The settings tried beside the shipped one: rungs × ε × seed blocks."""
+    """Settings tried beside the shipped one: spending × pooling × Holm × futility."""
     out = []
-    for rungs in ((0.75, 1.0), (0.5, 1.0), (0.5, 0.75, 1.0)):
-        for eps in (0.0, 1.0, 2.0):
-            for step in (2, 3):
-                out.append((f"rungs {list(rungs)} ε={eps:g} seeds 3+{step}",
-                            replace(base, rungs=rungs, epsilon=eps, seeds_min=3,
-                                    seeds_step=step)))
-    # Bigger first blocks (3 seeds give t with 2 df: no look can decide) and a lower confidence.
-    for rungs, eps, smin, step, conf in (((0.5, 1.0), 2.0, 5, 5, 0.95),
-                                         ((0.75, 1.0), 2.0, 5, 5, 0.95),
-                                         ((0.5, 1.0), 0.0, 5, 5, 0.95),
-                                         ((0.5, 1.0), 2.0, 4, 3, 0.95),
-                                         ((0.5, 1.0), 2.0, 3, 2, 0.80),
-                                         ((0.75, 1.0), 2.0, 3, 3, 0.80)):
-        conf_s = "" if conf == 0.95 else f" conf {conf:g}"
-        out.append((f"rungs {list(rungs)} ε={eps:g} seeds {smin}+{step}{conf_s}",
-                    replace(base, rungs=rungs, epsilon=eps, seeds_min=smin, seeds_step=step,
-                            confidence=conf)))
+    for spending in ("pocock", "obf", "bonferroni"):
+        for pool in (True, False):
+            for holm in (True, False):
+                for fmin in (None, base.seeds_min):
+                    out.append((f"{spending} pool={pool} holm={holm} fmin={fmin}",
+                                replace(base, spending=spending, pool=pool, holm=holm,
+                                        futility_min_seeds=fmin)))
     return out
 
 
@@ -285,61 +446,18 @@ def _row(name: str, kind: str, c: Calibration) -> str:
             f"{c.seeds_per_cand:>5.1f}  {'met' if meets(c) else '-'}")
 
 
-def main(n_sets: int = 200) -> bool:
-    """Both ground-truth settings; the targets must hold on each."""
-    ok = True
-    for fixture, optimal, delay in ((FIXTURE, OPTIMAL, 5), (FIXTURE_D4, OPTIMAL_D4, 4)):
-        ok = calibrate_fixture(fixture, optimal, delay, n_sets) and ok
-    return ok
+def store(sweep_dir: str | Path, out: Path | None = None) -> Path:
+    """Keep a finished full-grid sweep's returns as a fixture (a few KB), named after it."""
+    from adrl.results import read_table
 
-
-def calibrate_fixture(fixture: str | Path = FIXTURE, optimal: frozenset[int] = OPTIMAL,
-                      delay: int = 5, n_sets: int = 200) -> bool:
-    """Print the calibration table of one stored grid; whether the shipped race meets it."""
-    if not Path(fixture).exists():
-        print(f"no fixture at {fixture}: run `python benchmarks/bench_race.py generate` "
-              "(≈ 30 min on one core); target missed")
-        return False
-    data = load_curves(fixture)
-    curves, steps, pool = data
-    cands = sorted(curves)
-    from adrl.sweep.race import score_window
-
-    base = shipped_settings()
-    window = score_window(base, steps)
-    pool_best = grid_winner(curves, cands, pool, steps, window)
-    print(f"fixture {Path(fixture).name}: AD-QL toy-tradeoff Δ={delay}, Δτ {cands}, "
-          f"{len(pool)} seeds, {steps[-1]} steps, eval every {steps[1] - steps[0]}; "
-          f"solver-optimal Δτ {sorted(optimal)}; full-pool IQM winner Δτ={pool_best}")
-    print(f"seed sets of {SEEDS_MAX}: 'disjoint' = {len(pool) // SEEDS_MAX} independent sets; "
-          f"'random' = {n_sets} random subsets (overlapping, not independent)")
-    print(f"{'setting':<45} {'sets':<8} {'runs':>4} {'pl∋opt':>7} {'pl⊇opt':>7} {'best':>6} "
-          f"{'grid':>6} "
-          f"{'decis':>6} {'|pl|':>5} {'spend':>6} {'min':>5} {'max':>5} {'seeds':>5}")
-    t0 = time.perf_counter()
-    shipped = replay_calibration(data, base, n_sets, SEEDS_MAX, optimal=optimal)
-    name = (f"shipped: rungs {list(base.rungs)} ε={base.epsilon:g} seeds "
-            f"{base.seeds_min}+{base.seeds_step}")
-    for kind, cal in shipped.items():
-        print(_row(name, kind, cal))
-    for vname, settings in variants(base):
-        for kind, cal in replay_calibration(data, settings, n_sets, SEEDS_MAX,
-                                            optimal=optimal).items():
-            print(_row(vname, kind, cal))
-    print(f"(pl∋opt / pl⊇opt: plausible set holds one of / all of Δτ {sorted(optimal)}; "
-          f"best/grid: the race's / the full grid's IQM pick is optimal; "
-          f"spend: of the full grid at {SEEDS_MAX} seeds; "
-          f"seeds: per candidate; {time.perf_counter() - t0:.0f} s)")
-    ok = all(meets(c) for c in shipped.values())
-    d, r = shipped["disjoint"], shipped["random"]
-    print(f"Δ={delay}, shipped race at seeds_max={SEEDS_MAX}: plausible ∋ optimal "
-          f"{d.plausible_opt:.0%} disjoint / {r.plausible_opt:.0%} random (target ≥ 95 %); "
-          f"best optimal "
-          f"{d.best_opt:.0%} / {r.best_opt:.0%} (target ≥ 80 %); mean spend {d.spend_mean:.0%} / "
-          f"{r.spend_mean:.0%} (target ≤ 40 %, stretch ≤ 25 %: "
-          f"{'met' if max(d.spend_mean, r.spend_mean) <= STRETCH_SPEND else 'missed'}) — "
-          f"targets {'met' if ok else 'missed'} (judged on both kinds of sets)")
-    return ok
+    table = read_table(sweep_dir)
+    if set(table["trial_state"]) != {"COMPLETE"}:
+        raise SystemExit(f"{sweep_dir}: not a finished full grid ({set(table['trial_state'])})")
+    out = out or HERE / "fixtures" / f"{Path(sweep_dir).name}.parquet"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table[COLUMNS].astype({"aux_delay": "int64"}).sort_values(COLUMNS[:3]).to_parquet(
+        out, index=False)
+    return out
 
 
 def _cli(argv: list[str]) -> None:
@@ -353,8 +471,15 @@ def _cli(argv: list[str]) -> None:
     g.add_argument("--eval-episodes", type=int, default=10)
     g.add_argument("--delay", type=int, default=5)
     sub.add_parser("throughput", help="env steps/s of one short trial")
+    st = sub.add_parser("store", help="keep a finished full-grid sweep as a fixture")
+    st.add_argument("sweep_dir")
+    sub.add_parser("explore", help="other race settings on the toy fixture")
     args = ap.parse_args(argv)
-    if args.cmd == "generate":
+    if args.cmd == "store":
+        print(store(args.sweep_dir))
+    elif args.cmd == "explore":
+        explore()
+    elif args.cmd == "generate":
         generate(args.out, range(args.seeds), args.total_steps, args.eval_interval,
                  args.eval_episodes, args.delay)
     elif args.cmd == "throughput":

@@ -30,10 +30,10 @@ FLOORS: tuple[tuple[str, ...], ...] = (
     ("agents", "tabular"),
     ("config",),
     ("envs", "replay"),
-    ("algos", "spaces", "errors", "provenance", "tb", ""),
+    ("algos", "compare", "spaces", "errors", "provenance", "tb", ""),
 )
 FLOOR = {unit: len(FLOORS) - i for i, units in enumerate(FLOORS) for unit in units}
-GROUND = ("algos", "spaces", "errors", "provenance", "results", "tb")
+GROUND = ("algos", "compare", "spaces", "errors", "provenance", "results", "tb")
 
 
 @dataclass(frozen=True)

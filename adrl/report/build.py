@@ -25,6 +25,7 @@ import string
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -93,12 +94,57 @@ NOTES = {
 
 
 ANSWER_NOTE = (
-    "The sweep's race: candidates are compared with the leader at each rung, paired on seeds, "
-    "by one-sided t-tests whose levels add up to 1 − confidence over every look the race can "
-    "take; a candidate is dropped when it trails the leader by more than ε with confidence. "
-    "The plausible set is what the data cannot separate from the best; the answer is decisive "
-    "when it has one member or all members are shown within ε of the best. Spend counts env "
-    "steps against every candidate trained on every seed for the whole budget.")
+    "The sweep's race: at each look every candidate is compared with the leader, paired on "
+    "seeds, by one-sided t-tests (Holm's step-down over the candidates; one variance pooled "
+    "over the look's candidates where their spreads are alike), at levels that spend "
+    "1 − confidence over the looks the race can take. A candidate is worse when it trails the "
+    "leader by more than ε with confidence, equivalent when it is shown within ε, and not "
+    "separable otherwise; the answer is decisive when nothing is left not separable. The "
+    "difference is best − candidate in score units, with the one-sided bounds it was tested "
+    "at. Spend counts env steps against every candidate trained on every seed for the whole "
+    "budget.")
+
+
+def answer_card(ans: dict[str, Any]) -> tuple[str, list[str]]:
+    """A race answer as (headline, evidence lines): "use Δτ = X" and, per other candidate,
+    equivalent / not separable / worse with its difference, bounds and seeds.
+
+    An answer written before the evidence was recorded gives its one line and no evidence.
+    """
+    line = str(ans["line"])
+    evidence = ans.get("evidence")
+    if not evidence:
+        return line, []
+    def fmt(c: Any) -> str:
+        return "-" if c is None else str(c)
+
+    label = line.partition(": ")[0]
+    others = ", ".join(fmt(c) for c in ans.get("not_separable", []))
+    head = f"{label}: use Δτ={fmt(ans['best'])}" + (f" or {others} (not separable)"
+                                                     if others else "")
+    eps = float(ans.get("epsilon", 0.0))
+    words = {"equivalent": f"equivalent within ε={eps:g}", "not separable": "not separable",
+             "worse": "worse", "failed": "failed"}
+    lines = []
+    for verdict in ("equivalent", "not separable", "worse", "failed"):
+        for cand, ev in evidence.items():
+            if ev.get("verdict") != verdict:
+                continue
+            if verdict == "failed":
+                lines.append(f"Δτ={cand}: failed (no score)")
+                continue
+            lo = "−∞" if ev.get("lo") is None else f"{ev['lo']:.4g}"
+            hi = "∞" if ev.get("hi") is None else f"{ev['hi']:.4g}"
+            diff = ev.get("diff")
+            text = (f"Δτ={cand}: {words[verdict]} — trails Δτ={ev['vs']} by "
+                    f"{diff:.4g} [{lo}, {hi}] on {ev['seeds']} paired seeds"
+                    if diff is not None else f"Δτ={cand}: {words[verdict]}")
+            need = ev.get("seeds_needed")
+            if verdict == "not separable":
+                text += ("; no number of seeds would separate them" if need is None
+                         else f"; about {need} paired seeds in all would close it")
+            lines.append(text)
+    return head, lines
 
 
 @dataclass
@@ -142,7 +188,7 @@ def analyze_sweep(
     trials, trial_problems = trial_summary(data.table, data.window)
     paper = paper_references()
     a = analyze(trials, paper, selection=selection, seed=seed, n_boot=n_boot,
-                confidence=confidence)
+                confidence=confidence, answers=data.answers)
     a.problems[:0] = [*data.problems, *trial_problems]
     a = dataclasses.replace(a, answers=dict(data.answers or {}), window=data.window)
     keys = [group_key(k) for k in trials.groupby(list(GROUP)).groups]
@@ -252,8 +298,13 @@ def render_markdown(
            f"Selection: Δτ_best by **{a.selection}** score; intervals: {a.confidence:.0%} "
            "stratified bootstrap of the IQM over seeds.", ""]
     if a.answers:
-        out += ["## Answer", "", *[f"- **{ans['line']}**" for ans in a.answers.values()], "",
-                ANSWER_NOTE, ""]
+        out += ["## Answer", ""]
+        for ans in a.answers.values():
+            head, lines = answer_card(ans)
+            out += [f"- **{head}**", *[f"  - {x}" for x in lines]]
+            if lines:
+                out += [f"  - {ans['line']}"]
+        out += ["", ANSWER_NOTE, ""]
     if a.problems:
         out += ["## Problems", "", *[f"- {p}" for p in a.problems], ""]
     for name, t in tables.items():
@@ -291,8 +342,13 @@ def render_html(
         problems = f'<section id="problems"><h2>Problems</h2><ul>{items}</ul></section>'
     answers = ""
     if a.answers:
-        cards = "".join(f'<div class="card"><p>{html.escape(ans["line"])}</p></div>'
-                        for ans in a.answers.values())
+        cards = ""
+        for ans in a.answers.values():
+            head, lines = answer_card(ans)
+            items = "".join(f"<li>{html.escape(x)}</li>" for x in lines)
+            cards += (f'<div class="card"><p><strong>{html.escape(head)}</strong></p>'
+                      + (f"<ul>{items}</ul><p class=\"line\">{html.escape(ans['line'])}</p>"
+                         if lines else "") + "</div>")
         answers = (f'<section id="answer"><h2>Answer</h2>{cards}'
                    f'<p class="note">{html.escape(ANSWER_NOTE)}</p></section>')
     sections = []

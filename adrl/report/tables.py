@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import math
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from adrl.compare import plausible_set
 from adrl.envs import LOCAL_ENVS
 from adrl.report import stats
 from adrl.report.load import (
@@ -92,6 +93,7 @@ def analyze(
     seed: int = 0,
     n_boot: int = 2000,
     confidence: float = 0.95,
+    answers: Mapping[str, Any] | None = None,
 ) -> Analysis:
     """Compute all tables from the per-trial summary (``load.trial_summary``).
 
@@ -102,6 +104,10 @@ def analyze(
         seed: seeds the bootstrap (per candidate, see ``_key_seed``).
         n_boot: bootstrap replicates per interval.
         confidence: interval mass.
+        answers: the sweep's race answers per group key (``race.json``): a group that raced
+            takes Δτ_best and ``tied with`` from its race, so the table and the answer card
+            never disagree; other groups get the same rule as one look at the budget
+            (:func:`adrl.compare.plausible_set`).
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection={selection!r} must be one of {SELECTIONS}")
@@ -123,6 +129,7 @@ def analyze(
     per_rows: list[dict[str, object]] = []
     best_rows: list[dict[str, object]] = []
     scores_of: dict[tuple[object, ...], np.ndarray] = {}
+    by_seed: dict[tuple[object, ...], dict[int, float]] = {}
     for raw_key, g in ad.groupby(list(GROUP), sort=True):
         key = group_key(raw_key)
         ref = ref_for(key[0], key[2], key[4], key[1])
@@ -154,9 +161,14 @@ def analyze(
                 "is_best": False,
             }
             scores_of[(*key, int(aux))] = s
+            by_seed[(*key, int(aux))] = dict(zip(done["seed"].astype(int), s.tolist(),
+                                                 strict=True))
             cands.append(row)
         per_rows.extend(cands)
-        best = _pick_best(key, cands, scores_of, ref, problems)
+        env, delay, noise, algo = str(key[0]), int(key[1]), float(key[2]), str(key[3])
+        answer = (answers or {}).get(results_group_key(env, delay, noise, algo))
+        best = _pick_best(key, cands, scores_of, ref, problems, by_seed, answer,
+                          1.0 - confidence)
         if best is not None:
             best_rows.append(best)
             for row in cands:
@@ -237,7 +249,7 @@ PER_AUX_COLUMNS = [*GROUP, "aux_delay", "score_mean", "score_std", "iqm", "iqm_l
                    "scale", "reference", "is_best"]
 BEST_COLUMNS = [*GROUP, "aux_delay_best", "score_mean", "score_std", "iqm", "iqm_lo", "iqm_hi",
                 "relative_score", "p_beats_zero", "n_seeds", "runner_up", "runner_up_lo",
-                "runner_up_hi", "tie", "tied_with", "scale", "reference"]
+                "runner_up_hi", "tie", "tied_with", "equivalent", "worse", "scale", "reference"]
 NORMALIZED_COLUMNS = ["env", "delay", "noise", "total_steps", "algo", "aux_delay", "score_mean",
                       "score_std", "iqm", "iqm_lo", "iqm_hi", "n_seeds", "ret_df", "ret_rand",
                       "reference"]
@@ -254,6 +266,9 @@ def _pick_best(
     scores_of: dict[tuple[object, ...], np.ndarray],
     ref: Reference | None,
     problems: list[str],
+    by_seed: Mapping[tuple[object, ...], Mapping[int, float]],
+    answer: Mapping[str, Any] | None,
+    alpha: float,
 ) -> dict[str, object] | None:
     scored = [c for c in cands if int(c["n_seeds"]) > 0]  # type: ignore[call-overload]
     if not scored:
@@ -267,12 +282,24 @@ def _pick_best(
     # adrl.results' ranking rule: highest IQM, an exact tie to the smaller (cheaper) Δτ.
     by_aux = {int(c["aux_delay"]): c for c in scored}  # type: ignore[call-overload]
     order = rank_candidates({a: float(c["iqm"]) for a, c in by_aux.items()})  # type: ignore[arg-type]
+    # One interval rule (adrl.compare): a race's own verdicts where the group raced (the
+    # answer card shows the same), else one paired look at the budget over the seeds.
+    if answer is not None and answer.get("best") in by_aux:
+        order = [answer["best"], *[a for a in order if a != answer["best"]]]
+        verdict = {int(k): v["verdict"] for k, v in answer.get("evidence", {}).items()
+                   if k != "-" and int(k) in by_aux}
+        if not verdict:  # an answer from before the evidence was kept: its plausible set
+            verdict = {a: "not separable" if a in answer["plausible"] else "worse"
+                       for a in by_aux}
+    else:
+        looks = plausible_set({a: by_seed[(*key, a)] for a in by_aux}, order[0], 0.0, alpha)
+        verdict = {a: v.verdict for a, v in looks.items()}
     best = by_aux[order[0]]
     runner = by_aux[order[1]] if len(order) > 1 else None
     # Every candidate the data cannot tell apart from Δτ_best, not only the runner-up: a
     # Δτ_best tied with most of the grid is decided by the seeds, not by the task.
-    tied_with = [c["aux_delay"] for c in scored
-                 if c is not best and stats.intervals_overlap(_interval(best), _interval(c))]
+    tied_with = [a for a in sorted(by_aux)
+                 if a != order[0] and verdict.get(a) in ("equivalent", "not separable")]
     tie = runner is not None and runner["aux_delay"] in tied_with
     s_best = scores_of[(*key, int(best["aux_delay"]))]  # type: ignore[call-overload]
     s_zero = scores_of[(*key, 0)]
@@ -298,6 +325,8 @@ def _pick_best(
         "runner_up_hi": math.nan if runner is None else runner["iqm_hi"],
         "tie": bool(tie),
         "tied_with": " ".join(str(d) for d in tied_with),
+        "equivalent": " ".join(str(a) for a in sorted(by_aux) if verdict.get(a) == "equivalent"),
+        "worse": " ".join(str(a) for a in sorted(by_aux) if verdict.get(a) == "worse"),
         "scale": best["scale"], "reference": best["reference"],
     }
 

@@ -37,7 +37,6 @@ evaluations up to the rung), the same rule the report uses at the end of the bud
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,15 +44,30 @@ from typing import Any
 
 import numpy as np
 
+from adrl.compare import (
+    MAX_SEEDS_ESTIMATE,
+    SPENDING,
+    LookPlan,
+    PairedTest,
+    holm,
+    paired_bounds,
+    paired_test,
+    pooled_tests,
+    seeds_for_margin,
+    sequential_levels,
+)
 from adrl.errors import ConfigError
 from adrl.results import interquartile_mean, rank_candidates, seed_score
+
+__all__ = ["MAX_SEEDS_ESTIMATE", "paired_bounds", "seeds_for_margin"]  # re-exported
+# Bartlett's p below which the look's spreads count as unlike (no pooling): a liberal bar, so
+# pooling needs data that look alike rather than data that merely fail to look different.
+POOL_HOMOGENEITY = 0.2
 
 # Candidates are keyed by Δτ (None for algorithms without an auxiliary task).
 Candidate = int | None
 # Stored returns: candidate → seed → step → evaluation return (seed-level return_mean).
 Curves = Mapping[Candidate, Mapping[int, Mapping[int, float]]]
-
-MAX_SEEDS_ESTIMATE = 10_000  # "more than this many seeds" is reported as such
 
 
 @dataclass(frozen=True)
@@ -74,6 +88,19 @@ class RaceSettings:
         futility: give a contested candidate more seeds only while its comparison with the
             leader could close within ``seeds_max`` paired seeds at the current estimates
             (otherwise it stays plausible and the race stops spending on it).
+        futility_min_seeds: futility may stop a comparison only once it has this many
+            paired seeds (None: half of ``seeds_max``, rounded up): a spread estimated on 3
+            seeds is too rough to give up on.
+        spending: how α is spread over the looks (:mod:`adrl.compare`): ``pocock`` (the
+            default: Lan–DeMets Pocock type, the calibration's choice: early looks get enough
+            α to drop clear losers before they cost seeds), ``obf`` (O'Brien–Fleming type:
+            little early, most at the last look; more power at the end, more spend) or
+            ``bonferroni`` (α / n_looks at every look: the race before issue 20).
+        holm: Holm's step-down over the comparisons of one look (family-wise over the
+            candidates); False tests each comparison at the look's level (per pair).
+        pool: pool the error variance over the look's candidates (seeds as blocks, a
+            two-way layout; :func:`adrl.compare.pooled_tests`) where Bartlett's test finds
+            their spreads alike; otherwise, and with False, each pair's own spread.
     """
 
     rungs: tuple[float, ...] = (0.5, 1.0)
@@ -85,6 +112,10 @@ class RaceSettings:
     window: int | None = None
     protect: Candidate = 0
     futility: bool = True
+    futility_min_seeds: int | None = None
+    spending: str = "pocock"
+    holm: bool = True
+    pool: bool = True
 
     def __post_init__(self) -> None:
         r = self.rungs
@@ -106,6 +137,13 @@ class RaceSettings:
                               f"seeds_min={self.seeds_min}")
         if self.window is not None and self.window < 1:
             raise ConfigError(f"score.window={self.window} must be >= 1")
+        if self.spending not in SPENDING:
+            raise ConfigError(f"pruner.spending={self.spending!r} must be one of "
+                              f"{list(SPENDING)}")
+        if self.futility_min_seeds is not None and not \
+                2 <= self.futility_min_seeds <= self.seeds_max:
+            raise ConfigError(f"pruner.futility_min_seeds={self.futility_min_seeds} must be "
+                              f"in [2, seeds_max={self.seeds_max}]")
 
     @property
     def n_stages(self) -> int:
@@ -118,8 +156,26 @@ class RaceSettings:
         return len(self.rungs) + self.n_stages - 1
 
     @property
-    def alpha_per_look(self) -> float:
-        return (1.0 - self.confidence) / self.n_looks
+    def alpha(self) -> float:
+        """The race's error budget, 1 − confidence, spread over its looks."""
+        return 1.0 - self.confidence
+
+    @property
+    def min_seeds_for_futility(self) -> int:
+        return self.futility_min_seeds if self.futility_min_seeds is not None else max(
+            self.seeds_min, math.ceil(self.seeds_max / 2))
+
+    def look_plan(self, blocks: Sequence[Sequence[int]]) -> tuple[LookPlan, ...]:
+        """Every look the race can take on these seed blocks, with its information fraction.
+
+        Stage 0 looks at each rung (information: its seeds / all seeds × the rung's budget
+        fraction); stage j ≥ 1 at the full budget only (its cumulative seeds / all seeds).
+        """
+        sizes = np.cumsum([len(b) for b in blocks])
+        n_all = float(sizes[-1])
+        plan = [LookPlan(sizes[0] / n_all * f, f == self.rungs[-1]) for f in self.rungs]
+        plan += [LookPlan(n / n_all, True) for n in sizes[1:]]
+        return tuple(plan)
 
 
 def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None) -> RaceSettings:
@@ -135,7 +191,7 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         ConfigError: naming ``pruner.<key>``.
     """
     allowed = {"rungs", "confidence", "epsilon", "seeds_min", "seeds_step", "seeds_max",
-               "futility"}
+               "futility", "futility_min_seeds", "spending", "holm", "pool"}
     bad = sorted(set(args) - allowed)
     if bad:
         raise ConfigError(f"spec key 'pruner.{bad[0]}' is unknown for the race; "
@@ -166,12 +222,17 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         rungs=tuple(float(f) for f in rungs), confidence=number("confidence", 0.95),
         epsilon=number("epsilon", 0.0), seeds_min=seeds_min,
         seeds_step=integer("seeds_step", max(1, min(seeds_min, seeds_max - seeds_min) or 1)),
-        seeds_max=seeds_max, window=window, futility=_flag(args.get("futility", True)))
+        seeds_max=seeds_max, window=window, futility=_flag("futility", args),
+        futility_min_seeds=(None if args.get("futility_min_seeds") is None
+                            else integer("futility_min_seeds", 0)),
+        spending=str(args.get("spending", "pocock")), holm=_flag("holm", args),
+        pool=_flag("pool", args))
 
 
-def _flag(value: Any) -> bool:
+def _flag(key: str, args: Mapping[str, Any]) -> bool:
+    value = args.get(key, True)
     if not isinstance(value, bool):
-        raise ConfigError(f"spec key 'pruner.futility'={value!r} must be true or false")
+        raise ConfigError(f"spec key 'pruner.{key}'={value!r} must be true or false")
     return value
 
 
@@ -261,6 +322,9 @@ class RaceResult:
             settle every contested comparison at the current estimates (None if unknown,
             ``MAX_SEEDS_ESTIMATE`` + 1 for "more than that").
         scores: candidate → IQM of its seeds' scores at the last rung.
+        settled: plausible candidates shown within ε of the best ("equivalent").
+        seeds_needed_by: per open comparison (candidate vs the best), about how many paired
+            seeds would close it (None: no number would, at the current difference).
     """
 
     pending: tuple[Work, ...]
@@ -276,6 +340,13 @@ class RaceResult:
     looks: tuple[Look, ...] = ()
     seeds_needed: int | None = None
     scores: dict[Candidate, float] = field(default_factory=dict)
+    settled: tuple[Candidate, ...] = ()
+    seeds_needed_by: dict[Candidate, int | None] = field(default_factory=dict)
+
+    @property
+    def open(self) -> tuple[Candidate, ...]:
+        """Plausible candidates neither the best nor shown within ε of it (not separable)."""
+        return tuple(c for c in self.plausible if c != self.best and c not in self.settled)
 
     @property
     def spend(self) -> float:
@@ -304,8 +375,12 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
     blocks = seed_blocks(settings, seeds)
     rungs = rung_steps(settings, eval_steps)
     window = score_window(settings, eval_steps)
-    alpha = settings.alpha_per_look
+    plan = settings.look_plan(blocks)
     total = eval_steps[-1]
+
+    def level(look: int, share: float) -> float:
+        """The nominal one-sided level of look ``look`` for an error budget ``share``."""
+        return sequential_levels(plan, share, settings.spending)[look]
 
     dropped: dict[Candidate, tuple[int, int]] = {c: (-1, 0) for c in cands if c in failed}
     settled: set[Candidate] = set()
@@ -316,6 +391,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
     leader: Candidate = None if failed >= set(cands) else cands[0]
     contested: list[Candidate] = []
     members = [c for c in cands if c not in dropped]
+    last_level = level(len(plan) - 1, settings.alpha)  # where an open comparison would close
 
     def has(c: Candidate, seed: int, upto: int) -> bool:
         steps = curves.get(c, {}).get(seed, {})
@@ -335,6 +411,24 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         return float(interquartile_mean(np.array([score(c, s, at) for s in ss]))) if ss \
             else -math.inf
 
+    def tests_at(live: Sequence[Candidate], at: int) -> dict[Candidate, PairedTest]:
+        # Each live candidate against the leader on the seeds both trained up to ``at``:
+        # one pooled variance where the look's spreads are alike, else each pair's own.
+        others = [c for c in live if c != leader]
+        if settings.pool:
+            common = sorted(set.intersection(*(set(seeds_at(c, at)) for c in [leader, *others])))
+            pooled = pooled_tests({c: [score(c, s, at) for s in common]
+                                   for c in [leader, *others]}, leader, settings.epsilon,
+                                  POOL_HOMOGENEITY) if others else None
+            if pooled is not None:
+                return pooled
+        out = {}
+        for c in others:
+            common = sorted(set(seeds_at(leader, at)) & set(seeds_at(c, at)))
+            out[c] = paired_test([score(leader, s, at) - score(c, s, at) for s in common],
+                                 settings.epsilon)
+        return out
+
     def result(pending: tuple[Work, ...], finished: bool) -> RaceResult:
         plausible = tuple(c for c in cands if c not in dropped)
         last = rungs[-1]
@@ -346,11 +440,15 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         # candidate the race stopped spending on by futility is still open).
         open_ = [c for c in plausible if c != leader and c not in settled]
         decisive = finished and bool(plausible) and not open_
-        needed = None if (decisive or not finished) else _seeds_needed(
-            [latest[c] for c in open_ if c in latest], settings, alpha)
+        needed_by = {} if (decisive or not finished) else {
+            c: _needed(latest[c], settings.epsilon, last_level) for c in open_ if c in latest}
+        needed = None if not needed_by or any(n is None for n in needed_by.values()) else max(
+            n for n in needed_by.values() if n is not None)
         return RaceResult(pending, finished, leader, plausible, decisive, dict(dropped), used,
                           steps, len(cands) * settings.seeds_max * total, dict(reached),
-                          tuple(looks), needed, scores)
+                          tuple(looks), needed, scores,
+                          tuple(c for c in plausible if c in settled and c != leader),
+                          needed_by)
 
     if len(cands) == 1 and not dropped:
         # Nothing to race: a lone configuration (a baseline, or one Δτ) is a table row,
@@ -375,6 +473,7 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
         for k, at in enumerate(rungs):
             if stage > 0 and k < len(rungs) - 1:
                 continue
+            look_index = k if stage == 0 else len(rungs) - 1 + stage
             live = [c for c in members if c not in dropped]
             todo = [c for c in live if not all(has(c, s, at) for s in blocks[block])]
             if todo:
@@ -391,14 +490,8 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             # Δτ), so the choice never depends on dict or thread order.
             leader = rank_candidates({c: mean_score(c, at) for c in standing})[0]
             final = k == len(rungs) - 1
-            for c in live:
-                if c == leader:
-                    continue
-                common = sorted(set(seeds_at(leader, at)) & set(seeds_at(c, at)))
-                look = _compare(stage, k, at, c, leader, common,
-                                [score(leader, s, at) - score(c, s, at) for s in common],
-                                alpha, settings.epsilon, final,
-                                protected=(c == settings.protect and not final))
+            for c, look in _look(stage, k, at, look_index, leader, tests_at(live, at),
+                                 settings, final, level):
                 looks.append(look)
                 latest[c] = look
                 if look.verdict == "drop":
@@ -413,13 +506,16 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             break
         if settings.futility:
             # More seeds only where they can help: a comparison whose estimated paired-seed
-            # need (at its current difference and spread) exceeds seeds_max stays open, and
-            # its candidate stays plausible, but gets no more compute.
+            # need (at its current difference and spread, tested where it would close: the
+            # last look) exceeds seeds_max stays open, and its candidate stays plausible, but
+            # gets no more compute. A spread seen on few seeds is too rough to give up on,
+            # so a comparison below min_seeds_for_futility always gets its next block.
             final_looks = {x.aux: x for x in looks if x.stage == stage
                            and x.step == rungs[-1]}
-            hopeful = [c for c in contested if c in final_looks and
-                       (n := _needed(final_looks[c], settings.epsilon, alpha)) is not None
-                       and n <= settings.seeds_max]
+            hopeful = [c for c in contested if c in final_looks and (
+                final_looks[c].n < settings.min_seeds_for_futility
+                or ((n := _needed(final_looks[c], settings.epsilon, last_level)) is not None
+                    and n <= settings.seeds_max))]
             if not hopeful:
                 break
             contested_next = hopeful
@@ -429,89 +525,62 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
     return result((), finished=True)
 
 
-def _compare(stage: int, rung: int, at: int, c: Candidate, leader: Candidate,
-             common: Sequence[int], diffs: Sequence[float], alpha: float, epsilon: float,
-             final: bool, protected: bool) -> Look:
-    """One paired comparison of ``c`` with the leader (``diffs`` = leader − c per seed)."""
-    n = len(diffs)
-    if n < 2:
-        return Look(stage, rung, at, c, leader, n, math.nan, -math.inf, math.inf, "keep")
-    lo, hi = paired_bounds(diffs, alpha)
-    d, sd = float(np.mean(diffs)), float(np.std(diffs, ddof=1))
-    if protected:
-        verdict = "protected"
-    elif lo > epsilon:
-        verdict = "drop"
-    elif final and hi <= epsilon:
-        verdict = "settle"
-    else:
-        verdict = "keep"
-    return Look(stage, rung, at, c, leader, n, d, lo, hi, verdict, sd)
+def _look(stage: int, rung: int, at: int, look_index: int, leader: Candidate,
+          tests: Mapping[Candidate, PairedTest], settings: RaceSettings, final: bool,
+          level: Any) -> list[tuple[Candidate, Look]]:
+    """One look: every live candidate against the leader, Holm over the candidates.
 
-
-def paired_bounds(diffs: Sequence[float], alpha: float) -> tuple[float, float]:
-    """One-sided (1 − α) lower and upper confidence bounds of the mean paired difference.
-
-    Student's t with n − 1 degrees of freedom: mean ∓ t_{1−α, n−1} · sd / √n (sd with
-    ddof = 1). Identical differences (sd = 0) give the mean as both bounds.
+    "Drop" (trails by more than ε) is tested at every look except for the protected
+    candidate before the last rung; "settle" (within ε) only at the last rung, among those
+    not dropped. Each family is Holm's step-down at this look's sequential level (or, with
+    ``holm`` off, every comparison at the look's level for all of α).
     """
-    from scipy.stats import t as student_t
+    alpha = settings.alpha
 
-    x = np.asarray(diffs, dtype=float)
-    n = x.size
-    if n < 2:
-        raise ValueError("a paired bound needs at least two differences")
-    half = float(student_t.ppf(1.0 - alpha, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
-    d = float(x.mean())
-    return d - half, d + half
+    def lvl(share: float) -> float:
+        return level(look_index, share if settings.holm else alpha)
 
-
-def seeds_for_margin(diff: float, sd: float, epsilon: float, alpha: float) -> int | None:
-    """The fewest paired seeds whose bound would clear ε at a difference ``diff`` and ``sd``.
-
-    Solves t_{1−α, n−1} · sd / √n < |diff − ε| for n (the comparison then ends in "drop" if
-    diff > ε, else in "settle"). None when diff == ε (no number of seeds separates them);
-    ``MAX_SEEDS_ESTIMATE + 1`` when more than that would be needed.
-    """
-    gap = abs(diff - epsilon)
-    if gap == 0.0 or not math.isfinite(gap) or not math.isfinite(sd):
-        return None
-    if sd == 0.0:
-        return 2
-    n = np.arange(2, MAX_SEEDS_ESTIMATE + 1)
-    ok = np.nonzero(_t_quantiles(alpha) * sd / np.sqrt(n) < gap)[0]
-    return int(n[ok[0]]) if ok.size else MAX_SEEDS_ESTIMATE + 1
-
-
-@functools.lru_cache(maxsize=32)
-def _t_quantiles(alpha: float) -> np.ndarray:
-    """t_{1−α, n−1} for n = 2 … MAX_SEEDS_ESTIMATE (a race uses one α: computed once)."""
-    from scipy.stats import t as student_t
-
-    return student_t.ppf(1.0 - alpha, np.arange(1, MAX_SEEDS_ESTIMATE))
+    testable = {c: t for c, t in tests.items() if t.n >= 2}
+    drop_family = {c: t.p_drop for c, t in testable.items()
+                   if not (c == settings.protect and not final)}
+    drops = holm(drop_family, lvl, alpha)
+    settle_family = {c: t.p_settle for c, t in testable.items() if final and c not in drops}
+    settles = holm(settle_family, lvl, alpha)
+    # Each comparison's bounds at the level its Holm step tested it at (drop family's rank).
+    order = sorted(drop_family, key=lambda c: (drop_family[c], repr(c)))
+    step_level = {c: lvl(alpha / (len(order) - i)) for i, c in enumerate(order)}
+    out = []
+    for c, t in tests.items():
+        lo, hi = t.bounds(step_level.get(c, lvl(alpha)))
+        if t.n < 2:
+            verdict = "keep"
+        elif c in drops:
+            verdict = "drop"
+        elif c == settings.protect and not final:
+            verdict = "protected"
+        elif c in settles:
+            verdict = "settle"
+        else:
+            verdict = "keep"
+        out.append((c, Look(stage, rung, at, c, leader, t.n,
+                            t.diff if t.n else math.nan, lo, hi, verdict, t.sd)))
+    return out
 
 
-def _needed(look: Look, epsilon: float, alpha: float) -> int | None:
+def _needed(look: Look, epsilon: float, level: float) -> int | None:
     """Paired seeds that would close ``look``'s comparison at its difference and spread."""
     if look.n < 2:
         return None
-    return seeds_for_margin(look.diff, look.sd, epsilon, alpha)
-
-
-def _seeds_needed(looks: Sequence[Look], settings: RaceSettings, alpha: float) -> int | None:
-    """Paired seeds that would close every comparison still open (each candidate's latest)."""
-    needs = [_needed(x, settings.epsilon, alpha) for x in looks if x.n >= 2]
-    if not needs or any(n is None for n in needs):
-        return None
-    return max(n for n in needs if n is not None)
+    return seeds_for_margin(look.diff, look.sd, epsilon, level)
 
 
 def answer_line(label: str, res: RaceResult, settings: RaceSettings) -> str:
-    """The one-line answer, e.g. "toy-tradeoff Δ=5: use Δτ=3 (plausible: 3, 4 at 95 %; …)"."""
-    plaus = ", ".join(_fmt(c) for c in res.plausible)
+    """The one-line answer, e.g. "toy Δ=5: use Δτ=3 (or 4: equivalent within ε=2); worse: 0,
+    1, 2 (decisive at 95 %; 41 % of the full grid's env steps)". While a comparison with the
+    best is open: "use Δτ=4 or 3 — not separable (…; 4 vs 3: about 30)" naming, for each open
+    comparison, the paired seeds that would close it."""
     conf = f"{100 * settings.confidence:g} %"
     spend = f"{100 * res.spend:.0f} % of the full grid's env steps"
-    eps = f", ε={settings.epsilon:g}" if settings.epsilon else ""
     if len(res.env_steps) == 1:  # a lone configuration: nothing was compared
         (lone,) = res.env_steps
         if lone in res.dropped:  # its training failed for good (failed candidates are dropped)
@@ -522,19 +591,94 @@ def answer_line(label: str, res: RaceResult, settings: RaceSettings) -> str:
         got = f"score {score:.4g} over {seeds} seeds" if score is not None else "no score"
         what = "no Δτ to choose" if lone is None else f"Δτ={lone}, the only candidate"
         return f"{label}: {what} (nothing compared; {got}; {spend})"
-    if res.decisive and len(res.plausible) == 1:
-        return f"{label}: use Δτ={_fmt(res.best)} (the only plausible candidate at {conf}{eps}; " \
-               f"{spend})"
-    if res.decisive:
-        return f"{label}: use Δτ={_fmt(res.best)} (plausible: {plaus} at {conf}, all within " \
-               f"ε={settings.epsilon:g} of it; {spend})"
-    more = ""
-    if res.seeds_needed is not None:
-        more = (f"; more than {MAX_SEEDS_ESTIMATE} seeds per candidate would be needed"
-                if res.seeds_needed > MAX_SEEDS_ESTIMATE else
-                f"; about {res.seeds_needed} seeds per candidate would separate them")
-    return (f"{label}: undecided — plausible: {plaus} at {conf}{eps} (highest score: "
-            f"Δτ={_fmt(res.best)}; the data cannot separate them{more}; {spend})")
+    worse = [c for c in res.env_steps if c in res.dropped and res.dropped[c][0] >= 0]
+    failed = [c for c in res.env_steps if c in res.dropped and res.dropped[c][0] < 0]
+    best = _fmt(res.best)
+    eq = f" (or {_list(res.settled)}: equivalent within ε={settings.epsilon:g})" \
+        if res.settled else ""
+    if res.open:
+        needs = "; ".join(f"{best} vs {_fmt(c)}: {_seeds_text(res.seeds_needed_by.get(c))}"
+                          for c in res.open)
+        text = (f"use Δτ={best} or {_list(res.open)}{eq} — not separable (highest score "
+                f"Δτ={best}; paired seeds in all that would close it: {needs})")
+    else:
+        text = f"use Δτ={best}{eq}"
+    rest = [f"worse: {_list(worse)}"] if worse else []
+    rest += [f"failed: {_list(failed)}"] if failed else []
+    state = "decisive" if res.decisive else "undecided"
+    return f"{label}: {text}{'; ' if rest else ''}{'; '.join(rest)} ({state} at {conf}; {spend})"
+
+
+def _seeds_text(n: int | None) -> str:
+    if n is None:
+        return "none would (the difference sits at ε)"
+    if n > MAX_SEEDS_ESTIMATE:
+        return f"more than {MAX_SEEDS_ESTIMATE}"
+    return f"about {n}"
+
+
+def _list(cs: Sequence[Candidate]) -> str:
+    return ", ".join(_fmt(c) for c in cs)
+
+
+def verdicts(res: RaceResult) -> dict[Candidate, str]:
+    """Each candidate's standing in a finished race: best, equivalent, not separable, worse
+    (dropped with confidence) or failed — the answer card's words, one rule for all."""
+    out: dict[Candidate, str] = {}
+    for c in res.env_steps:
+        if c == res.best and c in res.plausible:
+            out[c] = "best"
+        elif c in res.dropped:
+            out[c] = "failed" if res.dropped[c][0] < 0 else "worse"
+        elif c in res.settled:
+            out[c] = "equivalent"
+        else:
+            out[c] = "not separable"
+    return out
+
+
+def answer_record(res: RaceResult, settings: RaceSettings) -> dict[str, Any]:
+    """The JSON-able facts of a finished race (``race.json`` per group; the answer card's data).
+
+    Per candidate: its verdict and the evidence of its latest comparison with the best (mean
+    difference best − candidate, the one-sided bounds it was tested at, paired seeds), and for
+    an open comparison about how many paired seeds would close it.
+    """
+    def key(c: Candidate) -> str:
+        return _fmt(c)
+
+    latest: dict[Candidate, Look] = {look.aux: look for look in res.looks}
+    evidence = {}
+    for c, verdict in verdicts(res).items():
+        look = latest.get(c)
+        item: dict[str, Any] = {"verdict": verdict}
+        if look is not None and verdict != "best":
+            item.update(vs=look.leader, diff=_num(look.diff), lo=_num(look.lo),
+                        hi=_num(look.hi), seeds=look.n, step=look.step)
+        if verdict == "not separable":
+            item["seeds_needed"] = res.seeds_needed_by.get(c)
+        evidence[key(c)] = item
+    return {
+        "best": res.best, "plausible": list(res.plausible), "decisive": res.decisive,
+        "equivalent": list(res.settled), "not_separable": list(res.open),
+        "worse": [c for c, v in verdicts(res).items() if v == "worse"],
+        "confidence": settings.confidence, "epsilon": settings.epsilon,
+        "rungs": list(settings.rungs), "spending": settings.spending, "holm": settings.holm,
+        "pool": settings.pool,
+        "seeds": {key(c): list(s) for c, s in res.seeds_used.items()},
+        "env_steps": {key(c): n for c, n in res.env_steps.items()},
+        "dropped_at": {key(c): at for c, (_, at) in res.dropped.items()},
+        "scores": {key(c): v for c, v in res.scores.items()},
+        "spend": res.spend, "full_grid_env_steps": res.full_grid_steps,
+        "seeds_needed": res.seeds_needed,
+        "seeds_needed_by": {key(c): n for c, n in res.seeds_needed_by.items()},
+        "evidence": evidence,
+    }
+
+
+def _num(x: float) -> float | None:
+    """JSON has no infinity or NaN: an unbounded side is None."""
+    return float(x) if math.isfinite(x) else None
 
 
 def _fmt(c: Candidate) -> str:

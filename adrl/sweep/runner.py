@@ -376,26 +376,12 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
 
 def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
     """The JSON-able answer of a finished race (what ``race.json`` holds per group)."""
-    from adrl.sweep.race import answer_line
-
-    def key(c: Any) -> str:
-        return "-" if c is None else str(c)
+    from adrl.sweep.race import answer_line, answer_record
 
     label = (f"{group.env} Δ={group.delay}" + (f" p={group.noise:g}" if group.noise else "")
              + f" {group.algo}")
-    return {
-        "env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
-        "best": res.best, "plausible": list(res.plausible), "decisive": res.decisive,
-        "confidence": settings.confidence, "epsilon": settings.epsilon,
-        "rungs": list(settings.rungs),
-        "seeds": {key(c): list(s) for c, s in res.seeds_used.items()},
-        "env_steps": {key(c): n for c, n in res.env_steps.items()},
-        "dropped_at": {key(c): at for c, (_, at) in res.dropped.items()},
-        "scores": {key(c): v for c, v in res.scores.items()},
-        "spend": res.spend, "full_grid_env_steps": res.full_grid_steps,
-        "seeds_needed": res.seeds_needed,
-        "line": answer_line(label, res, settings),
-    }
+    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
+            **answer_record(res, settings), "line": answer_line(label, res, settings)}
 
 
 def read_answers(sweep_dir: Path) -> dict[str, dict[str, Any]]:

@@ -26,8 +26,11 @@ TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays":
        # A low confidence, so that a 600-step run already drops candidates (at 95 % nothing
        # separates at this budget). The race decides on whole rungs, so its decisions are a
        # pure function of (spec, seeds) and this test can name them.
+       # The race before issue 20 (α split evenly, per pair): its decisions here are the ones
+       # this test names by hand; the new defaults are checked in tests/sweep/test_race.py.
        "pruner": {"type": "race", "rungs": [0.34, 1.0], "confidence": 0.6, "seeds_min": 2,
-                  "seeds_step": 2},
+                  "seeds_step": 2, "spending": "bonferroni", "holm": False, "pool": False,
+                  "futility_min_seeds": 2},
        "env_kwargs": {"q": 0.1}}  # the toy's default, recorded in every row
 NOT_VALUES = ("wall_s", "git_commit")  # timing and checkout, not results
 
@@ -53,7 +56,8 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     assert answer["spend"] == pytest.approx(8000 / 12000)
     assert answer["confidence"] == 0.6 and answer["seeds_needed"] is None
     assert answer["line"].startswith(
-        "toy-tradeoff Δ=5 ad-ql: use Δτ=2 (the only plausible candidate at 60 %")
+        "toy-tradeoff Δ=5 ad-ql: use Δτ=2; worse: 0, 1, 3, 4 (decisive at 60 %")
+    assert answer["worse"] == [0, 1, 3, 4] and answer["evidence"]["2"] == {"verdict": "best"}
     states = {k: set(v) for k, v in t2.groupby("aux_delay")["trial_state"]}
     assert states == {0: {"COMPLETE"}, 1: {"COMPLETE"}, 2: {"COMPLETE"}, 3: {"COMPLETE"},
                       4: {"PRUNED"}}
