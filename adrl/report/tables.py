@@ -252,7 +252,7 @@ BEST_COLUMNS = [*GROUP, "aux_delay_best", "score_mean", "score_std", "iqm", "iqm
                 "runner_up_hi", "tie", "tied_with", "equivalent", "worse", "scale", "reference"]
 NORMALIZED_COLUMNS = ["env", "delay", "noise", "total_steps", "algo", "aux_delay", "score_mean",
                       "score_std", "iqm", "iqm_lo", "iqm_hi", "n_seeds", "ret_df", "ret_rand",
-                      "reference"]
+                      "reference", "seed_scores"]
 REFERENCE_COLUMNS = ["env", "noise", "total_steps", "ret_rand", "ret_df", "reference", "detail"]
 
 
@@ -371,7 +371,8 @@ def _normalized_long(
                      "algo": key[3], "aux_delay": aux, "score_mean": mean, "score_std": std,
                      "iqm": iqm, "iqm_lo": lo, "iqm_hi": hi,
                      "n_seeds": len(g), "ret_df": ref.ret_df, "ret_rand": ref.ret_rand,
-                     "reference": ref.label})
+                     "reference": ref.label,
+                     "seed_scores": seed_scores_text(g["seed"].astype(int).tolist(), s.tolist())})
     out = pd.DataFrame(rows, columns=NORMALIZED_COLUMNS)
     if out.empty and len(done):
         problems.append("normalized_scores: no method has a reference (random and delay-free "
@@ -472,13 +473,14 @@ def render_per_aux(a: Analysis) -> Rendered:
     return Rendered("per_aux_delay", headers, tex, rows, a.per_aux_delay)
 
 
-def method_ranking(rows: pd.DataFrame) -> tuple[str, list[str]]:
+def method_ranking(rows: pd.DataFrame, alpha: float = 0.05) -> tuple[str, list[str]]:
     """The best method of one task's rows of the long normalized table, and every method the
     data cannot separate from it.
 
     The rule of Δτ_best, applied to methods: the highest IQM of the seeds' normalized scores
     (an exact tie to the alphabetically first name, so the answer never depends on row
-    order); tied are the methods whose bootstrap interval overlaps the best's.
+    order); tied are the methods the one interval rule (:func:`adrl.compare.plausible_set`:
+    paired on the seeds both ran, Holm over the methods, at ``alpha``) does not show worse.
 
     Returns:
         (best method, tied methods in name order); ("", []) without a finite IQM.
@@ -487,17 +489,28 @@ def method_ranking(rows: pd.DataFrame) -> tuple[str, list[str]]:
     if finite.empty:
         return "", []
     ordered = finite.sort_values(["iqm", "algo"], ascending=[False, True], kind="stable")
-    best = ordered.iloc[0]
-    band = (float(best["iqm_lo"]), float(best["iqm_hi"]))
-    tied = sorted(str(r["algo"]) for _, r in finite.iterrows() if r["algo"] != best["algo"]
-                  and stats.intervals_overlap(band, (float(r["iqm_lo"]), float(r["iqm_hi"]))))
-    return str(best["algo"]), tied
+    best = str(ordered.iloc[0]["algo"])
+    scores = {str(r["algo"]): parse_seed_scores(str(r["seed_scores"]))
+              for _, r in finite.iterrows()}
+    verdicts = plausible_set(scores, best, 0.0, alpha)
+    return best, sorted(m for m, v in verdicts.items() if v.verdict != "worse")
 
 
-def _ranking_cell(rows: pd.DataFrame) -> str:
+def seed_scores_text(seeds: Sequence[int], scores: Sequence[float]) -> str:
+    """A method's per-seed scores as ``seed:score`` pairs (the long table's ``seed_scores``;
+    exact floats, so the paired comparison reads back what was computed)."""
+    return " ".join(f"{int(s)}:{float(v)!r}" for s, v in sorted(zip(seeds, scores,
+                                                                   strict=True)))
+
+
+def parse_seed_scores(text: str) -> dict[int, float]:
+    return {int(k): float(v) for k, v in (p.split(":") for p in text.split())}
+
+
+def _ranking_cell(rows: pd.DataFrame, alpha: float = 0.05) -> str:
     if len(rows) < 2:
         return DASH  # one method: nothing compared
-    best, tied = method_ranking(rows)
+    best, tied = method_ranking(rows, alpha)
     if not best:
         return DASH
     if len(tied) == len(rows) - 1:
@@ -527,7 +540,7 @@ def render_normalized(a: Analysis) -> Rendered:
             r = by[m]
             tag = "" if r["aux_delay"] is pd.NA else f" (Δτ={int(r['aux_delay'])})"
             cells.append(fmt_pm(r["score_mean"], r["score_std"]) + tag)
-        cells.append(_ranking_cell(g))
+        cells.append(_ranking_cell(g, 1.0 - a.confidence))
         rows.append(cells)
     return Rendered("normalized_scores", headers, tex, rows, long)
 

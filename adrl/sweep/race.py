@@ -98,6 +98,9 @@ class RaceSettings:
             ``bonferroni`` (α / n_looks at every look: the race before issue 20).
         holm: Holm's step-down over the comparisons of one look (family-wise over the
             candidates); False tests each comparison at the look's level (per pair).
+        epsilon_fraction: ε as a fraction of the group's score scale (spec ``epsilon: 2%``;
+            :meth:`adrl.sweep.spec.SweepSpec.race_for` resolves it per group into
+            ``epsilon``); None: ``epsilon`` is in return units as given.
         pool: pool the error variance over the look's candidates (seeds as blocks, a
             two-way layout; :func:`adrl.compare.pooled_tests`) where Bartlett's test finds
             their spreads alike; otherwise, and with False, each pair's own spread.
@@ -116,6 +119,7 @@ class RaceSettings:
     spending: str = "pocock"
     holm: bool = True
     pool: bool = True
+    epsilon_fraction: float | None = None
 
     def __post_init__(self) -> None:
         r = self.rungs
@@ -199,6 +203,8 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
 
     def number(key: str, default: float) -> float:
         value = args.get(key, default)
+        if key == "epsilon" and isinstance(value, str):
+            return 0.0  # a fraction of the scale (below), resolved per group
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"spec key 'pruner.{key}'={value!r} must be a number")
         return float(value)
@@ -226,7 +232,30 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         futility_min_seeds=(None if args.get("futility_min_seeds") is None
                             else integer("futility_min_seeds", 0)),
         spending=str(args.get("spending", "pocock")), holm=_flag("holm", args),
-        pool=_flag("pool", args))
+        pool=_flag("pool", args), epsilon_fraction=_fraction(args.get("epsilon", DEFAULT_EPSILON)))
+
+
+# ε when a spec names none: 2 % of the group's score scale (delay-free − random return, from
+# the paper's references or a toy's exact solver), so "as good" means the same on Ant as on
+# Pendulum; a spec gives return units (epsilon: 5) or another share (epsilon: 1%).
+DEFAULT_EPSILON = "2%"
+
+
+def _fraction(value: Any) -> float | None:
+    """``"2%"`` → 0.02; a number (return units) → None."""
+    if not isinstance(value, str):
+        return None
+    text = value.strip()
+    try:
+        if not text.endswith("%"):
+            raise ValueError(text)
+        frac = float(text[:-1]) / 100.0
+    except ValueError:
+        raise ConfigError(f"spec key 'pruner.epsilon'={value!r} must be a number (return "
+                          "units) or a percentage of the score scale, e.g. 2%") from None
+    if not (math.isfinite(frac) and 0.0 <= frac < 1.0):
+        raise ConfigError(f"spec key 'pruner.epsilon'={value!r} must be in [0%, 100%)")
+    return frac
 
 
 def _flag(key: str, args: Mapping[str, Any]) -> bool:

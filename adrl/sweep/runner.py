@@ -306,7 +306,6 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
     from adrl.sweep.race import run_race
     from adrl.sweep.trainable import train_segment
 
-    settings = spec.race
     steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
     exp_root = store.tune_root(sweep_dir) / store.RACE_ROUNDS
     trainable = tune.with_resources(
@@ -320,6 +319,7 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
         pending: list[tuple[Group, Any]] = []
         for group in list(open_groups):
             ckpt_root = store.race_root(sweep_dir) / group.key
+            settings = spec.race_for(group)  # ε resolved from the group's score scale
             res = run_race(settings, group.aux_delays, spec.seeds, steps,
                            monitor.curves(group), frozenset(failed[group.key]))
             if launched[group.key]:

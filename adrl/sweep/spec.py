@@ -49,6 +49,7 @@ and Δτ candidates are only ever compared inside it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import re
@@ -236,6 +237,21 @@ class SweepSpec:
             eval_delay=eval_delay, action_encoding=self.action_encoding,
         )
 
+    def race_for(self, group: Group) -> Any:
+        """The race settings of one group: ε resolved from a share of its score scale.
+
+        ``pruner.epsilon: 2%`` (and the default, 2 %) means 2 % of the group's score scale,
+        delay-free − random return (:func:`score_scale`); a group whose env has no known
+        scale gets ε = 0 under the default (an explicit share was refused when the spec was
+        read). A number is ε in return units for every group.
+        """
+        race = self.race
+        if race is None or race.epsilon_fraction is None:
+            return race
+        scale = score_scale(group.env, group.delay, group.noise, self.env_kwargs)
+        return dataclasses.replace(
+            race, epsilon=0.0 if scale is None else race.epsilon_fraction * scale[0])
+
     def identity(self) -> dict[str, Any]:
         """Everything that decides the results; a sweep directory refuses a different one."""
         out = dataclasses.asdict(self)
@@ -416,9 +432,46 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         from adrl.sweep.race import rung_steps
 
         rung_steps(race, eval_steps(budget.total_steps, budget.eval_interval))  # fail here
+        if isinstance(pruner_args.get("epsilon"), str):  # an explicit share needs a scale
+            for group in spec.groups:
+                if score_scale(group.env, group.delay, group.noise, spec.env_kwargs) is None:
+                    raise ConfigError(
+                        f"spec key 'pruner.epsilon'={pruner_args['epsilon']!r}: {group.env} "
+                        "has no known score scale (the paper's references or a toy's solver); "
+                        "give ε in return units, e.g. epsilon: 5")
     else:
         make_pruner(spec.pruner, spec.pruner_args, spec.budget)  # bad arguments fail here
     return spec
+
+
+def score_scale(env: str, delay: int, noise: float, env_kwargs: Mapping[str, Any]
+                ) -> tuple[float, str] | None:
+    """|delay-free − random| return of a task, and where it comes from; None if unknown.
+
+    A toy's exact solver (the optimal Δ-delayed and the uniform-random evaluation return,
+    ``adrl.tabular.references``), else the paper's 1M-step references shipped in
+    ``adrl/data/normalization_references.csv`` (the rows the report normalizes by).
+    """
+    from adrl.envs import LOCAL_ENVS
+
+    if env in LOCAL_ENVS:
+        from adrl.tabular.references import toy_references
+
+        ret_rand, ret_opt = toy_references(env, delay, noise, dict(env_kwargs))
+        return abs(ret_opt - ret_rand), "solver"
+    row = _paper_rows().get(env)
+    return None if row is None else (abs(row[0] - row[1]), "paper")
+
+
+@functools.lru_cache(maxsize=1)
+def _paper_rows() -> dict[str, tuple[float, float]]:
+    """env → (delay-free, random) return of the shipped paper references."""
+    import csv
+    from importlib import resources
+
+    text = resources.files("adrl").joinpath("data/normalization_references.csv").read_text()
+    return {r["env"]: (float(r["delay_free_return"]), float(r["random_return"]))
+            for r in csv.DictReader(text.splitlines())}
 
 
 def parse_aux_delays(text: str) -> list[int] | str:

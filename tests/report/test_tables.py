@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 from report_synth import golden_table, ramp, trial_rows
@@ -88,26 +89,37 @@ def test_normalized_scores_use_best_aux_delay_and_skip_references(golden: Analys
     assert "0.55 ± 0.05 (Δτ=1)" in wide.rows[1]
 
 
-def _methods(intervals: dict[str, tuple[float, float, float]]) -> pd.DataFrame:
-    return pd.DataFrame([{"algo": a, "iqm": m, "iqm_lo": lo, "iqm_hi": hi}
-                         for a, (m, lo, hi) in intervals.items()])
+def _methods(seed_scores: dict[str, list[float]]) -> pd.DataFrame:
+    """Long-table rows of methods on seeds 0, 1, …: the IQM and the per-seed scores."""
+    from adrl.report.tables import seed_scores_text
+    from adrl.results import interquartile_mean
+
+    return pd.DataFrame([{"algo": a, "iqm": float(interquartile_mean(np.array(v))),
+                          "seed_scores": seed_scores_text(range(len(v)), v)}
+                         for a, v in seed_scores.items()])
 
 
 def test_the_best_method_is_shown_with_every_method_it_is_tied_with() -> None:
-    # dida [0.5, 0.8] is best; bpql [0.6, 0.7] overlaps it; a-sac [0.1, 0.4] is apart.
-    rows = _methods({"a-sac": (0.2, 0.1, 0.4), "dida": (0.7, 0.5, 0.8), "bpql": (0.65, 0.6, 0.7)})
+    # dida is best. bpql trails it by 0.01 on average (paired differences 0.01, 0.01, 0.02,
+    # −0.01, 0.02: sd 0.0122, T = 1.83 on 4 df, p = 0.071): not shown worse. a-sac trails by
+    # 0.5: worse (Holm: its p ≈ 1e-7 ≤ 0.05/2, then bpql's 0.071 > 0.05).
+    dida = [0.70, 0.72, 0.68, 0.71, 0.69]
+    rows = _methods({"a-sac": [0.20, 0.25, 0.18, 0.22, 0.21], "dida": dida,
+                     "bpql": [0.69, 0.71, 0.66, 0.72, 0.67]})
     assert method_ranking(rows) == ("dida", ["bpql"])
     assert _ranking_cell(rows) == "dida, tied with bpql"
-    apart = _methods({"a-sac": (0.2, 0.1, 0.4), "dida": (0.7, 0.5, 0.8)})
+    assert method_ranking(rows, alpha=0.2) == ("dida", [])  # 0.071 ≤ 0.2/1: bpql worse too
+    apart = _methods({"a-sac": [0.20, 0.25, 0.18, 0.22, 0.21], "dida": dida})
     assert _ranking_cell(apart) == "dida, ahead of every other"
-    # An interval touching the best's counts as tied (closed intervals), and a wide one
-    # overlapping everything ties the best with all the others.
-    wide = _methods({"a": (0.9, 0.85, 0.95), "b": (0.5, 0.2, 0.85), "c": (0.3, 0.1, 0.9)})
+    # Wide spreads tie the best with all the others; a method run on other seeds than the
+    # best shares no pair with it and is never shown worse.
+    wide = _methods({"a": [0.9, 0.1, 0.8, 0.2], "b": [0.1, 0.9, 0.2, 0.7],
+                     "c": [0.5, 0.4, 0.6, 0.3]})
     assert _ranking_cell(wide) == "a, tied with all others"
     # Exact IQM tie: the first name, whatever the row order; one method: nothing compared.
-    tie = _methods({"z": (0.5, 0.4, 0.6), "m": (0.5, 0.45, 0.55)})
+    tie = _methods({"z": [0.5, 0.4, 0.6], "m": [0.6, 0.4, 0.5]})
     assert method_ranking(tie) == method_ranking(tie.iloc[::-1]) == ("m", ["z"])
-    assert _ranking_cell(_methods({"a": (0.5, 0.4, 0.6)})) == "—"
+    assert _ranking_cell(_methods({"a": [0.5, 0.4, 0.6]})) == "—"
     assert method_ranking(_methods({"a": (float("nan"),) * 3})) == ("", [])
 
 
@@ -133,10 +145,13 @@ def test_auc_selection_prefers_the_early_learner() -> None:
     assert auc["score_mean"] == pytest.approx(8.0)
 
 
-def test_tied_with_lists_every_overlapping_candidate_not_only_the_runner_up() -> None:
-    # Finals (2 seeds each, IQM = mean; bootstrap intervals span the seeds' min..max):
-    # Δτ=0 [4, 6], Δτ=1 [9, 11] (best), Δτ=2 [8.5, 9.5] (runner-up, overlaps at 9..9.5),
-    # Δτ=3 [2, 12] (lower mean 7, wide: overlaps too), Δτ=4 [1, 2] (apart).
+def test_tied_with_lists_every_candidate_not_shown_worse_not_only_the_runner_up() -> None:
+    # Finals on seeds 0, 1 (IQM = mean): Δτ=1 (9, 11) is best. The one interval rule
+    # (adrl.compare.plausible_set: paired on seeds, Holm over the 4 others at α = 0.05):
+    # Δτ=0 (4, 6) trails by exactly 5 on both seeds (sd 0: shown worse, p = 0 ≤ 0.05/4);
+    # next, Δτ=4 (1, 2) trails by 8 and 9 — T = 17 on 1 df, p = 0.0187 > 0.05/3, so Holm
+    # stops: with two seeds it is not shown worse, and neither is the runner-up Δτ=2
+    # (8.5, 9.5) or Δτ=3 (2, 12).
     finals = {0: (4.0, 6.0), 1: (9.0, 11.0), 2: (8.5, 9.5), 3: (2.0, 12.0), 4: (1.0, 2.0)}
     rows = []
     for aux, pair in finals.items():
@@ -144,7 +159,12 @@ def test_tied_with_lists_every_overlapping_candidate_not_only_the_runner_up() ->
             rows += trial_rows("toy", 5, 0.0, "ad-ql", aux, s, ramp(f))
     r = _analyze(pd.DataFrame(rows)).best_aux_delay.iloc[0]
     assert r["aux_delay_best"] == 1 and r["runner_up"] == 2 and r["tie"]
-    assert r["tied_with"] == "2 3"
+    assert (r["tied_with"], r["worse"], r["equivalent"]) == ("2 3 4", "0", "")
+    # A third seed on which Δτ=4 again trails by 8.5 gives 2 df: now it is shown worse too.
+    more = rows + trial_rows("toy", 5, 0.0, "ad-ql", 4, 2, ramp(1.5)) + trial_rows(
+        "toy", 5, 0.0, "ad-ql", 1, 2, ramp(10.0))
+    r = _analyze(pd.DataFrame(more)).best_aux_delay.iloc[0]
+    assert "4" in r["worse"].split() and "4" not in r["tied_with"].split()
 
 
 def test_exact_tie_goes_to_the_smaller_aux_delay() -> None:

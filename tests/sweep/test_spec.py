@@ -257,3 +257,30 @@ def test_random_delays_skip_a_comparisons_delay_free_reference_only():
         parse_spec({"name": "t", "algo": "dqn", "envs": ["CartPole-v1"], "delays": [3],
                     "eval_delay": "random", "profile": "smoke",
                     "hparams": {"learning_starts": 100}})
+
+
+def test_epsilon_follows_each_groups_score_scale_unless_given_in_return_units():
+    from adrl.tabular.references import toy_references
+
+    # The default: 2 % of delay-free − random, per group (a toy's exact solver here; the
+    # paper's references for MuJoCo: 2 % of 5322.74 + 304.29 on HalfCheetah-v4).
+    spec = parse_spec(_base(delays=[3, 5], noises=[0.0, 0.3]))
+    for g in spec.groups:
+        rand, opt = toy_references("toy-tradeoff", g.delay, g.noise, {})
+        assert spec.race_for(g).epsilon == pytest.approx(0.02 * abs(opt - rand))
+    assert len({spec.race_for(g).epsilon for g in spec.groups}) > 1
+    cheetah = parse_spec(_base(algo="ad-sac", envs=["HalfCheetah-v4"],
+                               hparams={"learning_starts": 100},
+                               pruner={"type": "race", "epsilon": "1%"}))
+    assert cheetah.race_for(cheetah.groups[0]).epsilon == pytest.approx(0.01 * 5627.03)
+    # A number is return units for every group; the default on an env without a scale is 0.
+    fixed = parse_spec(_base(delays=[3, 5], pruner={"type": "race", "epsilon": 1.5}))
+    assert {fixed.race_for(g).epsilon for g in fixed.groups} == {1.5}
+    pend = parse_spec(_base(algo="ad-sac", envs=["Pendulum-v1"], hparams={"learning_starts": 100}))
+    assert pend.race_for(pend.groups[0]).epsilon == 0.0
+    with pytest.raises(ConfigError, match=r"'pruner\.epsilon'='2%': Pendulum-v1 has no known "
+                                          r"score scale"):
+        parse_spec(_base(algo="ad-sac", envs=["Pendulum-v1"], hparams={"learning_starts": 100},
+                         pruner={"type": "race", "epsilon": "2%"}))
+    with pytest.raises(ConfigError, match=r"'pruner\.epsilon'='two' must be a number"):
+        parse_spec(_base(pruner={"type": "race", "epsilon": "two"}))
