@@ -1,25 +1,27 @@
-"""The race, calibrated on ground truth: replay it on a stored full grid of the tabular toy.
+"""The race, calibrated on ground truth: replay it on every stored full grid.
 
-The toy (``sweeps/toy.yaml``): AD-QL on toy-tradeoff, Δ=5, Δτ ∈ {0..4}; the exact solver
-(docs/tabular.md) rates Δτ ∈ {3, 4} optimal (fixed-point value 80). A full grid (every Δτ ×
-every seed of a pool) is trained once with :func:`generate` and stored under
-``benchmarks/fixtures/``; :func:`replay_calibration` then draws seed sets of ``seeds_max``
-from the pool and calls :func:`adrl.sweep.race.run_race` on each, which replays exactly what a
-sweep would decide on those seeds (it reads only what it needs; ``spend`` counts only that).
+A full grid (every Δτ × every seed of a pool, trained to the end with ``pruner: none``) is
+stored under ``benchmarks/fixtures/`` — the toys by :func:`generate`, real environments by a
+sweep of the spec in ``benchmarks/fixtures/specs/`` and :func:`store` (``python
+benchmarks/bench_race.py store DIR``). :func:`bench_fixture` then draws seed sets from the pool
+and calls :func:`adrl.sweep.race.run_race` on each, which replays exactly what a sweep would
+decide on those seeds (it reads only what it needs; ``spend`` counts only that), with the
+fixture's spec's own race settings — and, on the same sets, *today's* race (before issue 20:
+α split evenly over the looks, per pair, no pooling, futility from the first look).
 
-Figures (per race setting, on disjoint seed sets — truly independent — and on random subsets
-of the pool — overlapping, so not independent; reported apart):
-- plausible ∋ opt: fraction of runs whose plausible set holds a solver-optimal Δτ.
-  Target ≥ 95 %. (pl ⊇ opt, printed beside it: holds both, i.e. no optimum was dropped.)
-- best opt: fraction whose ``best`` is solver-optimal. Target ≥ 80 %.
-- spend: env steps trained as a fraction of the full grid at ``seeds_max`` (mean/min/max).
-  Target mean ≤ 40 % (stretch 25 %).
-- decisive, seeds per candidate (mean), and the full-grid IQM winner of each seed set for
-  comparison (what a sweep without the race would pick, at 100 % spend).
+Figures per fixture, at ``seeds_max`` = 10 and at the quick profile's size, on disjoint seed
+sets (independent) and on random subsets (overlapping, so not independent), reported apart:
+- coverage: the plausible set holds a ground-truth optimum (the exact solver's for the toys;
+  for a real env, the best over all the fixture's seeds). Target ≥ 95 %.
+- power: of the candidates trailing that best by more than ε and by at least one sd of the
+  paired seed differences, the fraction excluded. Target ≥ 80 % at 10 seeds.
+- spend: env steps trained as a fraction of the full grid. Target ≤ 45 % (toys) and ≤ 60 %
+  (real envs) at 10 seeds; stretch 40 % everywhere.
+- plausible-set size and how often the answer is decisive.
 
-The shipped setting (sweeps/toy.yaml's pruner at ``seeds_max`` = 10) decides met/missed;
-the other rows are for choosing settings. ``make bench`` uses the stored fixture and never
-regenerates it; regenerate with ``python benchmarks/bench_race.py generate``.
+``make bench`` uses the stored fixtures and never regenerates them; a fixture not stored yet is
+skipped with a note. ``python benchmarks/bench_race.py explore`` prints other settings
+(spending × pooling × Holm × futility) on the toy for choosing the shipped one.
 """
 
 from __future__ import annotations

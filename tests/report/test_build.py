@@ -137,3 +137,35 @@ def test_empty_sections_are_left_out(make_sweep: Callable[..., Path]) -> None:
     md = (report.out_dir / "report.md").read_text()
     assert "## Normalization references" not in md and "## Best auxiliary delay" in md
     assert 'id="references"' not in (report.out_dir / "index.html").read_text()
+
+
+def test_answer_card_lists_the_evidence_and_the_table_agrees_with_the_race(
+        make_sweep: Callable[..., Path]) -> None:
+    import json
+
+    sweep = make_sweep(golden_table())
+    line = ("toy-stochastic Δ=4 p=0.1 ad-ql: use Δτ=1 or 2 — not separable (highest score "
+            "Δτ=1; paired seeds in all that would close it: 1 vs 2: about 12); worse: 0 "
+            "(undecided at 95 %; 40 % of the full grid's env steps)")
+    (sweep / "race.json").write_text(json.dumps({"toy-stochastic_d4_p0.1_ad-ql": {
+        "line": line, "best": 1, "plausible": [1, 2], "decisive": False, "confidence": 0.95,
+        "epsilon": 2.0, "spend": 0.4, "equivalent": [], "not_separable": [2], "worse": [0],
+        "evidence": {"1": {"verdict": "best"},
+                     "2": {"verdict": "not separable", "vs": 1, "diff": 0.05, "lo": -0.2,
+                           "hi": 0.3, "seeds": 4, "step": 100, "seeds_needed": 12},
+                     "0": {"verdict": "worse", "vs": 1, "diff": 0.4, "lo": 0.31, "hi": None,
+                           "seeds": 4, "step": 100}}}}))
+    report = build_report(sweep, make_plots=False)
+    md = (report.out_dir / "report.md").read_text()
+    answer = md[md.index("## Answer"):md.index("## Best auxiliary delay")]
+    assert "- **toy-stochastic Δ=4 p=0.1 ad-ql: use Δτ=1 or 2 (not separable)**" in answer
+    assert ("  - Δτ=2: not separable — trails Δτ=1 by 0.05 [-0.2, 0.3] on 4 paired seeds; "
+            "about 12 paired seeds in all would close it") in answer
+    assert "  - Δτ=0: worse — trails Δτ=1 by 0.4 [0.31, ∞] on 4 paired seeds" in answer
+    assert answer.index("Δτ=2: not separable") < answer.index("Δτ=0: worse")
+    # One interval rule: the table's tied-with and worse are the race's verdicts.
+    best = report.tables["best_aux_delay"].csv.set_index(["env", "delay"])
+    row = best.loc[("toy-stochastic", 4)]
+    assert (row["aux_delay_best"], row["tied_with"], row["worse"]) == (1, "2", "0")
+    page = (report.out_dir / "index.html").read_text()
+    assert "<li>Δτ=0: worse — trails Δτ=1 by 0.4 [0.31, ∞] on 4 paired seeds</li>" in page
