@@ -261,14 +261,14 @@ class Fixture(NamedTuple):
     spec: Path
     overrides: dict
     optimal: frozenset[int] | None
-    today: dict = {}  # race settings the spec had before issue 20, where they differ
+    today: tuple = ()  # (key, value) race settings the spec had before issue 20, if they differ
 
 
 FIXTURES = (
     Fixture("toy_tradeoff_d5_200k.parquet", "AD-QL toy-tradeoff Δ=5 (q=0.1)", SPEC,
-            {"profile": "quick"}, OPTIMAL, {"rungs": (0.5, 0.75, 1.0)}),
+            {"profile": "quick"}, OPTIMAL, (("rungs", (0.5, 0.75, 1.0)),)),
     Fixture("toy_tradeoff_d4_150k.parquet", "AD-QL toy-tradeoff Δ=4 (q=0.1)", SPEC,
-            {"profile": "quick"}, OPTIMAL_D4, {"rungs": (0.5, 0.75, 1.0)}),
+            {"profile": "quick"}, OPTIMAL_D4, (("rungs", (0.5, 0.75, 1.0)),)),
     Fixture("acrobot_d10_p0.1_100k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 100k",
             ACROBOT_SPEC, {"profile": "quick"}, None),
     Fixture("acrobot_d10_p0.1_300k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 300k",
@@ -386,7 +386,8 @@ def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
         for kind in ("disjoint", "random"):
             if not sets[kind]:
                 continue
-            old = figures(today(new, **fixture.today), curves, steps, sets[kind], optimal, list(losers))
+            old = figures(today(new, **dict(fixture.today)), curves, steps, sets[kind],
+                          optimal, list(losers))
             now = figures(new, curves, steps, sets[kind], optimal, list(losers))
             print(_fig_row("today", smax, kind, old))
             print(_fig_row("shipped", smax, kind, now))
