@@ -262,6 +262,7 @@ class Fixture(NamedTuple):
     overrides: dict
     optimal: frozenset[int] | None
     today: tuple = ()  # (key, value) race settings the spec had before issue 20, if they differ
+    candidates: tuple[int, ...] = ()  # the grid's Δτ (a partly stored grid is skipped)
 
 
 FIXTURES = (
@@ -272,10 +273,10 @@ FIXTURES = (
     Fixture("acrobot_d10_p0.1_100k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 100k",
             ACROBOT_SPEC, {"profile": "quick"}, None),
     Fixture("acrobot_d10_p0.1_300k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 300k",
-            ACROBOT_SPEC, {"profile": "quick"}, None),
+            ACROBOT_SPEC, {"profile": "quick"}, None, candidates=(0, 2, 5, 8)),
     # No shipped CartPole spec: AD-DQN's (acrobot.yaml's) race, ε in CartPole's return units.
     Fixture("cartpole_d4_p0.1_150k.parquet", "AD-DQN CartPole-v1 p=0.1 Δ=4, 150k",
-            ACROBOT_SPEC, {"profile": "quick"}, None),
+            ACROBOT_SPEC, {"profile": "quick"}, None, candidates=(0, 1, 2, 3)),
 )
 
 
@@ -366,6 +367,10 @@ def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
         print(f"{fixture.file}: not stored (see benchmarks/fixtures/specs/); skipped")
         return None
     curves, steps, pool = load_curves(path)
+    if fixture.candidates and tuple(sorted(curves)) != fixture.candidates:
+        print(f"{fixture.file}: Δτ {sorted(curves)} of {list(fixture.candidates)} stored so far "
+              "(see benchmarks/fixtures/specs/); skipped")
+        return None
     base, quick = spec_race(fixture, min(SEEDS_MAX, len(pool)))
     window = score_window(base, steps)
     best = grid_winner(curves, sorted(curves), pool, steps, window)
@@ -450,16 +455,32 @@ def _row(name: str, kind: str, c: Calibration) -> str:
 
 
 def store(sweep_dir: str | Path, out: Path | None = None) -> Path:
-    """Keep a finished full-grid sweep's returns as a fixture (a few KB), named after it."""
+    """Keep a full-grid sweep's finished candidates in a fixture (a few KB), named after it.
+
+    A candidate is kept once every one of its trials is COMPLETE; candidates already in the
+    fixture are replaced, others kept, so a grid can be generated a candidate at a time
+    (``adrl sweep --spec benchmarks/fixtures/specs/X.yaml --aux-delays 2`` into another
+    directory, then ``store`` again) and survives a session that ends mid-grid.
+    """
+    import pandas as pd
+
     from adrl.results import read_table
 
     table = read_table(sweep_dir)
-    if set(table["trial_state"]) != {"COMPLETE"}:
-        raise SystemExit(f"{sweep_dir}: not a finished full grid ({set(table['trial_state'])})")
+    done = [a for a, g in table.groupby("aux_delay") if set(g["trial_state"]) == {"COMPLETE"}]
+    if not done:
+        raise SystemExit(f"{sweep_dir}: no candidate has finished every trial yet")
+    new = table[table["aux_delay"].isin(done)][COLUMNS].astype({"aux_delay": "int64"})
     out = out or HERE / "fixtures" / f"{Path(sweep_dir).name}.parquet"
     out.parent.mkdir(parents=True, exist_ok=True)
-    table[COLUMNS].astype({"aux_delay": "int64"}).sort_values(COLUMNS[:3]).to_parquet(
-        out, index=False)
+    if out.exists():
+        old = pd.read_parquet(out)
+        new = pd.concat([old[~old["aux_delay"].isin(done)], new], ignore_index=True)
+    tmp = out.with_suffix(".tmp")
+    new.sort_values(COLUMNS[:3]).to_parquet(tmp, index=False)
+    os.replace(tmp, out)
+    print(f"{out}: candidates {sorted(int(a) for a in new['aux_delay'].unique())} stored "
+          f"({', '.join(str(int(a)) for a in done)} from {sweep_dir})")
     return out
 
 
@@ -476,10 +497,12 @@ def _cli(argv: list[str]) -> None:
     sub.add_parser("throughput", help="env steps/s of one short trial")
     st = sub.add_parser("store", help="keep a finished full-grid sweep as a fixture")
     st.add_argument("sweep_dir")
+    st.add_argument("--out", type=Path, default=None,
+                    help="fixture file (default: benchmarks/fixtures/<sweep dir name>.parquet)")
     sub.add_parser("explore", help="other race settings on the toy fixture")
     args = ap.parse_args(argv)
     if args.cmd == "store":
-        print(store(args.sweep_dir))
+        store(args.sweep_dir, args.out)
     elif args.cmd == "explore":
         explore()
     elif args.cmd == "generate":
