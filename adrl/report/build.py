@@ -69,18 +69,22 @@ TITLES = {
 NOTES = {
     "best_aux_delay": "A seed's score is the mean of its last evaluations (the sweep's score "
     "window; by default those in the last 10 % of the budget). "
-    "Δτ_best has the highest IQM over completed seeds (exact ties → smaller Δτ). "
+    "Δτ_best has the highest IQM over completed seeds (exact ties → smaller Δτ), or, where "
+    "the sweep raced, the race's best. "
     "`relative` is (Ret_best − Ret_0)/(Ret_0 − Ret_rand); `P(beats Δτ=0)` is the probability "
-    "that a seed of Δτ_best scores above a seed of Δτ=0; `tied with` lists every candidate whose "
-    "interval overlaps Δτ_best's: the data cannot tell them apart (add seeds), so Δτ_best is "
+    "that a seed of Δτ_best scores above a seed of Δτ=0; `tied with` lists every candidate not "
+    "shown worse than Δτ_best — paired on seeds, one-sided t-tests with Holm over the "
+    "candidates at 1 − confidence, the race's own verdicts where it raced (the rule of the "
+    "answer card, adrl.compare): the data cannot tell them apart (add seeds), so Δτ_best is "
     "decisive only when it is empty.",
     "per_aux_delay": "Scores over COMPLETE trials only; pruned trials are counted with the step "
     "at which they stopped.",
     "normalized_scores": "Ret_nor = (Ret − Ret_rand)/(Ret_df − Ret_rand), mean ± std over seeds; "
     "AD algorithms at their Δτ_best. Each row names its reference and its budget. `best` is "
-    "the method with the highest IQM over seeds; `tied with` lists every method whose "
-    "bootstrap interval overlaps it: the data cannot rank them (add seeds), so a best "
-    "method is shown ahead only of the methods it is not tied with.",
+    "the method with the highest IQM over seeds; `tied with` lists every method not shown "
+    "worse than it on the seeds both ran (the rule of `tied with` above): the data cannot rank "
+    "them (add seeds), so a best method is shown ahead only of the methods it is not tied "
+    "with.",
     "robustness": "Every COMPLETE seed evaluated both ways (eval_delay: random): under the "
     "constant delay Δ and under random delays (Δ with probability 0.9, else uniform in [1, Δ], "
     "the paper's stochastic-delay setting). Mean ± std over seeds of the final score; `change` "

@@ -36,9 +36,10 @@ def run_report(args: argparse.Namespace) -> int:
         if len(same) == 1:
             verdict = "the only candidate (nothing compared)"
         elif tied:
-            verdict = f"tied with Δτ {tied} (intervals overlap: more seeds would separate them)"
+            verdict = f"tied with Δτ {tied} (not shown worse on paired seeds: more seeds would " \
+                      "separate them)"
         else:
-            verdict = "no other completed candidate's interval overlaps"
+            verdict = "every other completed candidate is shown worse"
         stopped = same[(same["n_seeds"] == 0) & (same["n_pruned"] > 0)]["aux_delay"].tolist()
         if stopped:  # judged on partial curves only: say so next to the verdict
             verdict += f"; pruned early: Δτ {', '.join(str(int(d)) for d in stopped)}"

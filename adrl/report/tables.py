@@ -5,9 +5,11 @@ Three tables, all keyed by a group (env, Δ, p, algo) and its budget:
 - ``per_aux_delay``: one row per Δτ candidate of an AD algorithm — its score over COMPLETE seeds
   (mean ± std, IQM with a stratified-bootstrap interval), seed counts, and pruning facts.
 - ``best_aux_delay``: one row per group that has a completed Δτ = 0 — Δτ_best (highest IQM;
-  exact ties go to the smaller Δτ), its score, the paper's relative score, P(Δτ_best beats 0),
-  the runner-up, a ``tie`` flag when their intervals overlap, and ``tied_with``: every
-  candidate whose interval overlaps Δτ_best's (space-separated Δτ; empty = decisive).
+  exact ties go to the smaller Δτ; the race's best where the group raced), its score, the
+  paper's relative score, P(Δτ_best beats 0), the runner-up, a ``tie`` flag when it is tied,
+  and, by the one interval rule (:mod:`adrl.compare`; the race's verdicts where it raced),
+  ``tied_with`` (not shown worse: equivalent or not separable), ``equivalent`` and ``worse``
+  (space-separated Δτ; ``tied_with`` empty = decisive).
 - ``normalized_scores``: methods × envs (the paper's Table 2 view), AD algorithms at their
   Δτ_best, normalized by the references each row names.
 

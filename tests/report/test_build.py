@@ -94,7 +94,7 @@ def test_cli_report_ok_and_bad_input(make_sweep: Callable[..., Path], tmp_path: 
     assert "Δτ_best = 3, tied with Δτ 0 (" in lines["toy-stochastic Δ=8 p=0.1 ad-ql"]
     # Δτ=2 of Δ=4 lost one seed to pruning but completed four: nothing was pruned *early*.
     assert lines["toy-stochastic Δ=4 p=0.1 ad-ql"].endswith(
-        "Δτ_best = 1, no other completed candidate's interval overlaps")
+        "Δτ_best = 1, every other completed candidate is shown worse")
     (tmp_path / "foreign").mkdir()
     assert main(["report", str(tmp_path / "foreign")]) == 2
     assert "not a sweep directory" in capsys.readouterr().err
