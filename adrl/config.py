@@ -44,6 +44,34 @@ def hyperparams_for(algo: str, overrides: Mapping[str, Any]) -> Any:
         raise ConfigError(f"{algo} hyper-parameters: {err}") from err
 
 
+def options_for(algo: str) -> Any:
+    """The registry entry's variant options as its module's frozen ``Options`` (None when the
+    module declares no ``Options``); see :attr:`adrl.algos.AlgoSpec.options`.
+
+    Raises:
+        ConfigError: unknown algo, an option the module does not declare, or a value its
+            ``Options`` refuses (naming ``options.<field>``).
+    """
+    spec = ALGOS.get(algo)
+    if spec is None:
+        raise ConfigError(f"algo={algo!r} is unknown; choose one of {sorted(ALGOS)}")
+    cls = getattr(spec.load(), "Options", None)
+    if cls is None:
+        if spec.options:
+            raise ConfigError(f"algo={algo}: options.{sorted(spec.options)[0]} is set, but "
+                              f"{spec.module} declares no Options")
+        return None
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(spec.options) - names)
+    if unknown:
+        raise ConfigError(f"algo={algo}: options.{unknown[0]} is not one of {spec.module}'s "
+                          f"Options {sorted(names)}")
+    try:
+        return cls(**spec.options)
+    except ConfigError as err:
+        raise ConfigError(f"algo={algo}: {err}") from err
+
+
 def parse_overrides(algo: str, items: Sequence[str]) -> dict[str, Any]:
     """``KEY=VALUE`` strings → typed hyper-parameter overrides (types from the defaults).
 
@@ -113,6 +141,8 @@ class TrialConfig:
         action_encoding: how a Discrete action fills its slots of the augmented state:
             "onehot" (n slots, the default) or "index" (one slot holding the index, as the
             AD-RL reference code does; Discrete actions only). See docs/dqn.md.
+        options: the algorithm's variant options (:func:`options_for`), set from the
+            registry, never by the caller: an instance of its module's ``Options``, or None.
     """
 
     algo: str
@@ -132,6 +162,7 @@ class TrialConfig:
     train_delay: str = "constant"
     eval_delay: str = "constant"
     action_encoding: str = "onehot"
+    options: Any = field(default=None, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         from adrl.envs import env_spaces
@@ -198,6 +229,7 @@ class TrialConfig:
         elif type(hp) is not spec.load().Hyperparams:
             raise ConfigError(f"hparams must be {self.algo}'s Hyperparams or a mapping")
         object.__setattr__(self, "hparams", hp)
+        object.__setattr__(self, "options", options_for(self.algo))
         starts = getattr(hp, "learning_starts", 0)
         if self.total_steps <= starts:
             raise ConfigError(
@@ -212,8 +244,10 @@ class TrialConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict; ``hparams`` as a plain dict."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
         out["hparams"] = dataclasses.asdict(self.hparams)
+        if ALGOS[self.algo].options:  # a variant records what makes it one (provenance)
+            out["options"] = dataclasses.asdict(self.options)
         if not self.env_kwargs:  # absent, as in configs written before the field existed
             del out["env_kwargs"]
         else:
@@ -227,12 +261,20 @@ class TrialConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TrialConfig:
-        """Inverse of :meth:`to_dict` (unknown keys are refused)."""
-        names = {f.name for f in dataclasses.fields(cls)}
+        """Inverse of :meth:`to_dict` (unknown keys are refused, and so are recorded
+        ``options`` that are no longer the registry's)."""
+        data = dict(data)
+        recorded = data.pop("options", None)
+        names = {f.name for f in dataclasses.fields(cls) if f.init}
         unknown = sorted(set(data) - names)
         if unknown:
             raise ConfigError(f"config key {unknown[0]!r} is not a TrialConfig field")
-        return cls(**dict(data))
+        config = cls(**data)
+        current = None if config.options is None else dataclasses.asdict(config.options)
+        if recorded is not None and recorded != current:
+            raise ConfigError(f"config options {recorded} are not algo={config.algo}'s "
+                              f"registry options {current}")
+        return config
 
     def replace(self, **changes: Any) -> TrialConfig:
         """A copy with some fields changed (validated again, hparams kept unless given)."""

@@ -1,4 +1,4 @@
-"""``--algo a-dqn`` and ``--algo dqn``: DQN on x_t = (s_{t-Δ}, a_{t-Δ}, ..., a_{t-1}).
+"""``--algo a-dqn``, ``a-ddqn`` and ``dqn``: DQN on x_t = (s_{t-Δ}, a_{t-Δ}, ..., a_{t-1}).
 
 ``dqn`` is the same module with Δ forced to 0 by the runner (the registry marks it delay-free),
 so it acts on the true current state s_t: the upper reference of normalised scores.
@@ -8,12 +8,19 @@ The paper's discrete baseline (A-DQN). One Q-network Q_ψ on x_t with a hard-cop
     y = r + γ(1 − terminated)·max_a Q̂(x_{t+1}, a),    loss = mean((Q(x_t, a_t) − y)²)
 
 one batch every ``train_freq`` env steps, ε-greedy on Q(x_t), greedy at evaluation.
+``a-ddqn`` is the registry's variant with :class:`Options` ``target="double"``, Double DQN
+(van Hasselt et al. 2016): the online Q picks the action, the target Q̂ values it,
+
+    y = r + γ(1 − terminated)·Q̂(x_{t+1}, argmax_a Q(x_{t+1}, a)),
+
+which removes max's overestimation of noisy values. Nothing else differs.
 Hyper-parameters: :class:`adrl.agents.dqn_parts.Hyperparams` (paper vs reference code there).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,6 +31,7 @@ from adrl.agents.dqn_parts import (
     Hyperparams,
     RunningMean,
     copy_target,
+    double_target,
     epsilon_at,
     epsilon_greedy,
     fit,
@@ -39,12 +47,31 @@ from adrl.agents.dqn_parts import (
 )
 from adrl.agents.nets import init_generators, per_seed, seed_rngs
 from adrl.config import TrialConfig
+from adrl.errors import ConfigError
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
 BATCHED = True  # build() takes the block's seeds
 
-__all__ = ["ADQNAgent", "Hyperparams", "build"]
+__all__ = ["ADQNAgent", "Hyperparams", "Options", "build"]
+
+TARGETS = ("max", "double")
+
+
+@dataclass(frozen=True)
+class Options:
+    """What makes a registry entry of this module a variant (``adrl.algos.AlgoSpec.options``).
+
+    Attributes:
+        target: the TD target's bootstrap: "max", DQN's max_a Q̂(x', a) (``a-dqn``, ``dqn``),
+            or "double", Double DQN's Q̂(x', argmax_a Q(x', a)) (``a-ddqn``).
+    """
+
+    target: str = "max"
+
+    def __post_init__(self) -> None:
+        if self.target not in TARGETS:
+            raise ConfigError(f"options.target={self.target!r} must be one of {list(TARGETS)}")
 
 
 class ADQNAgent:
@@ -61,6 +88,7 @@ class ADQNAgent:
                  seeds: Sequence[int] | None = None, device: torch.device | None = None):
         self.seeds = tuple(seeds) if seeds is not None else (config.seed,)
         self.hp: Hyperparams = config.hparams
+        self.target: str = config.options.target
         self.total_steps = config.total_steps
         self.delay = config.effective_delay
         self.n_actions = spaces.n_actions
@@ -90,7 +118,10 @@ class ADQNAgent:
             set_lr(self.q, lr_at(step, self.total_steps, hp))
             b = to_batch(replay.sample(hp.batch_size, delay=self.delay, gamma=hp.gamma,
                                        rngs=self.rngs), self.device)
-            y = max_target(self.q.target, b.reward, b.bootstrap, b.next_obs)  # (K, B)
+            if self.target == "double":  # (K, B)
+                y = double_target(self.q.net, self.q.target, b.reward, b.bootstrap, b.next_obs)
+            else:
+                y = max_target(self.q.target, b.reward, b.bootstrap, b.next_obs)
             loss, q_mean = fit(self.q, b.obs, b.action, y)
             self.stats.add(loss=loss, q_mean=q_mean)
         if should_copy_target(step, hp):

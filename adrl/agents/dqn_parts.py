@@ -1,8 +1,8 @@
 """Shared DQN pieces, as functions: hyper-parameters, schedules, Q-nets, TD targets, acting.
 
-Used by ``dqn`` (delay-free), ``a_dqn`` (DQN on the augmented state x_t) and ``ad_dqn`` (the
-paper's auxiliary-delayed DQN). Each agent's ``update`` composes these top to bottom; there is
-no base class.
+Used by ``dqn`` (delay-free), ``a_dqn`` (DQN on the augmented state x_t, and Double DQN on it
+as the registry's ``a-ddqn``) and ``ad_dqn`` (the paper's auxiliary-delayed DQN). Each agent's
+``update`` composes these top to bottom; there is no base class.
 
 Every agent is a block of K seeds (K = 1 for a single trial): networks are seed-stacked
 (:mod:`adrl.agents.nets`), tensors carry a leading K axis, and each seed draws its exploration
@@ -27,7 +27,7 @@ from adrl.replay import TransitionBatch
 
 @dataclass(frozen=True)
 class Hyperparams:
-    """DQN-family hyper-parameters (shared by ``dqn``, ``a-dqn`` and ``ad-dqn``).
+    """DQN-family hyper-parameters (shared by ``dqn``, ``a-dqn``, ``a-ddqn`` and ``ad-dqn``).
 
     Defaults follow the paper's Appendix A table (MLP [128, 64] ReLU, batch 128, γ 0.99,
     lr 2.5e-4, ε 1.0 → 0.05, train every 5 steps, hard target copy every 500 steps) except
@@ -215,6 +215,25 @@ def max_target(target: nn.Module, reward: torch.Tensor, bootstrap: torch.Tensor,
         (K, B) targets.
     """
     return reward + bootstrap * target(next_obs).max(dim=-1).values
+
+
+@torch.no_grad()
+def double_target(net: nn.Module, target: nn.Module, reward: torch.Tensor,
+                  bootstrap: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+    """Double DQN target y = r + γ(1 − terminated)·Q̂(x', argmax_a Q(x', a)).
+
+    The online net picks the action and the target net values it (van Hasselt et al. 2016),
+    so one net's noise in the maximum is not also the value it is judged by.
+
+    Args:
+        net: the online Q, (K, B, D) → (K, B, n). target: Q̂, the same shapes.
+        reward: (K, B). bootstrap: (K, B) γ^m·(1 − terminated). next_obs: (K, B, D) x'.
+
+    Returns:
+        (K, B) targets.
+    """
+    next_action = net(next_obs).argmax(dim=-1, keepdim=True)  # (K, B, 1)
+    return reward + bootstrap * target(next_obs).gather(-1, next_action).squeeze(-1)
 
 
 @torch.no_grad()

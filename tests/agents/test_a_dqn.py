@@ -70,11 +70,13 @@ def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped
 
 
 # ----------------------------------------------------------------------------- values by hand
-@pytest.mark.parametrize(("algo", "delay"), [("a-dqn", 2), ("dqn", 0)])
+@pytest.mark.parametrize(("algo", "delay"), [("a-dqn", 2), ("dqn", 0), ("a-ddqn", 2)])
 def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str, delay: int
                                                                        ) -> None:
     """y = r + γ(1 − term)·max_a Q̂(x', a); one Adam step on mean (Q(x, a) − y)². ``dqn`` is
-    the same update on the delay-free view s_t (it asks the replay for Δ = 0)."""
+    the same update on the delay-free view s_t (it asks the replay for Δ = 0); ``a-ddqn``, the
+    registry's variant with ``options={"target": "double"}``, bootstraps on Double DQN's
+    y = r + γ(1 − term)·Q̂(x', argmax_a Q(x', a)): the online net picks a', the target values it."""
     cfg = TrialConfig(algo=algo, env="Acrobot-v1", delay=2, seed=0, total_steps=dt.TOTAL_STEPS,
                       hparams=dt.HPARAMS)
     agent = a_dqn.build(cfg, dt.SPACES)
@@ -89,17 +91,23 @@ def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str,
     r, a = dt.REWARD.astype(np.float64), dt.ACTION
     cont = dt.GAMMA * (1.0 - dt.TERMINATED.astype(np.float64))
     rows = np.arange(len(a))
-    y = r + cont * dt.forward(p["q_target"], x1).max(1)
-    dt.assert_each_differs(y, {
-        "online net in the target": r + cont * dt.forward(p["q"], x1).max(1),
-        "current view in the target": r + cont * dt.forward(p["q_target"], x).max(1),
-        "online net picks a' (double DQN)":
-            r + cont * dt.forward(p["q_target"], x1)[rows, dt.forward(p["q"], x1).argmax(1)],
-        "the stored action instead of the max": r + cont * dt.forward(p["q_target"], x1)[rows, a],
-        "no termination mask": r + dt.GAMMA * dt.forward(p["q_target"], x1).max(1),
-        "γ² instead of γ": r + cont * dt.GAMMA * dt.forward(p["q_target"], x1).max(1),
-        "sign of the bootstrap": r - cont * dt.forward(p["q_target"], x1).max(1),
-    })
+    q_target_next, q_next = dt.forward(p["q_target"], x1), dt.forward(p["q"], x1)
+    # Who picks a' at x': the target net (DQN's max) or the online net (Double DQN).
+    picks = {"max": q_target_next.argmax(1), "double": q_next.argmax(1)}
+    rule = "double" if algo == "a-ddqn" else "max"
+    boot = q_target_next[rows, picks[rule]]  # Q̂(x', a'), valued by the target net
+    y = r + cont * boot
+    wrong = {
+        "online net values a'": r + cont * q_next[rows, picks[rule]],
+        "current view in the target": r + cont * dt.forward(p["q_target"], x)[rows, picks[rule]],
+        "the other rule picks a'": r + cont * q_target_next[rows, picks[
+            "max" if rule == "double" else "double"]],
+        "the stored action instead of a'": r + cont * q_target_next[rows, a],
+        "no termination mask": r + dt.GAMMA * boot,
+        "γ² instead of γ": r + cont * dt.GAMMA * boot,
+        "sign of the bootstrap": r - cont * boot,
+    }
+    dt.assert_each_differs(y, wrong)
     loss, q_mean, grad = dt.td_loss_and_grad(p["q"], x, a, y)
     grads = dt.capture_grads(agent.q.optimizer, agent.q.net)
 
