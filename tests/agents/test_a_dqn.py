@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from adrl.agents import a_dqn
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import run_trial
@@ -70,9 +71,17 @@ def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped
 
 
 # ----------------------------------------------------------------------------- values by hand
-@pytest.mark.parametrize(("algo", "delay"), [("a-dqn", 2), ("dqn", 0), ("a-ddqn", 2)])
-def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str, delay: int
-                                                                       ) -> None:
+# Every registry entry of this module (a-dqn, its variant a-ddqn, the delay-free dqn): a new
+# variant gets this test the moment it is registered, and fails until its rule is written here.
+MODULE_ALGOS = [n for n, s in ALGOS.items() if s.module == a_dqn.__name__]
+
+
+def test_the_value_test_covers_every_entry_of_the_module() -> None:
+    assert {"a-dqn", "a-ddqn", "dqn"} <= set(MODULE_ALGOS)
+
+
+@pytest.mark.parametrize("algo", MODULE_ALGOS)
+def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str) -> None:
     """y = r + γ(1 − term)·max_a Q̂(x', a); one Adam step on mean (Q(x, a) − y)². ``dqn`` is
     the same update on the delay-free view s_t (it asks the replay for Δ = 0); ``a-ddqn``, the
     registry's variant with ``options={"target": "double"}``, bootstraps on Double DQN's
@@ -80,6 +89,7 @@ def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str,
     cfg = TrialConfig(algo=algo, env="Acrobot-v1", delay=2, seed=0, total_steps=dt.TOTAL_STEPS,
                       hparams=dt.HPARAMS)
     agent = a_dqn.build(cfg, dt.SPACES)
+    delay = 0 if ALGOS[algo].delay_free else 2
     d = dt.SPACES.obs_dim(delay)
     p = {"q": dt.draw_params(d, 1), "q_target": dt.draw_params(d, 2)}
     dt.write_params(agent.q.net, p["q"])
@@ -94,7 +104,7 @@ def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str,
     q_target_next, q_next = dt.forward(p["q_target"], x1), dt.forward(p["q"], x1)
     # Who picks a' at x': the target net (DQN's max) or the online net (Double DQN).
     picks = {"max": q_target_next.argmax(1), "double": q_next.argmax(1)}
-    rule = "double" if algo == "a-ddqn" else "max"
+    rule = cfg.options.target  # the registry entry's option
     boot = q_target_next[rows, picks[rule]]  # Q̂(x', a'), valued by the target net
     y = r + cont * boot
     wrong = {

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from adrl.agents import a_sac
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
@@ -49,7 +50,7 @@ def _hand_update(algo, monkeypatch, **hp):
     return agent, replay, before, log_alpha0, batch_tensors_by_hand(batch)
 
 
-@pytest.mark.parametrize("algo", ["a-sac", "sac"])
+@pytest.mark.parametrize("algo", [n for n, s in ALGOS.items() if s.module == a_sac.__name__])
 def test_one_update_by_hand(algo, monkeypatch):
     """Target, critic loss and gradients, critic step, actor loss and gradients, actor step,
     α step and Polyak update of one ``update`` (actor_every = 1), all computed by hand:

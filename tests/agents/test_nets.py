@@ -14,13 +14,26 @@ import pytest
 import torch
 
 from adrl.agents.nets import StackedLinear, init_generators, mlp
-from adrl.algos import ALGOS
+from adrl.algos import ALGOS, AlgoSpec
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
+from tests import registry_cases as rc
 
-TORCH_ALGOS = [("ad-dqn", "Acrobot-v1"), ("a-dqn", "Acrobot-v1"), ("ad-sac", "Pendulum-v1"),
-               ("a-sac", "Pendulum-v1"), ("bpql", "Pendulum-v1"), ("dcac", "Pendulum-v1"),
-               ("dida", "Pendulum-v1")]
+# Families without torch networks, by name and reason; every other registered algorithm is
+# checked (a new entry of a torch family is, the moment it is registered).
+NO_NETWORKS = {"tabular": "Q-tables (adrl.tabular), no torch", "reference": "no learning"}
+
+
+def _has_networks(spec: AlgoSpec) -> bool:
+    return spec.family not in NO_NETWORKS
+
+
+TORCH_ALGOS = rc.algos(_has_networks)
+ENV = {"discrete": "Acrobot-v1", "continuous": "Pendulum-v1"}
+
+
+def _env(algo: str) -> str:
+    return ENV[sorted(ALGOS[algo].actions)[0]]
 
 
 def _stacked_params(agent: object) -> list[torch.Tensor]:
@@ -41,8 +54,20 @@ def _build(algo: str, env: str, seeds: tuple[int, ...]) -> object:
     return module.build(config, env_spaces(env), seeds, None)
 
 
-@pytest.mark.parametrize(("algo", "env"), TORCH_ALGOS)
-def test_a_seeds_initial_weights_in_a_block_are_its_weights_alone(algo, env):
+def test_every_torch_algorithm_of_the_registry_is_checked():
+    assert rc.uncovered(TORCH_ALGOS, _has_networks) == []
+    assert {"ad-dqn", "a-ddqn", "ad-sac", "dida"} <= set(TORCH_ALGOS)
+    assert not {"ad-ql", "a-ql", "random"} & set(TORCH_ALGOS)
+    # A broken copy: a hand list that lost an algorithm is reported, by name ...
+    assert rc.uncovered([a for a in TORCH_ALGOS if a != "a-ddqn"], _has_networks) == ["a-ddqn"]
+    # ... and a newly registered torch algorithm joins the parameters without an edit here.
+    new = AlgoSpec("new-dqn", "adrl.agents.a_dqn", frozenset({"discrete"}), "dqn")
+    assert "new-dqn" in rc.algos(_has_networks, registry={**ALGOS, "new-dqn": new})
+
+
+@pytest.mark.parametrize("algo", TORCH_ALGOS)
+def test_a_seeds_initial_weights_in_a_block_are_its_weights_alone(algo):
+    env = _env(algo)
     global_state = torch.random.get_rng_state()
     block = _stacked_params(_build(algo, env, (5, 6, 7)))
     # The leading axis is the seeds', or M stacked members of K seeds each (SAC's twin

@@ -9,19 +9,44 @@ import json
 
 import pytest
 
-from adrl.agents import a_sac, ad_sac, bpql
 from adrl.agents.sac_parts import SacHyperparams
-from adrl.algos import ALGOS
+from adrl.algos import ALGOS, AlgoSpec
 from adrl.cli import main as cli_main
 from adrl.config import TrialConfig, parse_overrides
 from adrl.envs import env_spaces
+from tests import registry_cases as rc
 from tests.agents.sac_testing import FakeReplay, value_batch
 
 S, A = 3, 1  # Pendulum-v1
-SAC_ALGOS = ("ad-sac", "a-sac", "bpql", "sac")
+
+
+def _sac_family(spec: AlgoSpec) -> bool:
+    return spec.family == "sac"
+
+
+# The SAC family from the registry, less the members whose budget and defaults are their
+# authors' own, each tested in its own module.
+OWN_RULES = {
+    "dcac": "the authors' defaults and a Δ-step backup on V critics (tests/agents/test_dcac.py)",
+    "dida": "a SAC expert, then imitation: its budget is two phases (tests/agents/test_dida.py)",
+}
+SAC_ALGOS = rc.algos(_sac_family, OWN_RULES)
 # The n of each algorithm's TD target in its source: the paper adds multi-step returns to
-# AD-SAC only; SAC (Haarnoja et al. 2018) and BPQL (Kim et al. 2023, the authors' code) are 1-step.
+# AD-SAC only; SAC (Haarnoja et al. 2018) and BPQL (Kim et al. 2023, the authors' code) are
+# 1-step. A new member of the family must say its n here (a KeyError fails until it does).
 AUTHORS_N_STEP = {"ad-sac": 3, "a-sac": 1, "sac": 1, "bpql": 1}
+# Which view an algorithm's critic asks the replay for besides x_t: BPQL's is s_t (Δτ = 0).
+CRITIC_AUX = {"bpql": 0}
+
+
+def test_every_sac_algorithm_of_the_registry_is_checked_or_excluded_by_name():
+    assert rc.uncovered(SAC_ALGOS, _sac_family, OWN_RULES) == []
+    assert {"ad-sac", "a-sac", "bpql", "sac"} <= set(SAC_ALGOS)
+    # A broken copy: a list that lost bpql is reported, and so is a stale exclusion.
+    assert rc.uncovered([a for a in SAC_ALGOS if a != "bpql"], _sac_family, OWN_RULES) == [
+        "bpql"]
+    with pytest.raises(ValueError, match="name no algorithm"):
+        rc.algos(_sac_family, {**OWN_RULES, "a-dqn": "not a SAC"})
 
 
 @pytest.mark.parametrize("algo", SAC_ALGOS)
@@ -47,7 +72,7 @@ def test_set_n_step_overrides_the_default_and_reaches_the_replay(algo, n):
     assert config.hparams.n_step == n
     agent = ALGOS[algo].load().build(config, env_spaces("Pendulum-v1"))
     replay = FakeReplay(value_batch(S, A, agent.delay, 1 if algo == "ad-sac" else
-                                    (0 if algo == "bpql" else None)))
+                                    CRITIC_AUX.get(algo)))
     agent.update(replay, 10)
     assert [c["n_step"] for c in replay.calls] == [n]
 
@@ -73,14 +98,14 @@ def _adam_steps(opt, params) -> int:
     return steps.pop()
 
 
-def _run(algo: str, module, aux: int | None, **hp) -> dict[str, int]:
+def _run(algo: str, **hp) -> dict[str, int]:
     """Adam steps per network (and per temperature) over N_UPDATES updates."""
+    aux = 0 if ALGOS[algo].uses_aux_delay else None
     config = TrialConfig(algo=algo, env="Pendulum-v1", delay=3, aux_delay=aux, seed=0,
                          total_steps=1000,
                          hparams={"hidden": (4,), "batch_size": 3, "learning_starts": 4, **hp})
-    agent = module.build(config, env_spaces("Pendulum-v1"))
-    replay = FakeReplay(value_batch(S, A, agent.delay,
-                                    aux if algo != "bpql" else 0))
+    agent = ALGOS[algo].load().build(config, env_spaces("Pendulum-v1"))
+    replay = FakeReplay(value_batch(S, A, agent.delay, CRITIC_AUX.get(algo, aux)))
     for step in range(0, 4 + N_UPDATES):  # 4 warm-up steps, then N_UPDATES updates
         agent.update(replay, step)
     assert len(replay.calls) == N_UPDATES
@@ -95,9 +120,10 @@ def test_same_gradient_descent_for_every_method_and_half_the_actor_steps_for_pi(
     """Per env step after the warm-up: one critic step (both twins) for every method; one
     policy step for every method — a baseline's actor takes them all, AD-SAC splits them by a
     fair coin between π and π^τ, so π gets half; each temperature steps with its actor."""
-    ad = _run("ad-sac", ad_sac, 0, actor_every=actor_every)
-    baselines = {algo: _run(algo, module, None, actor_every=actor_every)
-                 for algo, module in (("a-sac", a_sac), ("sac", a_sac), ("bpql", bpql))}
+    ad = _run("ad-sac", actor_every=actor_every)
+    baselines = {algo: _run(algo, actor_every=actor_every)
+                 for algo in SAC_ALGOS if not ALGOS[algo].uses_aux_delay}
+    assert {"a-sac", "sac", "bpql"} <= set(baselines)
     n = N_UPDATES
     for counts in baselines.values():
         assert counts == {"critic": n, "actor": n, "alpha": n}
@@ -108,7 +134,7 @@ def test_same_gradient_descent_for_every_method_and_half_the_actor_steps_for_pi(
 
 
 def test_autotune_off_takes_no_temperature_steps():
-    ad = _run("ad-sac", ad_sac, 0, autotune=False)
-    base = _run("bpql", bpql, None, autotune=False)
+    ad = _run("ad-sac", autotune=False)
+    base = _run("bpql", autotune=False)
     assert ad["alpha"] == ad["aux_alpha"] == base["alpha"] == 0
     assert ad["actor"] > 0 and base["actor"] == N_UPDATES

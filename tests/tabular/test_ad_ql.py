@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adrl.algos import ALGOS, in_family
 from adrl.cli import main as cli_main
 from adrl.config import TrialConfig
 from adrl.tabular import solver as so
@@ -110,12 +111,12 @@ def test_checkpoint_resume_restores_the_tables(tmp_path):
     assert back.step == 400
 
 
-@pytest.mark.parametrize("algo", ["ad-ql", "a-ql"])
+@pytest.mark.parametrize("algo", in_family("tabular"))  # every tabular learner registered
 def test_cli_end_to_end(tmp_path, algo):
     args = ["train", "--algo", algo, "--env", "toy-tradeoff", "--delay", "5", "--steps", "1500",
             "--eval-interval", "500", "--eval-episodes", "2", "--out", str(tmp_path),
             "--quiet", "--set", "gamma=0.9"]
-    if algo == "ad-ql":
+    if ALGOS[algo].uses_aux_delay:
         args += ["--aux-delay", "3"]
     assert cli_main(args) == 0
     lines = (tmp_path / "evals.csv").read_text().splitlines()
