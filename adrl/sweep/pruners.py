@@ -124,6 +124,9 @@ def make_pruner(name: str, args: Mapping[str, Any],
                               f"{bad[0]!r}")
         return None
     if e.factory is None:
+        if e.kind == "none" and kwargs:  # nothing would read them: refuse, don't drop them
+            raise ConfigError(f"spec key 'pruner' ({name}): takes no arguments, got "
+                              f"{sorted(kwargs)}")
         return None
     try:
         return e.factory(kwargs, budget)
