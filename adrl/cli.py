@@ -158,7 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--aux-delays", default=None, help="Δτ candidates: 0,2,4 or 0..5 or auto")
     sw.add_argument("--seeds", default=None, help="seeds per candidate: a count or a list")
     sw.add_argument("--profile", choices=("smoke", "quick", "paper"), default=None)
-    sw.add_argument("--pruner", default=None, help="override the spec's pruner type")
+    sw.add_argument("--pruner", default=None,
+                    help="the pruner's type (the spec's arguments are kept when it is the "
+                    "spec's type; another type starts from its defaults)")
+    sw.add_argument("--pruner-arg", action="append", default=[], metavar="KEY=VALUE",
+                    help="one argument of the pruner, over the spec's (repeatable), e.g. "
+                    "epsilon=2 or rungs=[0.5,1.0]")
     sw.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
                     help="env constructor argument for every trial, e.g. q=0.3 (repeatable)")
     sw.add_argument("--behavior", choices=("paper", "delayed"), default=None,

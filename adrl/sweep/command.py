@@ -78,12 +78,37 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
         "eval_delay": getattr(args, "eval_delay", None),
         "action_encoding": getattr(args, "action_encoding", None),
     }
-    if args.pruner:
-        out["pruner"] = {"type": args.pruner}
+    pruner_args = parse_pruner_args(getattr(args, "pruner_arg", None) or [])
+    if args.pruner or pruner_args:  # merged over the spec's pruner (spec.merge_pruner)
+        out["pruner"] = {**({"type": args.pruner} if args.pruner else {}), **pruner_args}
     if getattr(args, "env_kwargs", None):
         from adrl.config import parse_env_kwargs
 
         out["env_kwargs"] = parse_env_kwargs(args.env_kwargs)
+    return out
+
+
+def parse_pruner_args(items: list[str]) -> dict[str, Any]:
+    """``--pruner-arg KEY=VALUE`` items → pruner arguments, values read as YAML scalars or
+    lists (``epsilon=2``, ``rungs=[0.5,1.0]``, ``futility=false``).
+
+    Raises:
+        ConfigError: an item without ``=``, or ``type`` (that is ``--pruner``).
+    """
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--pruner-arg {item!r} must look like KEY=VALUE")
+        if key == "type":
+            raise ConfigError("--pruner-arg type=...: give the pruner's type with --pruner")
+        try:
+            out[key] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError(f"--pruner-arg {item!r}: {raw!r} is not a YAML value") from None
     return out
 
 

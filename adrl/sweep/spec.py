@@ -251,6 +251,26 @@ class SweepSpec:
 
 
 # ---------------------------------------------------------------------------- loading
+def merge_pruner(data: Mapping[str, Any], override: Any) -> Any:
+    """A command-line pruner over the spec's (``--pruner NAME``, ``--pruner-arg K=V``).
+
+    The spec's arguments are kept when the override names no type or the spec's type, so
+    ``--pruner race`` on a racing spec changes nothing (and a later run without the flag
+    resumes); a different type starts from that pruner's defaults, since the spec's arguments
+    are another pruner's.
+    """
+    if not isinstance(override, Mapping):
+        override = {"type": override}
+    spec_value = data.get("pruner")
+    if "pruner" in data and (isinstance(spec_value, str) or spec_value is None):
+        base: dict[str, Any] = {"type": spec_value or "none"}
+    else:
+        base = dict(spec_value) if isinstance(spec_value, Mapping) else {}
+    if "type" in override and override["type"] != base.get("type"):
+        base = {}
+    return {**base, **override}
+
+
 def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
     """Read a YAML spec, apply command-line ``overrides`` (same keys as the YAML), validate.
 
@@ -281,6 +301,8 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     data = dict(raw)
     for key, value in (overrides or {}).items():
         if value is not None:
+            if key == "pruner":
+                value = merge_pruner(data, value)
             data[key] = value
             if key == "algo":  # `--algo X` narrows a several-algorithm spec to X
                 data.pop("algos", None)
@@ -360,6 +382,9 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     pruner_cfg = data.get("pruner", {"type": "median" if search else "race"})
     if isinstance(pruner_cfg, str) or pruner_cfg is None:
         pruner_cfg = {"type": pruner_cfg or "none"}
+    if isinstance(pruner_cfg, Mapping) and "type" not in pruner_cfg and "pruner" not in raw:
+        # only --pruner-arg given, over a spec without a pruner: the default's arguments
+        pruner_cfg = {"type": "median" if search else "race", **pruner_cfg}
     if not isinstance(pruner_cfg, Mapping) or "type" not in pruner_cfg:
         raise ConfigError("spec key 'pruner' must be a name or a mapping with 'type'")
     pruner = str(pruner_cfg["type"])

@@ -129,3 +129,79 @@ def test_behavior_overrides_the_specs_rule():
     assert spec.trial_config(spec.groups[0], 0, 0).behavior == "delayed"
     with pytest.raises(SystemExit):
         sweep_args("--spec", "toy", "--behavior", "greedy")
+
+
+# ----------------------------------------------------------------------------- --pruner
+def test_pruner_of_the_specs_type_keeps_the_specs_arguments():
+    plain, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke"))
+    flagged, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "race"))
+    assert plain.pruner == flagged.pruner == "race"
+    assert flagged.pruner_args == plain.pruner_args and plain.pruner_args["epsilon"] == 2.0
+    assert flagged.race == plain.race and flagged.identity() == plain.identity()
+
+
+def test_pruner_arg_sets_one_argument_and_another_type_starts_from_its_defaults():
+    spec, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke",
+                                 "--pruner-arg", "epsilon=3", "--pruner-arg", "rungs=[0.5,1.0]"))
+    assert spec.pruner == "race" and spec.race.epsilon == 3.0
+    assert spec.race.confidence == 0.95 and spec.pruner_args["seeds_step"] == 2  # kept
+    assert spec.pruner_args["rungs"] == [0.5, 1.0]
+    median, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "median",
+                                   "--pruner-arg", "warmup=0.25"))
+    assert median.pruner == "median" and median.pruner_args == {"warmup": 0.25}
+    with pytest.raises(ConfigError, match=r"'pruner\.nope' is unknown for the race"):
+        resolve(sweep_args("--spec", "toy", "--pruner-arg", "nope=1"))
+    with pytest.raises(ConfigError, match="must look like KEY=VALUE"):
+        resolve(sweep_args("--spec", "toy", "--pruner-arg", "epsilon"))
+    with pytest.raises(ConfigError, match="with --pruner"):
+        resolve(sweep_args("--spec", "toy", "--pruner-arg", "type=median"))
+
+
+def test_a_sweep_started_with_pruner_race_resumes_without_the_flag(tmp_path):
+    """The acceptance of issue 22: ``adrl sweep --spec toy --pruner race`` and the same
+    command without the flag are one design, so the directory accepts the second as a
+    resume; a changed argument is still refused as a different design."""
+    from adrl.sweep.store import check_or_write_spec
+
+    out = str(tmp_path / "sweep")
+    first, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "race",
+                                  "--out", out))
+    assert check_or_write_spec(Path(out), first) is False  # a new directory
+    again, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--out", out))
+    assert check_or_write_spec(Path(out), again) is True  # a resume, not a refusal
+    changed, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--out", out,
+                                    "--pruner-arg", "epsilon=3"))
+    with pytest.raises(ConfigError, match="different design"):
+        check_or_write_spec(Path(out), changed)
+
+
+def test_the_resume_check_catches_a_flag_that_drops_the_specs_arguments(tmp_path, monkeypatch):
+    """A broken copy of the merge (the old ``--pruner NAME`` → ``{type: NAME}``) makes the
+    acceptance above fail: the flag's run and the plain run are then different designs."""
+    from adrl.sweep import spec as spec_module
+    from adrl.sweep.store import check_or_write_spec
+
+    out = tmp_path / "sweep"
+    plain, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke"))
+    check_or_write_spec(out, plain)
+    monkeypatch.setattr(spec_module, "merge_pruner", lambda data, override: override)
+    dropped, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "race"))
+    assert dropped.race.epsilon == 0.0  # the race's defaults, not toy.yaml's ε = 2
+    with pytest.raises(ConfigError, match="different design"):
+        check_or_write_spec(out, dropped)
+
+
+# Two local-Ray sweeps, ~50 s here (the first trains, the second finds it finished): the slow
+# tier; the default tier checks the same path without Ray above.
+@pytest.mark.slow
+def test_the_cli_resumes_a_pruner_race_sweep_without_the_flag(tmp_path, monkeypatch, capsys):
+    from adrl.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    common = ["sweep", "--spec", "toy", "--profile", "smoke", "--aux-delays", "3,4",
+              "--out", "s", "--no-report", "--no-probe", "--workers", "1"]
+    assert main([*common, "--pruner", "race"]) == 0
+    capsys.readouterr()
+    assert main(common) == 0  # without the flag: the same design, a resume
+    log = capsys.readouterr().err
+    assert "already finished, kept" in log and "different design" not in log
