@@ -296,9 +296,14 @@ class Trial:
     def save(self, directory: str | Path) -> Path:
         """Write a checkpoint of the whole block atomically (a temp dir renamed into place).
 
-        Holds the agent's and replay's state, counters and records. Resuming continues
-        from the next episodes: the episodes in progress are cut (their rows stay in the
-        replay).
+        Holds the agent's and replay's state, counters and records. The resume contract,
+        the same for every agent (checked for each by ``tests/resume_contract.py``):
+        :meth:`restore` gives this state back exactly, the episodes in progress are cut
+        (their rows stay in the replay; each seed continues from its next episode's seeded
+        reset), so every restore of one checkpoint continues to the same records. A resumed
+        run is not an uninterrupted one after the save (that would need every env's internal
+        state here); the race saves and restores at the same rungs on every run, which keeps
+        its results a pure function of (spec, seeds).
         """
         import torch
 

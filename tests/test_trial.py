@@ -477,3 +477,50 @@ def test_a_single_run_and_a_block_never_share_a_run_directory(tmp_path) -> None:
     train_in_dir(cfg, tmp_path / "block", seeds=(0, 1))
     with pytest.raises(ConfigError, match="block of seeds"):
         train_in_dir(cfg, tmp_path / "block")
+
+
+# ----------------------------------------------------------------------------- resume contract
+# Tiny settings for every registered algorithm (each takes the keys its Hyperparams has).
+TINY = {"hidden": (8,), "batch_size": 8, "learning_starts": 40, "buffer_size": 500,
+        "train_freq": 2, "target_update_freq": 40, "dagger_steps": 50,
+        "imitation_hidden": (8,), "imitation_batch_size": 8}
+RESUME_ENV = {"tabular": "toy-tradeoff", "discrete": "CartPole-v1", "continuous": "Pendulum-v1"}
+
+
+def _tiny_config(algo: str) -> TrialConfig:
+    from adrl.algos import ALGOS
+    from adrl.sweep.spec import hyperparam_names
+
+    spec = ALGOS[algo]
+    env = RESUME_ENV["tabular" if spec.tabular else sorted(spec.actions)[-1]]
+    names = hyperparam_names(algo)
+    return TrialConfig(algo=algo, env=env, delay=3, aux_delay=1 if spec.uses_aux_delay else None,
+                       seed=2, total_steps=160, eval_interval=80, eval_episodes=1,
+                       hparams={k: v for k, v in TINY.items() if k in names})
+
+
+@pytest.mark.parametrize("algo", __import__("adrl.algos").algos.ALGOS)
+def test_every_algorithm_keeps_the_resume_contract(algo, tmp_path) -> None:
+    """tests/resume_contract.py: the whole block comes back, resuming is deterministic, and
+    the records before the save are the uninterrupted run's — for every registered
+    algorithm, in a block of two seeds, saved mid-run (after learning started)."""
+    from tests.resume_contract import check_resume
+
+    resumed = check_resume(_tiny_config(algo), (2, 5), 80, tmp_path / "ckpt")
+    assert [[r[0] for r in mine] for mine in resumed] == [[80, 160]] * 2
+
+
+def test_the_resume_check_catches_an_agent_that_forgets_a_stream(tmp_path, monkeypatch) -> None:
+    """A broken copy: an agent whose ``load_state_dict`` leaves its generators where a fresh
+    build put them is reported (its restored state is not the saved one)."""
+    from adrl.agents import a_dqn
+    from tests.resume_contract import check_resume
+
+    original = a_dqn.ADQNAgent.load_state_dict
+
+    def forgetful(self, state):  # type: ignore[no-untyped-def]
+        original(self, {**state, "rngs": [r.bit_generator.state for r in self.rngs]})
+
+    monkeypatch.setattr(a_dqn.ADQNAgent, "load_state_dict", forgetful)
+    with pytest.raises(AssertionError):
+        check_resume(_tiny_config("a-dqn"), (2, 5), 80, tmp_path / "ckpt")

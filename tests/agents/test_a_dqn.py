@@ -1,4 +1,5 @@
-"""A-DQN: DQN on the augmented state x_t (input size, acting, smoke run, resume)."""
+"""A-DQN: DQN on the augmented state x_t (input size, acting, smoke run, values by hand; the
+resume contract is tests/resume_contract.py's, run for every algorithm by tests/test_trial.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ from adrl.agents import a_dqn
 from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
-from adrl.trial import run_trial
 from tests.agents import dqn_testing as dt
 
 torch.set_num_threads(1)  # as the trial runner does; two threads crawl on a busy machine
@@ -52,22 +52,6 @@ def test_smoke_acrobot_delay_10() -> None:
     assert dt.ACROBOT_Q_FLOOR < dt.mean_greedy_q(trial.agent.q.net, x) < -1.0  # type: ignore[attr-defined]
     assert dt.ACROBOT_Q_FLOOR < m["q_mean"] < -1.0
     assert 0.0 < m["loss"] < 100.0
-
-
-def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from adrl.trial import Trial
-
-    cfg = config(total_steps=600, seed=5).replace(eval_interval=300)
-
-    def save_first(records, trial):  # type: ignore[no-untyped-def]
-        if records[0].step == 300:
-            trial.save(tmp_path / "ckpt")
-
-    run_trial(cfg, save_first)
-    resumed = Trial.restore(cfg, tmp_path / "ckpt")
-    assert resumed.agent.step == 300  # type: ignore[attr-defined]
-    (records,) = resumed.run()
-    assert [r.step for r in records] == [300, 600]
 
 
 # ----------------------------------------------------------------------------- values by hand

@@ -398,21 +398,3 @@ def test_cli_records_the_behaviour_rule(tmp_path):
     meta = json.loads((out / "config.json").read_text())
     assert meta["behavior"] == "delayed" and meta["config"]["hparams"]["hidden"] == [16, 16]
     assert len((out / "evals.csv").read_text().splitlines()) == 3  # header + 2 evaluations
-
-
-def test_checkpoint_resume_through_the_trial(tmp_path):
-    config = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=2, aux_delay=1, seed=4,
-                         total_steps=150, eval_interval=50, eval_episodes=1,
-                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20})
-    saved = tmp_path / "ckpt"
-
-    def save_at_100(records, trial):
-        if records[0].step == 100:
-            trial.save(saved)
-
-    run_trial(config, save_at_100, seeds=(4, 5))
-    restored = Trial.restore(config, saved, seeds=(4, 5))
-    assert restored.step == 100 and restored.agent.step == 100
-    records = restored.run()
-    assert [[r.step for r in mine] for mine in records] == [[50, 100, 150]] * 2
-    restored.close()
