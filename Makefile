@@ -22,6 +22,9 @@ demo: install ## train one tiny delayed agent (tabular AD-QL on the trade-off to
 test: install ## the default test suite (unit + smoke; CI runs this)
 	$(BIN)/python -m pytest -q
 
+test-fast: install ## the inner loop: unit tests only (pytest -m unit; under a minute)
+	$(BIN)/python -m pytest -q -m unit
+
 test-slow: install ## learning checks (minutes)
 	$(BIN)/python -m pytest -q -m slow
 

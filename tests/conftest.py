@@ -2,8 +2,11 @@
 
 Tiers (markers declared in pyproject.toml): ``slow`` is marked by hand on each test; every other
 test is ``smoke`` if its module is in :data:`SMOKE_MODULES` (it starts Ray, a browser, a server
-or a CLI subprocess running real envs), else ``unit``. ``pytest -m unit`` is then the quick
-inner loop, ``pytest -m smoke`` the end-to-end checks; the default run is both.
+or a CLI subprocess running real envs, or renders a whole report) or it is marked
+``@pytest.mark.smoke`` by hand (it trains or solves end to end, ≳ 0.5 s), else ``unit``.
+``pytest -m unit`` (``make test-fast``, under a minute) is then the quick inner loop, ``pytest
+-m smoke`` the end-to-end checks; the default run (``make test``) is both. Under ``-m unit``
+the smoke modules are not even imported (their imports, Ray's among them, cost seconds).
 """
 
 from __future__ import annotations
@@ -23,7 +26,20 @@ SMOKE_MODULES = frozenset({
     "sweep/test_runner.py",  # 2-worker Ray sweeps
     "report/test_browser.py",  # headless chromium renders index.html
     "report/test_dashboard.py",  # an optuna-dashboard server
+    "report/test_build.py",  # whole reports: every table, figure and page
+    "report/test_plots.py",  # every figure rendered by matplotlib
 })
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    """Under ``-m unit`` skip importing the smoke modules: none of their tests would run."""
+    if config.getoption("markexpr", "") != "unit":
+        return None
+    try:
+        module = collection_path.relative_to(TESTS).as_posix()
+    except ValueError:
+        return None
+    return True if module in SMOKE_MODULES else None
 
 
 @pytest.hookimpl(tryfirst=True)  # before `-m` deselects, so `-m unit` / `-m smoke` see the marks

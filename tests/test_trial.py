@@ -159,6 +159,7 @@ def test_a_nan_diagnostic_raises_before_anything_is_written(tmp_path, seeds) -> 
         assert [s for s, _ in read_scalars(d / "tb")["eval/return_mean"]] == [200]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_random_delay_evaluation_is_stored_beside_the_constant_one(tmp_path) -> None:
     import csv
 
@@ -194,6 +195,7 @@ def test_random_delay_evaluation_is_stored_beside_the_constant_one(tmp_path) -> 
         cfg.replace(train_delay="sometimes")
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_random_delay_training_acts_without_an_unarrived_aux_view() -> None:
     from adrl.envs import RandomDelay
     from adrl.errors import ConfigError
@@ -301,6 +303,7 @@ def _with_resets(trial: Trial) -> dict[str, list[list[tuple[int, bytes]]]]:
     return log
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_gives_each_seed_its_own_resets_and_start_states() -> None:
     """Seeds (3, 4) in one block: each seed's training resets and evaluation start states are
     those of its single-seed trial (a-dqn is batched and per seed exact, so its whole run is)."""
@@ -319,6 +322,7 @@ def test_a_block_gives_each_seed_its_own_resets_and_start_states() -> None:
     assert log["envs"][0] != log["envs"][1] and log["eval_envs"][0] != log["eval_envs"][1]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_of_random_agents_is_each_seeds_single_seed_trial() -> None:
     """The random agent is batched and draws each seed from its own stream, also at
     evaluation, where a seed whose episode ended waits for the others (CartPole: episodes of
@@ -351,6 +355,7 @@ def _save_restore_continue(cfg: TrialConfig, seeds, at: int, ckpt) -> tuple[list
     return back.run(), back
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_block_save_restore_round_trip(tmp_path) -> None:
     """Run a block of a-dqn to step 200, save, restore, continue to 400: the records before
     the save are the uninterrupted run's; resuming is exact (two interrupted runs agree) and a
@@ -499,6 +504,7 @@ def _tiny_config(algo: str) -> TrialConfig:
                        hparams={k: v for k, v in TINY.items() if k in names})
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize("algo", __import__("adrl.algos").algos.ALGOS)
 def test_every_algorithm_keeps_the_resume_contract(algo, tmp_path) -> None:
     """tests/resume_contract.py: the whole block comes back, resuming is deterministic, and

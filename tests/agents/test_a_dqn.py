@@ -35,6 +35,7 @@ def test_acts_on_the_augmented_state() -> None:
     assert {int(agent.act(x, None, explore=True)[0]) for _ in range(200)} == {0, 1, 2}
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke_acrobot_delay_10() -> None:
     from adrl.trial import Trial
 

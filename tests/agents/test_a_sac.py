@@ -106,6 +106,7 @@ def test_evaluation_is_deterministic_unless_eval_sample():
                               sampler.act(x, None, explore=False))
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize(("env", "delay"), [("Pendulum-v1", 5), ("InvertedPendulum-v4", 3)])
 def test_smoke(env, delay):
     config = TrialConfig(algo="a-sac", env=env, delay=delay, seed=2, total_steps=200,
@@ -135,6 +136,7 @@ def test_block_update_equals_single_seed_updates(actor_every):
     check_block_equals_singles(a_sac, config, aux_delay=None)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_trial_trains_each_seed_as_alone():
     check_block_trial_matches_alone("a-sac")
 

@@ -104,6 +104,7 @@ def test_exploration_follows_epsilon() -> None:
     assert 0.9 < actions.count(2) / 600 < 0.995
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize("aux_delay", [0, 5])
 def test_smoke_acrobot_delay_10(aux_delay: int) -> None:
     from adrl.trial import Trial
@@ -125,6 +126,7 @@ def test_smoke_acrobot_delay_10(aux_delay: int) -> None:
     assert max(m["q_mean"], m["aux_q_mean"]) < -1.0
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_reproducible_with_a_seed() -> None:
     (a,) = run_trial(config(total_steps=400, seed=3))
     (b,) = run_trial(config(total_steps=400, seed=3))

@@ -362,6 +362,7 @@ def test_evaluation_uses_the_delayed_actor_only():
     assert aux_calls == []
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_state_dict_round_trip_of_a_block_resumes_exactly():
     check_block_state_dict_round_trip(ad_sac, "ad-sac", aux_delay=1)
 
@@ -370,6 +371,7 @@ def test_state_dict_round_trip_of_a_block_resumes_exactly():
 SMOKE = {"learning_starts": 100, "batch_size": 32, "hidden": (32, 32)}
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke_pendulum_is_reproducible():
     config = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=5, aux_delay=0, seed=1,
                          total_steps=200, eval_interval=100, eval_episodes=1, hparams=SMOKE)
@@ -379,6 +381,7 @@ def test_smoke_pendulum_is_reproducible():
     assert {"critic_loss", "q_mean", "alpha", "aux_alpha"} <= set(first[-1].metrics)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke_mujoco():
     config = TrialConfig(algo="ad-sac", env="InvertedPendulum-v4", delay=4, aux_delay=2, seed=1,
                          total_steps=200, eval_interval=200, eval_episodes=1, hparams=SMOKE)
@@ -387,6 +390,7 @@ def test_smoke_mujoco():
     assert np.isfinite(record.metrics["critic_loss"])
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_cli_records_the_behaviour_rule(tmp_path):
     out = tmp_path / "run"
     rc = cli_main(["train", "--algo", "ad-sac", "--env", "Pendulum-v1", "--delay", "3",

@@ -259,10 +259,12 @@ def test_block_update_equals_single_seed_updates():
     assert metrics[0]["critic_loss"] != metrics[1]["critic_loss"]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_trial_trains_each_seed_as_alone():
     check_block_trial_matches_alone("dcac")
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_state_dict_round_trip_of_a_block_resumes_exactly():
     check_block_state_dict_round_trip(dcac, "dcac", aux_delay=None)
 
@@ -312,6 +314,7 @@ def test_acting_shapes_bounds_and_evaluation():
     assert not np.array_equal(a, agent.act(x, None, explore=True))
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke():
     config = TrialConfig(algo="dcac", env="Pendulum-v1", delay=4, seed=2, total_steps=200,
                          eval_interval=200, eval_episodes=1,

@@ -272,6 +272,7 @@ def test_expert_fraction_floors_and_must_leave_the_expert_its_warm_up():
         dida.build(_config(total_steps=100, expert_fraction=0.05, learning_starts=5), SPACES)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_the_expert_is_frozen_in_phase_2_and_pi_d_learns():
     """Through the trial loop: nothing of the expert (weights, Adam moments, temperature,
     step) moves after T_E; π_D moves at the fits; every metric is finite."""
@@ -292,6 +293,7 @@ def test_the_expert_is_frozen_in_phase_2_and_pi_d_learns():
     trial.close()
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_phase_1_is_algo_sac_step_for_step():
     """The expert trains exactly as ``--algo sac`` with the same seeds and SAC fields: after
     T_E steps its weights, Adam moments and temperature are sac's, bit for bit."""
@@ -346,6 +348,7 @@ def test_initial_weights_are_each_seeds_own_and_the_global_rng_is_untouched():
     assert not torch.equal(block.policy.net[0].weight[0], block.policy.net[0].weight[1])
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_block_equals_single_seeds_through_both_phases():
     """A K = 3 block and three single-seed agents on the same per-seed replay rings: the same
     actions (expert, then the β-mixture with each seed's coins), the same expert updates and
@@ -379,6 +382,7 @@ def test_block_equals_single_seeds_through_both_phases():
     assert metrics[0]["imitation_loss"] != metrics[1]["imitation_loss"]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_trial_trains_each_seed_as_alone():
     check_block_trial_matches_alone("dida")
 
@@ -409,6 +413,7 @@ def test_state_dict_round_trip_of_a_block_resumes_exactly():
     trial.close()
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke_run_trial():
     config = TrialConfig(algo="dida", env=ENV, delay=5, seed=1, total_steps=300,
                          eval_interval=100, eval_episodes=1,

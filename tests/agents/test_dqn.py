@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 import torch
 
 from adrl.agents import a_dqn as dqn  # `--algo dqn` is a-dqn with Δ forced to 0
@@ -16,6 +17,7 @@ from tests.agents import dqn_testing as dt
 torch.set_num_threads(1)  # as the trial runner does; two threads crawl on a busy machine
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_runs_delay_free_on_a_delayed_task() -> None:
     cfg = TrialConfig(algo="dqn", env="Acrobot-v1", delay=10, seed=0, total_steps=1500,
                       eval_interval=750, eval_episodes=1,

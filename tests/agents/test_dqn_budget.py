@@ -54,6 +54,7 @@ def test_every_dqn_algorithm_of_the_registry_is_counted() -> None:
     assert rc.uncovered([a for a in DQN_ALGOS if a != "a-ddqn"], _dqn_family) == ["a-ddqn"]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize("algo", DQN_ALGOS)
 def test_gradient_steps_per_env_step_are_the_same_for_every_algo(algo: str) -> None:
     ad = ALGOS[algo].uses_aux_delay

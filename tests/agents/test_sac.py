@@ -36,6 +36,7 @@ def test_networks_read_the_true_state(delay):
     trial.close()
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize(("env", "delay"), [("Pendulum-v1", 5), ("InvertedPendulum-v4", 3)])
 def test_smoke(env, delay):
     config = TrialConfig(algo="sac", env=env, delay=delay, seed=2, total_steps=200,

@@ -77,6 +77,7 @@ def test_set_n_step_overrides_the_default_and_reaches_the_replay(algo, n):
     assert [c["n_step"] for c in replay.calls] == [n]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_cli_set_n_step_is_recorded(tmp_path):
     out = tmp_path / "run"
     rc = cli_main(["train", "--algo", "bpql", "--env", "Pendulum-v1", "--delay", "2",
@@ -115,6 +116,7 @@ def _run(algo: str, **hp) -> dict[str, int]:
             for name, opt in nets if hasattr(agent, name)}
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize("actor_every", [1, 2])
 def test_same_gradient_descent_for_every_method_and_half_the_actor_steps_for_pi(actor_every):
     """Per env step after the warm-up: one critic step (both twins) for every method; one
@@ -133,6 +135,7 @@ def test_same_gradient_descent_for_every_method_and_half_the_actor_steps_for_pi(
     assert ad["alpha"] == ad["actor"] and ad["aux_alpha"] == ad["aux_actor"]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_autotune_off_takes_no_temperature_steps():
     ad = _run("ad-sac", autotune=False)
     base = _run("bpql", autotune=False)

@@ -132,6 +132,7 @@ def test_the_walk_through_in_docs_registers_a_pruner_a_spec_can_use():
         pruners.REGISTRY.pop("plateau", None)
 
 
+@pytest.mark.smoke  # a Python subprocess (≈ 3 s): `make test` runs it, `make test-fast` does not
 def test_decision_rules_import_without_ray():
     code = ("import sys; import adrl.sweep.pruners, adrl.sweep.race, adrl.sweep.spec; "
             "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.')); "

@@ -33,6 +33,7 @@ def test_explores_with_epsilon_and_acts_greedily_in_evaluation():
     assert all(ag.act(x, None, explore=False) == 1 for _ in range(10))
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_learns_the_optimal_delayed_policy_on_the_stochastic_toy():
     """Δ=3: the learned greedy policy's exact 100-step return within 1% of the optimum (90.1)
     after 12k steps (it needs ~2× the steps AD-QL needs at Δ=4)."""

@@ -61,6 +61,7 @@ def test_behaviour_rule_keeps_the_action_q_aux_values_lower():
     assert ag.act(x, None, explore=False) == int(np.argmax(ag.q.rows[x.tobytes()]))
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke_and_reproducible():
     cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=3,
                       total_steps=1500, eval_interval=500, eval_episodes=2)
@@ -70,6 +71,7 @@ def test_smoke_and_reproducible():
     assert a[-1].metrics["q_aux_states"] <= 2 * 4**3 + 2 * (4**2 + 4 + 1)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_of_seeds_learns_each_seed_as_it_would_alone():
     """The tabular learners do not batch: a block runs one learner per seed side by side
     (PerSeed), each on its own ring of the block's replay, so a seed's records are its solo
@@ -111,6 +113,7 @@ def test_checkpoint_resume_restores_the_tables(tmp_path):
     assert back.step == 400
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize("algo", in_family("tabular"))  # every tabular learner registered
 def test_cli_end_to_end(tmp_path, algo):
     args = ["train", "--algo", algo, "--env", "toy-tradeoff", "--delay", "5", "--steps", "1500",
@@ -123,6 +126,7 @@ def test_cli_end_to_end(tmp_path, algo):
     assert len(lines) == 4 and (tmp_path / "checkpoint" / "trial.pt").exists()
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_learns_the_stochastic_fixed_point():
     """AD-QL(Δτ) on toy-stochastic Δ=4: the learned greedy policy's exact 100-step return is
     within 1% of the fixed point's (90.1 = 1 + 0.9·99, the same for every Δτ)."""

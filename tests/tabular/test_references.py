@@ -32,6 +32,7 @@ def test_tradeoff_figures_match_the_docs():
         toy_references("CartPole-v1", 3)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_random_return_matches_rollouts_with_action_noise():
     p, env = 0.3, make_env("toy-stochastic", delay=2, noise_p=0.3, seed=0)
     exact = random_return(noisy(StochasticToy().tabular(), p), 100)

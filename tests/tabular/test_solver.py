@@ -38,6 +38,7 @@ def test_one_step_delay_rewards_by_hand():
     np.testing.assert_allclose(q1[1][0, 0], [1.0, 0.0, 0.8, 0.0])
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_issue_figures_for_tradeoff_q01_delay5():
     """The issue's figures (uniform weight over S × A^Δ) are the "paper" fixed point."""
     mdp = TradeoffToy().tabular()
@@ -51,6 +52,7 @@ def test_issue_figures_for_tradeoff_q01_delay5():
     assert ratios["operator"] == [0.878, 0.878, 0.878, 1.0, 1.0]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_ad_operator_fixed_point_does_not_depend_on_the_start():
     mdp = TradeoffToy().tabular()
     big_g = so.aux_expectation(mdp, 5, so.optimal_q(mdp, 2))
@@ -63,6 +65,7 @@ def test_ad_operator_fixed_point_does_not_depend_on_the_start():
         assert so.uniform_value(v) == pytest.approx(so.uniform_value(v_ref), abs=1e-8)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize("delay", [1, 4])
 def test_deterministic_remark_ad_fixed_point_is_optimal_for_every_aux_delay(delay):
     """Paper's Remark: in a deterministic MDP E_b Q^τ_* = Q*_Δ, so every Δτ is exact."""
@@ -93,6 +96,7 @@ def test_stochastic_optimal_delayed_value_decreases_with_delay():
     assert all(a >= b - 1e-9 for a, b in itertools.pairwise(disc))
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_stochastic_every_aux_delay_has_the_same_fixed_point():
     mdp = StochasticToy().tabular()
     best = _v(so.optimal_q(mdp, 6))
