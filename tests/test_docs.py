@@ -196,6 +196,10 @@ def bad_commands(text: str) -> list[str]:
                     if choices and value is not None and not value.isupper() \
                             and value not in choices:
                         bad.append(f"{line!r}: {flag} {value} is not one of {list(choices)}")
+                    if flag == "--algo" and value is not None and not value.isupper():
+                        unknown = [v for v in value.split(",") if v not in ALGOS]
+                        if unknown:  # the registry answers which names exist
+                            bad.append(f"{line!r}: --algo {unknown[0]} is not registered")
             elif words[0] == "make":
                 for word in (w.strip("[]") for w in words[1:]):  # [VAR=x]: optional
                     if "=" in word:
@@ -439,8 +443,8 @@ def test_a_missing_file_a_stale_flag_target_or_spec_key_fails() -> None:
     assert missing_paths("see `adrl/no_such_module.py` and `sweeps/*.nope`") == [
         "adrl/no_such_module.py", "sweeps/*.nope"]
     broken = ("```bash\nadrl sweep --spec toy --no-such-flag\nadrl sweep --profile huge\n"
-              "make no-such-target ENV=x NOSUCHVAR=1\n```\n")
-    assert len(bad_commands(broken)) == 4
+              "make no-such-target ENV=x NOSUCHVAR=1\nadrl train --algo a-dddqn\n```\n")
+    assert len(bad_commands(broken)) == 5
     assert bad_commands("```bash\nadrl sweep --spec toy --profile smoke\nmake sweep ENV=x\n```\n"
                         ) == []
     assert len(bad_spec_keys("set `no_such_key: 3` and `pruner: {type: race, nope: 1}`")) == 2
