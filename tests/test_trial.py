@@ -159,6 +159,7 @@ def test_a_nan_diagnostic_raises_before_anything_is_written(tmp_path, seeds) -> 
         assert [s for s, _ in read_scalars(d / "tb")["eval/return_mean"]] == [200]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_random_delay_evaluation_is_stored_beside_the_constant_one(tmp_path) -> None:
     import csv
 
@@ -194,6 +195,7 @@ def test_random_delay_evaluation_is_stored_beside_the_constant_one(tmp_path) -> 
         cfg.replace(train_delay="sometimes")
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_random_delay_training_acts_without_an_unarrived_aux_view() -> None:
     from adrl.envs import RandomDelay
     from adrl.errors import ConfigError
@@ -301,6 +303,7 @@ def _with_resets(trial: Trial) -> dict[str, list[list[tuple[int, bytes]]]]:
     return log
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_gives_each_seed_its_own_resets_and_start_states() -> None:
     """Seeds (3, 4) in one block: each seed's training resets and evaluation start states are
     those of its single-seed trial (a-dqn is batched and per seed exact, so its whole run is)."""
@@ -319,6 +322,7 @@ def test_a_block_gives_each_seed_its_own_resets_and_start_states() -> None:
     assert log["envs"][0] != log["envs"][1] and log["eval_envs"][0] != log["eval_envs"][1]
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_of_random_agents_is_each_seeds_single_seed_trial() -> None:
     """The random agent is batched and draws each seed from its own stream, also at
     evaluation, where a seed whose episode ended waits for the others (CartPole: episodes of
@@ -351,6 +355,7 @@ def _save_restore_continue(cfg: TrialConfig, seeds, at: int, ckpt) -> tuple[list
     return back.run(), back
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_block_save_restore_round_trip(tmp_path) -> None:
     """Run a block of a-dqn to step 200, save, restore, continue to 400: the records before
     the save are the uninterrupted run's; resuming is exact (two interrupted runs agree) and a
@@ -477,3 +482,51 @@ def test_a_single_run_and_a_block_never_share_a_run_directory(tmp_path) -> None:
     train_in_dir(cfg, tmp_path / "block", seeds=(0, 1))
     with pytest.raises(ConfigError, match="block of seeds"):
         train_in_dir(cfg, tmp_path / "block")
+
+
+# ----------------------------------------------------------------------------- resume contract
+# Tiny settings for every registered algorithm (each takes the keys its Hyperparams has).
+TINY = {"hidden": (8,), "batch_size": 8, "learning_starts": 40, "buffer_size": 500,
+        "train_freq": 2, "target_update_freq": 40, "dagger_steps": 50,
+        "imitation_hidden": (8,), "imitation_batch_size": 8}
+RESUME_ENV = {"tabular": "toy-tradeoff", "discrete": "CartPole-v1", "continuous": "Pendulum-v1"}
+
+
+def _tiny_config(algo: str) -> TrialConfig:
+    from adrl.algos import ALGOS
+    from adrl.sweep.spec import hyperparam_names
+
+    spec = ALGOS[algo]
+    env = RESUME_ENV["tabular" if spec.tabular else sorted(spec.actions)[-1]]
+    names = hyperparam_names(algo)
+    return TrialConfig(algo=algo, env=env, delay=3, aux_delay=1 if spec.uses_aux_delay else None,
+                       seed=2, total_steps=160, eval_interval=80, eval_episodes=1,
+                       hparams={k: v for k, v in TINY.items() if k in names})
+
+
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
+@pytest.mark.parametrize("algo", __import__("adrl.algos").algos.ALGOS)
+def test_every_algorithm_keeps_the_resume_contract(algo, tmp_path) -> None:
+    """tests/resume_contract.py: the whole block comes back, resuming is deterministic, and
+    the records before the save are the uninterrupted run's — for every registered
+    algorithm, in a block of two seeds, saved mid-run (after learning started)."""
+    from tests.resume_contract import check_resume
+
+    resumed = check_resume(_tiny_config(algo), (2, 5), 80, tmp_path / "ckpt")
+    assert [[r[0] for r in mine] for mine in resumed] == [[80, 160]] * 2
+
+
+def test_the_resume_check_catches_an_agent_that_forgets_a_stream(tmp_path, monkeypatch) -> None:
+    """A broken copy: an agent whose ``load_state_dict`` leaves its generators where a fresh
+    build put them is reported (its restored state is not the saved one)."""
+    from adrl.agents import a_dqn
+    from tests.resume_contract import check_resume
+
+    original = a_dqn.ADQNAgent.load_state_dict
+
+    def forgetful(self, state):  # type: ignore[no-untyped-def]
+        original(self, {**state, "rngs": [r.bit_generator.state for r in self.rngs]})
+
+    monkeypatch.setattr(a_dqn.ADQNAgent, "load_state_dict", forgetful)
+    with pytest.raises(AssertionError):
+        check_resume(_tiny_config("a-dqn"), (2, 5), 80, tmp_path / "ckpt")

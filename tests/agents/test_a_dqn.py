@@ -1,4 +1,5 @@
-"""A-DQN: DQN on the augmented state x_t (input size, acting, smoke run, resume)."""
+"""A-DQN: DQN on the augmented state x_t (input size, acting, smoke run, values by hand; the
+resume contract is tests/resume_contract.py's, run for every algorithm by tests/test_trial.py)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import pytest
 import torch
 
 from adrl.agents import a_dqn
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
-from adrl.trial import run_trial
 from tests.agents import dqn_testing as dt
 
 torch.set_num_threads(1)  # as the trial runner does; two threads crawl on a busy machine
@@ -34,6 +35,7 @@ def test_acts_on_the_augmented_state() -> None:
     assert {int(agent.act(x, None, explore=True)[0]) for _ in range(200)} == {0, 1, 2}
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_smoke_acrobot_delay_10() -> None:
     from adrl.trial import Trial
 
@@ -53,31 +55,26 @@ def test_smoke_acrobot_delay_10() -> None:
     assert 0.0 < m["loss"] < 100.0
 
 
-def test_resumes_from_a_checkpoint(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from adrl.trial import Trial
-
-    cfg = config(total_steps=600, seed=5).replace(eval_interval=300)
-
-    def save_first(records, trial):  # type: ignore[no-untyped-def]
-        if records[0].step == 300:
-            trial.save(tmp_path / "ckpt")
-
-    run_trial(cfg, save_first)
-    resumed = Trial.restore(cfg, tmp_path / "ckpt")
-    assert resumed.agent.step == 300  # type: ignore[attr-defined]
-    (records,) = resumed.run()
-    assert [r.step for r in records] == [300, 600]
-
-
 # ----------------------------------------------------------------------------- values by hand
-@pytest.mark.parametrize(("algo", "delay"), [("a-dqn", 2), ("dqn", 0)])
-def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str, delay: int
-                                                                       ) -> None:
+# Every registry entry of this module (a-dqn, its variant a-ddqn, the delay-free dqn): a new
+# variant gets this test the moment it is registered, and fails until its rule is written here.
+MODULE_ALGOS = [n for n, s in ALGOS.items() if s.module == a_dqn.__name__]
+
+
+def test_the_value_test_covers_every_entry_of_the_module() -> None:
+    assert {"a-dqn", "a-ddqn", "dqn"} <= set(MODULE_ALGOS)
+
+
+@pytest.mark.parametrize("algo", MODULE_ALGOS)
+def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str) -> None:
     """y = r + γ(1 − term)·max_a Q̂(x', a); one Adam step on mean (Q(x, a) − y)². ``dqn`` is
-    the same update on the delay-free view s_t (it asks the replay for Δ = 0)."""
+    the same update on the delay-free view s_t (it asks the replay for Δ = 0); ``a-ddqn``, the
+    registry's variant with ``options={"target": "double"}``, bootstraps on Double DQN's
+    y = r + γ(1 − term)·Q̂(x', argmax_a Q(x', a)): the online net picks a', the target values it."""
     cfg = TrialConfig(algo=algo, env="Acrobot-v1", delay=2, seed=0, total_steps=dt.TOTAL_STEPS,
                       hparams=dt.HPARAMS)
     agent = a_dqn.build(cfg, dt.SPACES)
+    delay = 0 if ALGOS[algo].delay_free else 2
     d = dt.SPACES.obs_dim(delay)
     p = {"q": dt.draw_params(d, 1), "q_target": dt.draw_params(d, 2)}
     dt.write_params(agent.q.net, p["q"])
@@ -89,17 +86,23 @@ def test_update_by_hand_bootstraps_on_the_target_net_at_the_next_view(algo: str,
     r, a = dt.REWARD.astype(np.float64), dt.ACTION
     cont = dt.GAMMA * (1.0 - dt.TERMINATED.astype(np.float64))
     rows = np.arange(len(a))
-    y = r + cont * dt.forward(p["q_target"], x1).max(1)
-    dt.assert_each_differs(y, {
-        "online net in the target": r + cont * dt.forward(p["q"], x1).max(1),
-        "current view in the target": r + cont * dt.forward(p["q_target"], x).max(1),
-        "online net picks a' (double DQN)":
-            r + cont * dt.forward(p["q_target"], x1)[rows, dt.forward(p["q"], x1).argmax(1)],
-        "the stored action instead of the max": r + cont * dt.forward(p["q_target"], x1)[rows, a],
-        "no termination mask": r + dt.GAMMA * dt.forward(p["q_target"], x1).max(1),
-        "γ² instead of γ": r + cont * dt.GAMMA * dt.forward(p["q_target"], x1).max(1),
-        "sign of the bootstrap": r - cont * dt.forward(p["q_target"], x1).max(1),
-    })
+    q_target_next, q_next = dt.forward(p["q_target"], x1), dt.forward(p["q"], x1)
+    # Who picks a' at x': the target net (DQN's max) or the online net (Double DQN).
+    picks = {"max": q_target_next.argmax(1), "double": q_next.argmax(1)}
+    rule = cfg.options.target  # the registry entry's option
+    boot = q_target_next[rows, picks[rule]]  # Q̂(x', a'), valued by the target net
+    y = r + cont * boot
+    wrong = {
+        "online net values a'": r + cont * q_next[rows, picks[rule]],
+        "current view in the target": r + cont * dt.forward(p["q_target"], x)[rows, picks[rule]],
+        "the other rule picks a'": r + cont * q_target_next[rows, picks[
+            "max" if rule == "double" else "double"]],
+        "the stored action instead of a'": r + cont * q_target_next[rows, a],
+        "no termination mask": r + dt.GAMMA * boot,
+        "γ² instead of γ": r + cont * dt.GAMMA * boot,
+        "sign of the bootstrap": r - cont * boot,
+    }
+    dt.assert_each_differs(y, wrong)
     loss, q_mean, grad = dt.td_loss_and_grad(p["q"], x, a, y)
     grads = dt.capture_grads(agent.q.optimizer, agent.q.net)
 
