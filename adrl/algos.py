@@ -98,6 +98,9 @@ ALGOS: dict[str, AlgoSpec] = {
         AlgoSpec("dida", "adrl.agents.dida", _CONT, "sac", true_state=True,
                  summary="DIDA (Liotet et al. 2022): a delay-free SAC expert trained inside "
                          "the budget, then DAgger into π on x_t"),
+        AlgoSpec("vdpo", "adrl.agents.vdpo", _CONT, "sac", true_state=True,
+                 summary="VDPO (Wu et al. 2024): a delay-free SAC reference on s_t, a "
+                         "transformer belief, and KL steps distilling it into π on the belief"),
         AlgoSpec("sac", "adrl.agents.a_sac", _CONT, "sac", delay_free=True,
                  summary="delay-free SAC on s_t: the normaliser's upper reference"),
         # Discrete control (issue: AD-DQN and its baselines).

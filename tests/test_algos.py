@@ -25,7 +25,7 @@ def test_flags_are_consistent():
     assert aux == {"ad-sac", "ad-dqn", "ad-ql"}
     assert {n for n, s in ALGOS.items() if s.delay_free} == {"sac", "dqn"}
     assert {n for n, s in ALGOS.items() if s.tabular} == {"ad-ql", "a-ql"}
-    assert {n for n, s in ALGOS.items() if s.true_state} == {"dida"}
+    assert {n for n, s in ALGOS.items() if s.true_state} == {"dida", "vdpo"}
     assert not any(s.delay_free and s.uses_aux_delay for s in ALGOS.values())
     # The trial hands s_t as x_aux to a true_state algorithm: it can have no Δτ view there,
     # and acting on x_t at evaluation needs a delay (not delay-free) and a deep agent.

@@ -29,6 +29,8 @@ def _sac_family(spec: AlgoSpec) -> bool:
 OWN_RULES = {
     "dcac": "the authors' defaults and a Δ-step backup on V critics (tests/agents/test_dcac.py)",
     "dida": "a SAC expert, then imitation: its budget is two phases (tests/agents/test_dida.py)",
+    "vdpo": "a reference SAC at its authors' n = 3 and α₀ = 1, plus a belief and KL steps "
+            "(tests/agents/test_vdpo.py)",
 }
 SAC_ALGOS = rc.algos(_sac_family, OWN_RULES)
 # The n of each algorithm's TD target in its source: the paper adds multi-step returns to
