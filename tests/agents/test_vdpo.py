@@ -68,10 +68,10 @@ def test_belief_inputs_put_the_real_actions_first():
     """x_t's zero-padded oldest slots are moved behind the real actions (the authors' token
     order); only a zero *prefix* is padding; n = 0 on an episode's first step."""
     delay, s = 3, [0.1, 0.2, 0.3]
-    x = np.array([[s + [0.0, 0.0, 0.5],      # one real action
-                   s + [0.0, 0.3, -0.2],     # two
-                   s + [0.1, 0.0, 0.3],      # three: an interior zero is a real action
-                   s + [0.0, 0.0, 0.0]]],    # none yet
+    x = np.array([[[*s, 0.0, 0.0, 0.5],      # one real action
+                   [*s, 0.0, 0.3, -0.2],     # two
+                   [*s, 0.1, 0.0, 0.3],      # three: an interior zero is a real action
+                   [*s, 0.0, 0.0, 0.0]]],    # none yet
                  np.float32)
     anchor, actions, n = vdpo.belief_inputs(x, S, A, delay)
     np.testing.assert_array_equal(n, [[1, 2, 3, 0]])
@@ -360,7 +360,7 @@ def test_block_equals_single_seeds_through_kl_phases():
         mine, alone = _seed_state(block, k), _seed_state(single, 0)
         for n in alone:
             torch.testing.assert_close(mine[n], alone[n], rtol=1e-5, atol=1e-6,
-                                       msg=lambda m, n=n: f"seed {seeds[k]} {n}: {m}")
+                                       msg=lambda m, n=n, k=k: f"seed {seeds[k]} {n}: {m}")
         assert metrics[k] == pytest.approx(single.metrics()[0], rel=1e-5, abs=1e-6)
         assert block.rngs[k].bit_generator.state == single.rngs[0].bit_generator.state
         for mine_g, alone_g in ((block.gens[k], single.gens[0]),
@@ -404,7 +404,7 @@ def test_smoke_run_trial():
                          eval_interval=100, eval_episodes=1,
                          hparams={"hidden": (32, 32), "batch_size": 16, "learning_starts": 50,
                                   "embedding_dim": 16, "kl_freq": 50})
-    ((first, last),) = run_trial(config)
+    ((_, last),) = run_trial(config)
     assert {"reference_critic_loss", "reference_actor_loss", "belief_loss", "kl_loss",
             "reference_taken"} <= set(last.metrics)
     assert np.isfinite(last.return_mean) and np.isfinite(last.metrics["kl_loss"])

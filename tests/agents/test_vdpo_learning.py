@@ -1,0 +1,62 @@
+"""Slow tier: VDPO learns Pendulum-v1 with Δ = 5 (``make test-slow``), next to DIDA's check.
+
+One block of 3 seeds, ``ADRL_VDPO_STEPS`` env steps (default 20k, as DIDA's check), every one
+counted once: the reference SAC on s_t and π_D share them (the trial's budget). To fit a shared
+2-core machine the reference's networks are (128, 128) with batch 128 and a 1k-step warm-up,
+and the belief is narrower than the authors' (E = 64, ``kl_freq`` = 500; their 256 costs about
+ten times more per step, docs/sac.md "VDPO"); the rest are VDPO's defaults. Checks: π_D's
+final return on x_t (the delayed task) clearly beats ``random``'s. Figures are printed (run
+with ``-s``) and written to ``$ADRL_LEARNING_OUT`` if set.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+import pytest
+
+ENV, DELAY, SEEDS, EPISODES = "Pendulum-v1", 5, (0, 1, 2), 10
+STEPS = int(os.environ.get("ADRL_VDPO_STEPS", "20000"))
+HPARAMS = {"hidden": (128, 128), "batch_size": 128, "learning_starts": 1000,
+           "embedding_dim": 64, "kl_freq": 500}
+MARGIN = 500.0  # "clearly beats" random (about -1200 on Pendulum; solved: -150 to -300)
+
+
+@pytest.fixture(scope="module")
+def returns() -> dict[str, list[float]]:
+    import torch
+
+    from adrl.config import TrialConfig
+    from adrl.trial import run_trial
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    config = TrialConfig(algo="vdpo", env=ENV, delay=DELAY, seed=SEEDS[0], total_steps=STEPS,
+                         eval_interval=STEPS // 4, eval_episodes=EPISODES, hparams=HPARAMS)
+    records = run_trial(config, seeds=SEEDS)
+    out = {"vdpo": [mine[-1].return_mean for mine in records],
+           "vdpo_curve": [float(np.mean([mine[i].return_mean for mine in records]))
+                          for i in range(len(records[0]))],
+           "kl_loss": [mine[-1].metrics.get("kl_loss", float("nan")) for mine in records],
+           "belief_loss": [mine[-1].metrics["belief_loss"] for mine in records],
+           "reference_taken": [mine[-1].metrics.get("reference_taken", float("nan"))
+                               for mine in records],
+           "vdpo_wall_s": [time.perf_counter() - t0]}
+    rand = TrialConfig(algo="random", env=ENV, delay=DELAY, seed=SEEDS[0], total_steps=STEPS,
+                       eval_interval=STEPS, eval_episodes=EPISODES)
+    out["random"] = [mine[-1].return_mean for mine in run_trial(rand, seeds=SEEDS)]
+    for name, values in out.items():
+        print(f"{name:15s} per point {np.round(values, 3).tolist()} mean {np.mean(values):.1f}")
+    if os.environ.get("ADRL_LEARNING_OUT"):
+        with open(os.environ["ADRL_LEARNING_OUT"], "w") as f:
+            json.dump(out, f, indent=2)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(7200)
+def test_vdpo_clearly_beats_random(returns: dict[str, list[float]]) -> None:
+    assert np.mean(returns["vdpo"]) > np.mean(returns["random"]) + MARGIN
