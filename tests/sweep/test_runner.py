@@ -145,7 +145,7 @@ def test_the_table1_spec_gives_every_method_a_row_on_all_seeds(ray_local, tmp_pa
 
     spec = load_spec(SPEC_DIR / "mujoco-table1.yaml",
                      {"profile": "smoke", "envs": ["Reacher-v4"]})
-    methods = ["ad-sac", "a-sac", "dcac", "dida", "bpql"]
+    methods = ["ad-sac", "a-sac", "dcac", "dida", "bpql", "vdpo"]
     assert spec.algos == (*methods, "sac", "random")
     run_sweep(spec, tmp_path, workers=2, probe=False, stream=io.StringIO())
     table = read_table(tmp_path)
