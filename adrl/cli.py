@@ -177,6 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default=None, help="sweep directory (default runs/sweeps/NAME)")
     sw.add_argument("--name", default=None, help="sweep name (default: the spec's)")
     sw.add_argument("--plan-only", action="store_true", help="print the plan and exit")
+    sw.add_argument("--check", default=None, metavar="DIR",
+                    help="check a sweep directory (table, log, journal, race.json, "
+                    "checkpoints agree?), say what a resume would repair, change nothing; "
+                    "exit 1 if anything needs repair")
     sw.add_argument("--no-probe", action="store_true", help="skip the throughput probe")
     sw.add_argument("--no-report", action="store_true", help="do not build the report after")
     sw.add_argument("--verbose", action="store_true", help="show Ray's own logs")

@@ -143,13 +143,19 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     """Run ``adrl sweep``; returns (exit code, sweep dir when it finished)."""
     from adrl.sweep.plan import make_plan
 
+    if getattr(args, "check", None):
+        from adrl.sweep.check import run_check
+
+        code, lines = run_check(Path(args.check))
+        print("\n".join(lines))
+        return code, None
     spec, sweep_dir = resolve(args)
     if args.plan_only:
         plan = make_plan(spec, args.workers or _cpus(), probe=not args.no_probe)
         print(plan.describe(spec))
         print(f"[sweep] would write to {sweep_dir}")
         return 0, None
-    from adrl.sweep.runner import SweepInterrupted, run_sweep
+    from adrl.sweep.runner import SweepInterrupted, SweepStorageError, run_sweep
 
     try:
         run_sweep(spec, sweep_dir, workers=args.workers, address=args.address,
@@ -157,6 +163,9 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     except SweepInterrupted as err:
         print(f"[sweep] {err}", file=sys.stderr)
         return 130, None
+    except SweepStorageError as err:
+        print(f"[sweep] {err}", file=sys.stderr)
+        return 1, None
     except KeyboardInterrupt:
         print("[sweep] interrupted; re-run the same command to resume", file=sys.stderr)
         return 130, None

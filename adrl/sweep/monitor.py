@@ -23,6 +23,7 @@ from adrl.results import (
     COLUMNS,
     GROUP_KEYS,
     OPTIONAL_COLUMNS,
+    ResultsError,
     default_window,
     diagnostic_columns,
     empty_table,
@@ -35,7 +36,7 @@ from adrl.results import (
     seed_score,
     write_table,
 )
-from adrl.sweep import store
+from adrl.sweep import store, wal
 from adrl.sweep.plan import Plan
 from adrl.sweep.pruning import STEP
 from adrl.sweep.spec import Group, SweepSpec
@@ -59,6 +60,10 @@ def _row_group(row: dict[Any, Any]) -> str:
     return group_key(row["env"], row["delay"], row["noise"], row["algo"])
 
 
+def _float(value: Any) -> float:
+    return math.nan if value is None or pd.isna(value) else float(value)
+
+
 
 
 _ACTIVE: dict[str, SweepMonitor] = {}
@@ -68,7 +73,7 @@ class SweepMonitor:
     """Driver-side sink for every Tune result: table rows, trial states, progress lines."""
 
     def __init__(self, spec: SweepSpec, sweep_dir: Path, plan: Plan, stream: TextIO,
-                 every_s: float):
+                 every_s: float, readonly: bool = False):
         from adrl.provenance import git_commit, package_versions
 
         self.spec, self.sweep_dir, self.plan, self.stream = spec, sweep_dir, plan, stream
@@ -78,7 +83,8 @@ class SweepMonitor:
         self.rows: dict[RowKey, dict[Any, Any]] = {}
         self.states: dict[tuple[str, str], str] = {}  # (group key, tune_trial_id) → state
         self.trial_stats: dict[str, dict[str, float]] = {}
-        self._hparams: dict[str, str] = {}
+        self._hparams: dict[tuple[str, str], str] = {}  # per (group, candidate): JSON
+        self._groups = {g.key: g for g in spec.groups}
         self.group: Group | None = None
         self._last_write = self._last_print = 0.0
         self._t0 = time.perf_counter()
@@ -89,79 +95,177 @@ class SweepMonitor:
         # (group, candidate, seed): <sweep>/tb/<group>/dt<Δτ>-s<seed>/.
         self.metric_columns: dict[str, None] = {}
         self._boards: dict[tuple[str, str, int], Any] = {}
-        path = results_path(sweep_dir)
+        # What the resume found and repaired (printed by the runner, one line each).
+        self.notices: list[str] = []
+        # readonly (``adrl sweep --check``): read the directory as a resume would, write
+        # nothing; ``lost`` then holds the table rows a resume would log again.
+        self.readonly = readonly
+        self.lost: dict[RowKey, dict[Any, Any]] = {}
+        self.log_read: wal.LogRead | None = None
+        self.table_problem: str | None = None
+        self._load()
+        if not readonly:
+            _ACTIVE[str(sweep_dir)] = self
+
+    # ---------------------------------------------------------------- resume: log + table
+    def _load(self) -> None:
+        """Rows from the write-ahead log (the source of truth), states from the old table.
+
+        The table, when readable, gives the trial states (decided by the driver, not logged)
+        and any rows the log lacks (a sweep made before the log existed, or a lost log file):
+        those are kept and logged now. A missing or damaged table is rebuilt from the log.
+        """
+        path = results_path(self.sweep_dir)
+        old: dict[RowKey, dict[Any, Any]] = {}
+        damaged = None
         if path.exists():
-            old = read_table(path)
-            self.metric_columns.update(dict.fromkeys(diagnostic_columns(old)))
-            for row in old.to_dict("records"):
-                gk, tid = _row_group(row), str(row["tune_trial_id"])
-                # Tables written before group-unique ids held "dt0-s1": renamed on resume so
-                # one trial never carries two ids.
-                row["trial_id"] = row_trial_id(gk, tid, int(row["seed"]))
-                self.rows[(gk, tid, int(row["seed"]), int(row["step"]))] = row
-                self.states[(gk, tid)] = str(row["trial_state"])
-        _ACTIVE[str(sweep_dir)] = self
+            try:
+                table = read_table(path)
+            except ResultsError as err:
+                damaged = self.table_problem = str(err)
+            else:
+                self.metric_columns.update(dict.fromkeys(diagnostic_columns(table)))
+                for row in table.to_dict("records"):
+                    gk, tid = _row_group(row), str(row["tune_trial_id"])
+                    # Tables written before group-unique ids held "dt0-s1": renamed on
+                    # resume so one trial never carries two ids.
+                    row["trial_id"] = row_trial_id(gk, tid, int(row["seed"]))
+                    old[(gk, tid, int(row["seed"]), int(row["step"]))] = row
+        log = self.log_read = wal.read_log(self.sweep_dir)
+        if log.torn:
+            files = sorted({p.relative_to(self.sweep_dir).as_posix() for p, _ in log.torn})
+            self.notices.append(f"skipped {len(log.torn)} unreadable log line(s) in "
+                                f"{', '.join(files)} (writes cut by a crash or a full disk; "
+                                "that work is re-trained)")
+        compacted = wal.compact_log(log)
+        unknown = 0
+        for key, (record, entry) in compacted.rows.items():
+            if key[0] not in self._groups:
+                unknown += 1
+                continue
+            row = self._row(self._groups[key[0]], record, entry)
+            if key in old:
+                row["trial_state"] = old[key]["trial_state"]
+            self.rows[key] = row
+        if unknown:
+            self.notices.append(f"ignored {unknown} log row(s) of groups not in this spec")
+        # Rows only the table has, and that no later log record replaced: keep and log them.
+        lost = {k: r for k, r in old.items() if k not in self.rows
+                and k not in compacted.superseded and k[0] in self._groups}
+        self.lost = lost
+        if lost:
+            for k, r in sorted(lost.items()):
+                self.rows[k] = r
+            if not self.readonly:
+                self._relog(lost, compacted)
+            self.notices.append(f"the log lacked {len(lost)} row(s) of {path.name}; kept "
+                                "them and logged them again")
+        if damaged is not None or (not path.exists() and self.rows):
+            what = "damaged" if damaged is not None else "missing"
+            self.notices.append(f"{path.name} was {what}: rebuilt {len(self.rows)} row(s) "
+                                f"from {wal.LOG_DIR}/ ({len(log.files)} file(s))")
+        for key, row in self.rows.items():
+            self.states[key[:2]] = str(row["trial_state"])
+
+    def _relog(self, rows: dict[RowKey, dict[Any, Any]], compacted: Any) -> None:
+        """Log table rows the log lacks, after the last record of their series (or first)."""
+        for (gk, tid, seed, step), row in sorted(rows.items()):
+            aux = None if pd.isna(row["aux_delay"]) else int(row["aux_delay"])
+            entry = {"seed": seed, "return_mean": float(row["return_mean"]),
+                     "return_std": float(row["return_std"]),
+                     "return_count": int(row["return_count"]), "wall_s": float(row["wall_s"]),
+                     "random_return_mean": _float(row.get("random_return_mean")),
+                     "random_return_std": _float(row.get("random_return_std")),
+                     "metrics": {c: float(row[c]) for c in self.metric_columns
+                                 if c in row and not pd.isna(row[c])}}
+            record = wal.make_record(
+                group=gk, candidate=tid, aux_delay=aux, extra={}, block=None, step=step,
+                seeds=[entry], adrl_version=str(row["adrl_version"]),
+                git_commit=str(row["git_commit"]))
+            target = compacted.last_file.get((gk, tid, seed)) or \
+                wal.log_root(self.sweep_dir) / gk / f"{wal.TABLE_PREFIX}{tid}.jsonl"
+            wal.append(target, record)
 
     # ---------------------------------------------------------------- Tune events
     def start_group(self, group: Group) -> None:
         self.group = group
 
     def on_result(self, trial: Any, result: dict[str, Any]) -> None:
-        if "seeds" not in result:
+        if "record" in result:
+            # A race segment: logged (and fsynced) by the trainable before it reported.
+            record = json.loads(result["record"])
+            self.group = self.spec.group(str(record["group"]))
+        elif "seeds" in result and self.group is not None:
+            # A trial of an Optuna-pruned group: logged here, before the table is written.
+            aux, extra = candidate_params(trial.config)
+            record = wal.make_record(
+                group=self.group.key, candidate=trial.trial_id, aux_delay=aux, extra=extra,
+                block=None, step=int(result[STEP]), seeds=json.loads(result["seeds"]),
+                adrl_version=self.version, git_commit=self.commit)
+            wal.append(wal.trial_log(self.sweep_dir, self.group.key, trial.trial_id), record)
+        else:
             return
-        if "group" in result:  # a race segment names its group (rounds mix the groups)
-            self.group = self.spec.group(str(result["group"]))
-        if self.group is None:
-            return
-        # A race segment reports its candidate (one id over its seed blocks, independent of
-        # Tune's random trial ids, so the table is the same on every run).
-        tid, step = str(result.get("candidate") or trial.trial_id), int(result[STEP])
-        gk = self.group.key
-        records = json.loads(result["seeds"])
-        seeds = {int(rec["seed"]) for rec in records}
-        # A trial restarted from a checkpoint re-reports later steps: drop its stale rows.
-        for key in [k for k in self.rows
-                    if k[:2] == (gk, tid) and k[2] in seeds and k[3] > step]:
-            del self.rows[key]
-        aux, extra = candidate_params(trial.config)
-        if tid not in self._hparams:  # resolving a TrialConfig builds env spaces: once per trial
-            self._hparams[tid] = json.dumps(dataclasses.asdict(self.spec.trial_config(
-                self.group, aux, self.spec.seeds[0], extra).hparams), sort_keys=True)
-        hp = self._hparams[tid]
-        for rec in records:
-            diag = {metric_column(k): float(v) for k, v in rec.get("metrics", {}).items()}
-            self.metric_columns.update(dict.fromkeys(diag))
-            self._board(tid, aux, int(rec["seed"])).write(
-                step, rec["return_mean"], rec["return_std"], rec.get("metrics", {}))
-            self.rows[(gk, tid, int(rec["seed"]), step)] = {
-                "sweep": self.spec.name, "env": self.group.env, "delay": self.group.delay,
-                "aux_delay": aux, "noise": self.group.noise, "algo": self.group.algo,
-                "seed": int(rec["seed"]), "trial_id": row_trial_id(gk, tid, int(rec["seed"])),
-                "step": step,
-                "return_mean": rec["return_mean"], "return_std": rec["return_std"],
-                "return_count": rec["return_count"], "total_steps": self.spec.budget.total_steps,
-                "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": hp,
-                "adrl_version": self.version, "git_commit": self.commit, "tune_trial_id": tid,
-                "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
-                "random_return_mean": float(rec.get("random_return_mean", math.nan)),
-                "random_return_std": float(rec.get("random_return_std", math.nan)),
-                **diag,
-            }
+        self.ingest(record, live=True)
         self.trial_stats[trial.trial_id] = {"wall_s": float(result.get("trial_wall_s", math.nan)),
                                  "cpu_s": float(result.get("trial_cpu_s", math.nan)),
                                  "env_steps": float(result.get("env_steps", 0))}
         if "candidate" not in result:  # race states are set by the race, per seed block
-            self._set_state(tid, "RUNNING")
+            self._set_state(str(record["candidate"]), "RUNNING")
         self.tick()
 
-    def _board(self, tid: str, aux: Any, seed: int) -> Any:
+    def ingest(self, record: dict[str, Any], live: bool = False) -> None:
+        """Apply one log record to the rows (what compaction does, record by record).
+
+        Args:
+            record: a :mod:`adrl.sweep.wal` record.
+            live: it just arrived (also written to TensorBoard).
+        """
+        gk, tid, step = str(record["group"]), str(record["candidate"]), int(record["step"])
+        group = self._groups[gk]
+        seeds = {int(rec["seed"]) for rec in record["seeds"]}
+        # A trial restarted from a checkpoint re-reports later steps: drop its stale rows.
+        for key in wal.stale_keys(self.rows, gk, tid, seeds, step):
+            del self.rows[key]
+        for rec in record["seeds"]:
+            row = self._row(group, record, rec)
+            if live:
+                self._board(group, tid, record.get("aux_delay"), int(rec["seed"])).write(
+                    step, rec["return_mean"], rec["return_std"], rec.get("metrics", {}))
+            self.rows[(gk, tid, int(rec["seed"]), step)] = row
+
+    def _row(self, group: Group, record: dict[str, Any], rec: dict[str, Any]) -> dict[Any, Any]:
+        """One table row: a seed's entry of a log record, in its group's context."""
+        gk, tid, step = group.key, str(record["candidate"]), int(record["step"])
+        aux = record.get("aux_delay")
+        if (gk, tid) not in self._hparams:  # resolving a TrialConfig builds env spaces: once
+            self._hparams[(gk, tid)] = json.dumps(dataclasses.asdict(self.spec.trial_config(
+                group, aux, self.spec.seeds[0], dict(record.get("extra") or {})).hparams),
+                sort_keys=True)
+        diag = {metric_column(k): float(v) for k, v in rec.get("metrics", {}).items()}
+        self.metric_columns.update(dict.fromkeys(diag))
+        return {
+            "sweep": self.spec.name, "env": group.env, "delay": group.delay,
+            "aux_delay": aux, "noise": group.noise, "algo": group.algo,
+            "seed": int(rec["seed"]), "trial_id": row_trial_id(gk, tid, int(rec["seed"])),
+            "step": step,
+            "return_mean": rec["return_mean"], "return_std": rec["return_std"],
+            "return_count": rec["return_count"], "total_steps": self.spec.budget.total_steps,
+            "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": self._hparams[(gk, tid)],
+            "adrl_version": record.get("adrl_version") or self.version,
+            "git_commit": record.get("git_commit") or self.commit, "tune_trial_id": tid,
+            "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
+            "random_return_mean": _float(rec.get("random_return_mean")),
+            "random_return_std": _float(rec.get("random_return_std")),
+            **diag,
+        }
+
+    def _board(self, group: Group, tid: str, aux: Any, seed: int) -> Any:
         from adrl.tb import TB_DIR, ScalarWriter
 
-        assert self.group is not None
-        key = (self.group.key, tid, seed)
+        key = (group.key, tid, seed)
         if key not in self._boards:
             run = f"{candidate_id(aux)}-s{seed}"
-            self._boards[key] = ScalarWriter(self.sweep_dir / TB_DIR / self.group.key / run)
+            self._boards[key] = ScalarWriter(self.sweep_dir / TB_DIR / group.key / run)
         return self._boards[key]
 
     def close(self) -> None:
@@ -301,30 +405,48 @@ class SweepMonitor:
         rate = (steps - self._steps0) / max(elapsed, 1e-9)
         left = max(self.plan.env_steps - steps, 0)
         eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
+        if self._races:
+            # Env steps trained, from the trainables' reports (every evaluation of a running
+            # segment counts), not only the rungs the race has seen completed.
+            trained = self.trained_steps()
+            in_flight = sum(max(0, trained.get(key, 0) - sum(res.env_steps.values()))
+                            for key, (_, res) in self._races.items() if not res.finished)
+            flight = f" ({in_flight:,} in running segments)" if in_flight else ""
         if len(self._races) > 1:
             states = [res for _, res in self._races.values()]
             decided = sum(res.finished for res in states)
             running = [res for res in states if not res.finished]
-            spent = sum(sum(res.env_steps.values()) for res in states)
+            spent = sum(trained.get(key, 0) for key in self._races)
             grid = sum(res.full_grid_steps for res in states)
             return (f"[sweep] race: {decided} of {len(states)} groups decided; "
                     f"{sum(len(r.pending) for r in running)} segment(s) of {len(running)} "
-                    f"group(s) in this round; {spent:,} env steps = {spent / max(grid, 1):.0%} "
-                    f"of the full grids so far; ETA ≤ {eta}")
+                    f"group(s) in this round; {spent:,} env steps{flight} = "
+                    f"{spent / max(grid, 1):.0%} of the full grids so far; ETA ≤ {eta}")
         if self._races:
             ((group, res),) = self._races.values()
             dropped = ", ".join(str(c) for c in res.dropped) or "none"
+            spent = trained.get(group.key, 0)
             return (f"[sweep] race {group.key}: {len(res.plausible)} of "
                     f"{len(group.aux_delays)} candidates in (dropped: {dropped}), "
-                    f"{sum(res.env_steps.values()):,} env steps = {res.spend:.0%} of the full "
-                    f"grid so far; leader Δτ={res.best}; {len(res.pending)} segment(s) in this "
-                    f"round; ETA ≤ {eta}")
+                    f"{spent:,} env steps{flight} = {spent / max(res.full_grid_steps, 1):.0%} "
+                    f"of the full grid so far; leader Δτ={res.best}; {len(res.pending)} "
+                    f"segment(s) in this round; ETA ≤ {eta}")
         best = best_aux_delays(self.table(), provisional=True, window=self.spec.window)
         best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
         done = counts["COMPLETE"] + counts["PRUNED"] + counts["FAILED"]
         return (f"[sweep] trials {done}/{self.plan.trials} done (complete {counts['COMPLETE']}, "
                 f"pruned {counts['PRUNED']}, failed {counts['FAILED']}), running "
                 f"{counts['RUNNING']}; best so far {best_s}; ETA ≤ {eta}")
+
+    def trained_steps(self) -> dict[str, int]:
+        """Per group key: env steps trained so far, all seeds (each series' latest step)."""
+        latest: dict[tuple[str, str, int], int] = {}
+        for gk, tid, seed, step in self.rows:
+            latest[(gk, tid, seed)] = max(step, latest.get((gk, tid, seed), 0))
+        out: dict[str, int] = {}
+        for (gk, _, _), step in latest.items():
+            out[gk] = out.get(gk, 0) + step
+        return out
 
     def _latest_rows(self) -> list[dict[str, Any]]:
         latest: dict[tuple[str, str, int], dict[str, Any]] = {}

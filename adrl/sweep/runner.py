@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import json
 import logging
 import os
@@ -48,6 +49,46 @@ from adrl.sweep.trainable import candidate_id
 
 class SweepInterrupted(RuntimeError):
     """The sweep stopped before finishing (Ctrl-C); re-running the same command resumes."""
+
+
+class SweepStorageError(RuntimeError):
+    """The sweep directory cannot be written (full disk, quota, read-only): the sweep stopped
+    with everything recorded so far intact; free space and re-run the same command."""
+
+
+# Errors that mean "the disk cannot take more", not "this candidate is broken": the sweep
+# stops (and resumes later) instead of recording the candidate as failed.
+_STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def storage_problem(err: BaseException | None) -> str | None:
+    """The storage error behind ``err`` (a worker's, wrapped by Ray/Tune, or the driver's).
+
+    Returns:
+        ``"<strerror>: <file>"`` for a full disk / quota / read-only filesystem; else None.
+    """
+    seen: set[int] = set()
+    stack: list[Any] = [err]
+    while stack:
+        e = stack.pop()
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in _STORAGE_ERRNOS:
+            return f"{e.strerror or os.strerror(e.errno)}" + (f": {e.filename}"
+                                                              if e.filename else "")
+        stack.extend([getattr(e, "cause", None), e.__cause__, e.__context__])
+    text = str(err) if err is not None else ""
+    for code in _STORAGE_ERRNOS:  # only the text survived (a worker's traceback as a string)
+        if f"[Errno {code}]" in text:
+            return os.strerror(code)
+    return None
+
+
+def _storage_line(problem: str, sweep_dir: Path) -> str:
+    return (f"cannot write the sweep directory ({problem}); the sweep stopped and everything "
+            f"recorded so far is kept — free space in {sweep_dir}, then re-run the same "
+            "command to resume")
 
 
 @dataclass(frozen=True)
@@ -95,7 +136,25 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
         ConfigError: the directory holds a different sweep.
         SweepInterrupted: stopped by Ctrl-C (state saved; re-run to resume).
     """
+    from adrl.sweep.lock import SweepLock
+
     sweep_dir = Path(sweep_dir).resolve()
+    # One sweep per directory, from before the probe and Ray to the end (SweepLocked: one
+    # line, nothing started). Reports do not take it: they only read the atomic table.
+    with SweepLock(sweep_dir, stream):
+        try:
+            return _run_locked(spec, sweep_dir, workers, address, probe, stream, verbose,
+                               progress_every_s)
+        except OSError as err:
+            problem = storage_problem(err)
+            if problem is None:
+                raise
+            raise SweepStorageError(_storage_line(problem, sweep_dir)) from err
+
+
+def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: str | None,
+                probe: bool, stream: TextIO, verbose: bool,
+                progress_every_s: float) -> SweepOutcome:
     store.check_or_write_spec(sweep_dir, spec)
     address = address or os.environ.get("RAY_ADDRESS") or None
     local_workers = workers or os.cpu_count() or 1
@@ -103,6 +162,8 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
     print(plan.describe(spec), file=stream, flush=True)
     t0 = time.perf_counter()
     monitor = SweepMonitor(spec, sweep_dir, plan, stream, progress_every_s)
+    for line in monitor.notices:  # what the resume found damaged or missing, and rebuilt
+        print(f"[sweep] {line}", file=stream, flush=True)
     answers: dict[str, dict[str, Any]] = {}
     try:
         with ray_session(sweep_dir, workers, address, verbose) as n_cpus:
@@ -113,6 +174,9 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
                     print(f"[sweep] {group.key}: already finished, kept", file=stream)
                 else:
                     todo.append(group)
+            for line in repair_finished(spec, [g for g in spec.groups if g not in todo],
+                                        sweep_dir, monitor):
+                print(f"[sweep] {line}", file=stream, flush=True)
             if spec.race is not None:
                 answers.update(_run_races(spec, todo, sweep_dir, n_workers, monitor, verbose))
                 todo = []
@@ -332,7 +396,7 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
                         "command to resume")
                 store.prune_checkpoints(ckpt_root)  # a round completed: older rungs are done
             monitor.set_race_states(group, res, frozenset(failed[group.key]))
-            launched[group.key] = set(res.pending)
+            launched[group.key] = set()  # filled below with what this round launches
             if not res.finished:
                 pending.extend((group, w) for w in res.pending)
                 continue
@@ -347,6 +411,9 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
         monitor.flush()
         if not pending:
             break
+        pending = [(g, _from_checkpoint(sweep_dir, g, w, monitor.stream)) for g, w in pending]
+        for g, w in pending:
+            launched[g.key].add(w)
         grid = [{"group": g.key, "aux_delay": w.aux, "block": w.block, "seeds": list(w.seeds),
                  "start": w.start, "stop": w.stop} for g, w in pending]
         exp_root.mkdir(parents=True, exist_ok=True)
@@ -363,6 +430,11 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
         monitor.flush()
         for i in range(len(grid_result)):
             r = grid_result[i]
+            problem = storage_problem(r.error) if r.error is not None else None
+            if problem is not None:  # the disk, not the candidate: stop, resume later
+                raise SweepStorageError(_storage_line(problem, sweep_dir))
+        for i in range(len(grid_result)):
+            r = grid_result[i]
             if r.error is not None:
                 work = (r.config or {})["work"]
                 failed[work["group"]].add(work["aux_delay"])
@@ -372,6 +444,103 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
         for key in {g.key for g, _ in pending}:
             store.write_failed(store.race_root(sweep_dir) / key, failed[key])
     return answers
+
+
+def _from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) -> Any:
+    """The work itself, or, when the rung checkpoint it starts from is gone, the segment
+    that re-creates it.
+
+    A segment restores its block at ``start``; if that checkpoint was deleted (or never
+    written: a copied directory without ``race/``), the block is re-trained from its latest
+    earlier checkpoint (or from 0) up to ``start``, restoring and saving at the same rungs as
+    the first time, so the re-trained rows and the checkpoint are the same as before. The
+    next round then runs the original segment.
+    """
+    prev = checkpoint_gap(sweep_dir, group.key, work)
+    if prev is None:
+        return work
+    print(f"[sweep] {group.key}: Δτ={work.aux} seeds {list(work.seeds)}: the checkpoint at "
+          f"step {work.start} is missing; re-training steps {prev}..{work.start} to rebuild it "
+          "(same values)", file=stream, flush=True)
+    return dataclasses.replace(work, start=prev, stop=work.start)
+
+
+def checkpoint_gap(sweep_dir: Path, group_key: str, work: Any) -> int | None:
+    """None if ``work`` can start (from 0, or its rung checkpoint is there); else the step
+    of the latest earlier checkpoint of its block (0: none) to re-train from."""
+    from adrl.sweep.trainable import segment_checkpoint
+
+    if work.start == 0:
+        return None
+    root = store.race_root(sweep_dir) / group_key
+    if (segment_checkpoint(root, work.aux, work.block, work.start) / "trial.pt").exists():
+        return None
+    earlier = [int(p.parent.name[4:]) for p in
+               segment_checkpoint(root, work.aux, work.block, 0).parent.glob("step*/trial.pt")
+               if p.parent.name[4:].isdigit() and int(p.parent.name[4:]) < work.start]
+    return max(earlier, default=0)
+
+
+def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
+                    monitor: SweepMonitor) -> list[str]:
+    """Bring a finished group's derived files back in line with the table (on resume).
+
+    A race is a pure function of the table, so each finished race is replayed: its rows take
+    the race's states again (a table rebuilt from the log has none), its ``race.json`` answer
+    is rewritten if missing, damaged or different, and its Optuna study (a mirror of the
+    table) is rewritten if it does not mirror it (e.g. a truncated journal). An
+    Optuna-pruned group's states come from its study.
+
+    Returns:
+        One line per repair made.
+    """
+    from adrl.sweep.race import run_race
+
+    notes: list[str] = []
+    if journal_torn(sweep_dir):
+        kept = repair_journal(sweep_dir)
+        notes.append(f"{store.journal_path(sweep_dir).name} ended in a cut record: kept "
+                     f"{kept} complete line(s), the damaged file is beside it (.damaged)")
+    try:
+        stored: dict[str, Any] | None = read_answers(sweep_dir)
+    except ValueError:
+        path = race_path(sweep_dir)
+        os.replace(path, path.with_name(path.name + ".damaged"))
+        stored = None
+        notes.append(f"{path.name} was damaged: rebuilt from the table (the damaged file is "
+                     "beside it, .damaged)")
+    damaged = stored is None
+    if spec.race is None:
+        for group in groups:
+            monitor.reconcile(group)
+        return notes
+    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+    fixed_answers, fixed_studies = [], []
+    for group in groups:
+        failed = frozenset(store.read_failed(store.race_root(sweep_dir) / group.key))
+        res = run_race(spec.race, group.aux_delays, spec.seeds, steps, monitor.curves(group),
+                       failed)
+        if not res.finished:  # marked done, yet the table cannot finish its race
+            notes.append(f"{group.key}: marked finished but its race is not: racing on")
+            _done_mark(sweep_dir, group).unlink(missing_ok=True)
+            continue
+        monitor.set_race_states(group, res, failed)
+        answer = race_answer(group, res, spec.race)
+        if stored is None or stored.get(group.key) != answer:
+            write_answer(sweep_dir, group.key, answer, base=stored or {})
+            stored = read_answers(sweep_dir)
+            fixed_answers.append(group.key)
+        if not race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
+            _write_race_study(sweep_dir, group, monitor.table(), res, spec)
+            fixed_studies.append(group.key)
+    if fixed_answers and not damaged:
+        notes.append(f"{race_path(sweep_dir).name}: rewrote the answer of "
+                     f"{', '.join(fixed_answers)} from the table")
+    if fixed_studies:
+        notes.append(f"{store.journal_path(sweep_dir).name}: rewrote the study of "
+                     f"{', '.join(fixed_studies)} from the table")
+    monitor.flush()
+    return notes
 
 
 def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
@@ -403,8 +572,11 @@ def read_answers(sweep_dir: Path) -> dict[str, dict[str, Any]]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any]) -> None:
-    answers = read_answers(sweep_dir)
+def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any],
+                 base: dict[str, dict[str, Any]] | None = None) -> None:
+    """Merge one group's answer into ``race.json`` (atomically); ``base``: the answers to
+    merge into instead of the file's (when the file is damaged)."""
+    answers = dict(base) if base is not None else read_answers(sweep_dir)
     answers[key] = answer
     path = race_path(sweep_dir)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
@@ -433,19 +605,34 @@ def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: A
     from optuna.distributions import BaseDistribution, CategoricalDistribution
     from optuna.trial import TrialState, create_trial
 
-    from adrl.sweep.race import seed_blocks
-
     storage = store.open_storage(sweep_dir)
     with contextlib.suppress(KeyError):
         optuna.delete_study(study_name=group.key, storage=storage)
     study = optuna.create_study(study_name=group.key, storage=storage, direction="maximize")
     for k, v in study_attrs(spec, group).items():
         study.set_user_attr(k, v)
-    rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
-                 & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
     dist: dict[str, BaseDistribution] = {
         "aux_delay": CategoricalDistribution(list(group.aux_delays))}
+    for t in _race_trials(group, table, res, spec):
+        state = {"COMPLETE": TrialState.COMPLETE, "PRUNED": TrialState.PRUNED,
+                 "FAIL": TrialState.FAIL}[t["state"]]
+        study.add_trial(create_trial(
+            params={"aux_delay": t["aux"]}, distributions=dist, value=t["value"], state=state,
+            intermediate_values=t["intermediate"],
+            user_attrs=t["attrs"]))
+
+
+def _race_trials(group: Group, table: pd.DataFrame, res: Any,
+                 spec: SweepSpec) -> list[dict[str, Any]]:
+    """The Optuna trials mirroring a finished race: one per (candidate, seed block) with
+    rows; COMPLETE when the block ran the whole budget, PRUNED when the race stopped it
+    earlier, FAIL for a failed candidate."""
+    from adrl.sweep.race import seed_blocks
+
+    rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
+                 & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
     total = int(rows["total_steps"].max()) if not rows.empty else 0
+    out = []
     for aux in group.aux_delays:
         tid = candidate_id(aux)
         for b, block in enumerate(seed_blocks(spec.race, spec.seeds)):
@@ -456,17 +643,81 @@ def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: A
             states = set(part["trial_state"])
             attrs = {"tune_trial_id": tid, "block": b, "seeds": list(block),
                      "plausible": aux in res.plausible}
+            value: float | None
             if "FAILED" in states:
-                state, value = TrialState.FAIL, None
+                state, value = "FAIL", None
             elif int(part["step"].max()) >= total and "PRUNED" not in states:
-                state, value = TrialState.COMPLETE, float(means.iloc[-1])
+                state, value = "COMPLETE", float(means.iloc[-1])
             else:
-                state, value = TrialState.PRUNED, None
-            study.add_trial(create_trial(
-                params={"aux_delay": aux}, distributions=dist, value=value, state=state,
-                intermediate_values={int(k): float(v)  # type: ignore[call-overload]
-                                     for k, v in means.items()},
-                user_attrs=attrs))
+                state, value = "PRUNED", None
+            out.append({"aux": aux, "state": state, "value": value, "attrs": attrs,
+                        "intermediate": {int(k): float(v)  # type: ignore[call-overload]
+                                         for k, v in means.items()}})
+    return out
+
+
+def race_study_mirrors(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
+                       spec: SweepSpec) -> bool:
+    """Whether a finished race's Optuna study holds exactly the trials the table implies."""
+    import optuna
+
+    try:
+        study = optuna.load_study(study_name=group.key, storage=store.open_storage(sweep_dir))
+    except KeyError:
+        return False
+
+    def key(aux: Any, state: str, value: Any, attrs: dict[str, Any],
+            inter: dict[int, float]) -> str:
+        return json.dumps([aux, state, value, attrs, sorted(inter.items())], sort_keys=True,
+                          default=str)
+
+    want = sorted(key(t["aux"], t["state"], t["value"], t["attrs"], t["intermediate"])
+                  for t in _race_trials(group, table, res, spec))
+    have = sorted(key(t.params.get("aux_delay"), t.state.name, t.value, dict(t.user_attrs),
+                      {int(k): float(v) for k, v in t.intermediate_values.items()})
+                  for t in study.get_trials(deepcopy=False))
+    return want == have
+
+
+def journal_torn(sweep_dir: Path) -> bool:
+    """Whether the Optuna journal ends in an incomplete or unreadable record."""
+    path = store.journal_path(sweep_dir)
+    if not path.exists() or path.stat().st_size == 0:
+        return False
+    return _journal_prefix(path.read_bytes()) < path.stat().st_size
+
+
+def _journal_prefix(data: bytes) -> int:
+    """Bytes of the longest prefix of complete, parseable journal lines."""
+    end = 0
+    for line in data.splitlines(keepends=True):
+        if not line.endswith(b"\n"):
+            break
+        try:
+            json.loads(line)
+        except ValueError:
+            break
+        end += len(line)
+    return end
+
+
+def repair_journal(sweep_dir: Path) -> int:
+    """Cut the journal after its last complete record (Optuna skips a cut last line, but the
+    next append would be glued to it); the damaged file is kept as ``.damaged``.
+
+    Returns:
+        How many complete lines were kept.
+    """
+    import shutil
+
+    path = store.journal_path(sweep_dir)
+    data = path.read_bytes()
+    end = _journal_prefix(data)
+    shutil.copyfile(path, path.with_name(path.name + ".damaged"))
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data[:end])
+    os.replace(tmp, path)
+    return data[:end].count(b"\n")
 
 
 def _close_orphans(sweep_dir: Path, group: Group) -> None:

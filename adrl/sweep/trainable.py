@@ -16,6 +16,7 @@ from that checkpoint.
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 import tempfile
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from adrl.results import eval_steps
-from adrl.sweep import store
+from adrl.sweep import store, wal
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
 
@@ -101,6 +102,14 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
         shutil.rmtree(work, ignore_errors=True)
 
 
+@functools.cache
+def _provenance() -> tuple[str, str]:
+    """adrl's version and git commit in this worker process (git runs once per process)."""
+    from adrl.provenance import git_commit, package_versions
+
+    return package_versions().get("adrl") or "", git_commit() or ""
+
+
 def _wants_checkpoint(step: int, todo: list[int], every: int) -> bool:
     index = todo.index(step) + 1 if step in todo else 0
     return index % every == 0 or step == todo[-1]
@@ -164,13 +173,22 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
     trial = (Trial.restore(base, resume, seeds, spec.device) if resume is not None
              else Trial(base, seeds, spec.device))
 
+    log = wal.segment_log(sweep_dir, group.key, candidate_id(aux), block, start)
+    version, commit = _provenance()
+
     def on_eval(records: list[Any], trial: Trial) -> None:
         step = records[0].step
         if step == stop and not final:
             trial.save(segment_checkpoint(root, aux, block, stop))
         metrics = _metrics(step, records, seeds)
+        record = wal.make_record(group=group.key, candidate=candidate_id(aux), aux_delay=aux,
+                                 extra={}, block=block, step=step,
+                                 seeds=json.loads(metrics["seeds"]), adrl_version=version,
+                                 git_commit=commit)
+        # Durable before it counts: a report the driver never received (killed) is on disk.
+        wal.append(log, record)
         metrics.update(group=group.key, candidate=candidate_id(aux), aux_delay=aux,
-                       block=block,
+                       block=block, record=json.dumps(record, sort_keys=True),
                        trial_wall_s=time.perf_counter() - t0,
                        trial_cpu_s=time.process_time() - cpu0)
         tune.report(metrics)

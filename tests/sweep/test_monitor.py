@@ -63,6 +63,7 @@ def test_race_candidates_of_different_groups_keep_their_own_rows(tmp_path):
     from adrl.sweep.monitor import SweepMonitor
     from adrl.sweep.plan import make_plan
     from adrl.sweep.spec import parse_spec
+    from adrl.sweep.wal import make_record
 
     spec = parse_spec({"name": "m", "algo": "ad-ql", "envs": ["toy-tradeoff", "toy-stochastic"],
                        "delays": [3], "aux_delays": [0], "profile": "smoke"})
@@ -70,10 +71,13 @@ def test_race_candidates_of_different_groups_keep_their_own_rows(tmp_path):
     trial = SimpleNamespace(config={"work": {"aux_delay": 0}}, trial_id="x")
 
     def report(group, step, value):
-        monitor.start_group(group)
+        # what train_segment reports: its log record (written to log/ before it reports)
         rec = {"seed": 0, "return_mean": value, "return_std": 0.0, "return_count": 1,
                "wall_s": 1.0, "metrics": {}}
-        monitor.on_result(trial, {"step": step, "seeds": json.dumps([rec]), "candidate": "dt0"})
+        record = make_record(group=group.key, candidate="dt0", aux_delay=0, extra={},
+                             block=0, step=step, seeds=[rec])
+        monitor.on_result(trial, {"step": step, "seeds": json.dumps([rec]), "candidate": "dt0",
+                                  "record": json.dumps(record)})
 
     g1, g2 = spec.groups
     report(g1, 500, 1.0)
