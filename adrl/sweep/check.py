@@ -227,7 +227,9 @@ def gather(sweep_dir: Path) -> Facts:
         try:
             table = read_table(path)
         except ResultsError as err:
-            facts.table, facts.table_error = "damaged", str(err).split(": ", 1)[-1][:120]
+            facts.table = "damaged"
+            facts.table_error = ("lacks required columns" if "lacks required" in str(err)
+                                 else "not a readable Parquet file")
         else:
             from adrl.sweep.monitor import _row_group
 

@@ -155,6 +155,9 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
         print(plan.describe(spec))
         print(f"[sweep] would write to {sweep_dir}")
         return 0, None
+    from adrl.sweep.lock import check_free
+
+    check_free(sweep_dir)  # a second sweep is refused before Ray & co. are even imported
     from adrl.sweep.runner import SweepInterrupted, SweepStorageError, run_sweep
 
     try:

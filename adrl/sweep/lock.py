@@ -162,6 +162,33 @@ def verdict_here(holder: Holder | None) -> str:
     return classify(holder, platform.node(), boot_id(), start)
 
 
+def check_free(sweep_dir: Path) -> None:
+    """Refuse early (before the heavy imports) when another sweep holds the directory.
+
+    Only a probe: :class:`SweepLock` takes the lock for real (and decides again).
+
+    Raises:
+        SweepLocked: as :class:`SweepLock` would.
+    """
+    from filelock import FileLock, Timeout
+
+    sweep_dir = Path(sweep_dir)
+    if not (sweep_dir / LOCK_FILE).exists():
+        return
+    flock = FileLock(str(sweep_dir / LOCK_FILE), timeout=0)
+    try:
+        flock.acquire()
+    except Timeout:
+        raise SweepLocked(refusal(sweep_dir, read_holder(sweep_dir), "live")) from None
+    try:
+        holder = read_holder(sweep_dir)
+        verdict = verdict_here(holder)
+        if verdict in ("live", "elsewhere"):
+            raise SweepLocked(refusal(sweep_dir, holder, verdict))
+    finally:
+        flock.release()
+
+
 class SweepLock:
     """The lock of one sweep directory, as a context manager.
 
@@ -203,8 +230,9 @@ class SweepLock:
                 verdict = verdict_here(holder)
                 if verdict in ("live", "elsewhere"):
                     raise SweepLocked(refusal(self.sweep_dir, holder, verdict)) from None
-                what = "unreadable" if holder is None else f"stale ({describe(holder)}: gone)"
-                print(f"[sweep] taking over the {what} lock of {self.sweep_dir}",
+                whose = ("an unreadable record" if holder is None
+                         else f"{describe(holder)}, which is gone")
+                print(f"[sweep] taking over the stale lock of {self.sweep_dir} ({whose})",
                       file=self.stream, flush=True)
                 with contextlib.suppress(FileNotFoundError):
                     path.unlink()

@@ -122,7 +122,8 @@ class SweepMonitor:
             try:
                 table = read_table(path)
             except ResultsError as err:
-                damaged = self.table_problem = str(err)
+                self.table_problem = str(err)
+                damaged = "unreadable" if "cannot read" in str(err) else "lacks columns"
             else:
                 self.metric_columns.update(dict.fromkeys(diagnostic_columns(table)))
                 for row in table.to_dict("records"):
@@ -161,7 +162,7 @@ class SweepMonitor:
             self.notices.append(f"the log lacked {len(lost)} row(s) of {path.name}; kept "
                                 "them and logged them again")
         if damaged is not None or (not path.exists() and self.rows):
-            what = "damaged" if damaged is not None else "missing"
+            what = f"damaged ({damaged})" if damaged is not None else "missing"
             self.notices.append(f"{path.name} was {what}: rebuilt {len(self.rows)} row(s) "
                                 f"from {wal.LOG_DIR}/ ({len(log.files)} file(s))")
         for key, row in self.rows.items():

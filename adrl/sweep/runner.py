@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import errno
 import json
 import logging
 import os
@@ -54,35 +53,6 @@ class SweepInterrupted(RuntimeError):
 class SweepStorageError(RuntimeError):
     """The sweep directory cannot be written (full disk, quota, read-only): the sweep stopped
     with everything recorded so far intact; free space and re-run the same command."""
-
-
-# Errors that mean "the disk cannot take more", not "this candidate is broken": the sweep
-# stops (and resumes later) instead of recording the candidate as failed.
-_STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
-
-
-def storage_problem(err: BaseException | None) -> str | None:
-    """The storage error behind ``err`` (a worker's, wrapped by Ray/Tune, or the driver's).
-
-    Returns:
-        ``"<strerror>: <file>"`` for a full disk / quota / read-only filesystem; else None.
-    """
-    seen: set[int] = set()
-    stack: list[Any] = [err]
-    while stack:
-        e = stack.pop()
-        if e is None or id(e) in seen:
-            continue
-        seen.add(id(e))
-        if isinstance(e, OSError) and e.errno in _STORAGE_ERRNOS:
-            return f"{e.strerror or os.strerror(e.errno)}" + (f": {e.filename}"
-                                                              if e.filename else "")
-        stack.extend([getattr(e, "cause", None), e.__cause__, e.__context__])
-    text = str(err) if err is not None else ""
-    for code in _STORAGE_ERRNOS:  # only the text survived (a worker's traceback as a string)
-        if f"[Errno {code}]" in text:
-            return os.strerror(code)
-    return None
 
 
 def _storage_line(problem: str, sweep_dir: Path) -> str:
@@ -146,7 +116,7 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
             return _run_locked(spec, sweep_dir, workers, address, probe, stream, verbose,
                                progress_every_s)
         except OSError as err:
-            problem = storage_problem(err)
+            problem = store.storage_problem(err)
             if problem is None:
                 raise
             raise SweepStorageError(_storage_line(problem, sweep_dir)) from err
@@ -430,7 +400,7 @@ def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: i
         monitor.flush()
         for i in range(len(grid_result)):
             r = grid_result[i]
-            problem = storage_problem(r.error) if r.error is not None else None
+            problem = store.storage_problem(r.error) if r.error is not None else None
             if problem is not None:  # the disk, not the candidate: stop, resume later
                 raise SweepStorageError(_storage_line(problem, sweep_dir))
         for i in range(len(grid_result)):

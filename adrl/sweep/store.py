@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -31,6 +32,35 @@ DONE_MARK = ".adrl-done"
 RACE_ROUNDS = "_race"
 # Ray appends ~70 characters of session/socket names; Unix socket paths must stay < 108.
 _MAX_TEMP_LEN = 36
+
+
+# Errors that mean "the disk cannot take more", not "this candidate is broken": the sweep
+# stops (and resumes later) instead of recording the candidate as failed.
+_STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def storage_problem(err: BaseException | None) -> str | None:
+    """The storage error behind ``err`` (a worker's, wrapped by Ray/Tune, or the driver's).
+
+    Returns:
+        ``"<strerror>: <file>"`` for a full disk / quota / read-only filesystem; else None.
+    """
+    seen: set[int] = set()
+    stack: list[Any] = [err]
+    while stack:
+        e = stack.pop()
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in _STORAGE_ERRNOS:
+            return f"{e.strerror or os.strerror(e.errno)}" + (f": {e.filename}"
+                                                              if e.filename else "")
+        stack.extend([getattr(e, "cause", None), e.__cause__, e.__context__])
+    text = str(err) if err is not None else ""
+    for code in _STORAGE_ERRNOS:  # only the text survived (a worker's traceback as a string)
+        if f"[Errno {code}]" in text:
+            return os.strerror(code)
+    return None
 
 
 def tune_root(sweep_dir: Path) -> Path:
