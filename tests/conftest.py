@@ -21,6 +21,7 @@ SMOKE_MODULES = frozenset({
     "test_cli.py",  # `adrl train` in a subprocess
     "test_sweep_to_report.py",  # a 2-worker Ray sweep, then its report
     "sweep/test_runner.py",  # 2-worker Ray sweeps
+    "sweep/test_faults.py",  # 2-worker Ray sweeps, damaged and resumed
     "report/test_browser.py",  # headless chromium renders index.html
     "report/test_dashboard.py",  # an optuna-dashboard server
 })

@@ -145,6 +145,9 @@ def read_log(sweep_dir: str | Path) -> LogRead:
     out = LogRead()
     for path in log_files(sweep_dir):
         out.files.append(path)
+        if not path.is_file():  # not a regular file (a device, a dangling link): unreadable
+            out.torn.append((path, 0))
+            continue
         try:
             text = path.read_text(errors="replace")
         except OSError:

@@ -123,3 +123,57 @@ def test_candidate_params_of_a_race_segment():
     work = {"aux_delay": 3, "block": 1, "seeds": [3, 4], "start": 100, "stop": 200}
     assert candidate_params({"work": work}) == (3, {})
     assert candidate_params({"aux_delay": 2, "lr": 0.1}) == (2, {"lr": 0.1})
+
+
+def _race_spec():
+    return _spec(pruner={"type": "race", "rungs": [0.5, 1.0], "seeds_min": 2, "seeds_step": 2})
+
+
+def test_a_segment_logs_each_evaluation_before_it_reports(tmp_path, monkeypatch):
+    from adrl.sweep import wal
+    from adrl.sweep.trainable import train_segment
+
+    spec = _race_spec()
+    group = spec.groups[0]
+    logged_at_report: list[int] = []
+
+    def report(metrics, checkpoint=None):
+        log = wal.read_log(tmp_path)
+        logged_at_report.append(len(log.records))
+        assert json.loads(metrics["record"]) == log.records[-1]  # what the driver ingests
+
+    monkeypatch.setattr(ray.tune, "report", report)
+    work = {"group": group.key, "aux_delay": 0, "block": 0, "seeds": [4, 9], "start": 0,
+            "stop": 200}
+    train_segment({"work": work}, spec=spec, sweep_dir=str(tmp_path))
+    assert logged_at_report == [1, 2]  # record n is on disk when report n is made
+    (path,) = wal.log_files(tmp_path)
+    assert path == wal.segment_log(tmp_path, group.key, "dt0", 0, 0)
+    rows = wal.compact(wal.read_log(tmp_path).records)
+    assert sorted(rows) == [(group.key, "dt0", s, t) for s in (4, 9) for t in (100, 200)]
+
+
+def test_a_full_disk_fails_the_segment_before_it_reports(tmp_path, monkeypatch):
+    """Fault matrix, full disk (default tier): the record cannot be logged, so the
+    evaluation is not reported; the error is the disk's (the runner stops the sweep on it
+    instead of failing the candidate)."""
+    import errno
+    import os
+
+    from adrl.sweep import wal
+    from adrl.sweep.store import storage_problem
+    from adrl.sweep.trainable import train_segment
+
+    spec = _race_spec()
+    group = spec.groups[0]
+    cap = _Capture(tmp_path)
+    monkeypatch.setattr(ray.tune, "report", cap.report)
+    full = wal.segment_log(tmp_path, group.key, "dt0", 0, 0)
+    full.parent.mkdir(parents=True)
+    os.symlink("/dev/full", full)
+    work = {"group": group.key, "aux_delay": 0, "block": 0, "seeds": [4, 9], "start": 0,
+            "stop": 200}
+    with pytest.raises(OSError) as err:
+        train_segment({"work": work}, spec=spec, sweep_dir=str(tmp_path))
+    assert err.value.errno == errno.ENOSPC and storage_problem(err.value) is not None
+    assert cap.reports == []

@@ -88,6 +88,9 @@ def test_a_full_disk_raises_enospc(tmp_path):
     with pytest.raises(OSError) as err:
         wal.append(path, _rec(100, {0: 1.0}))
     assert err.value.errno == errno.ENOSPC
+    # and reading the log never reads the device (it would never end)
+    log = wal.read_log(tmp_path)
+    assert log.records == [] and log.torn == [(path, 0)]
 
 
 def test_lines_are_json_objects_one_per_record(tmp_path):
