@@ -1,7 +1,8 @@
-"""The results store: one tidy Parquet table per sweep, the single source of truth.
+"""The results store: one tidy Parquet table per sweep, what both wings read.
 
-Resume, dashboards and reports all read this table; nothing else holds results. One row per
-evaluation of a trial (long format):
+Reports and dashboards read this table. A sweep writes it from its write-ahead log
+(``adrl.sweep.wal``, the source of truth a resume rebuilds the table from), so the table
+holds exactly the log's rows. One row per evaluation of a trial (long format):
 
     column        dtype     meaning
     sweep         string    sweep name (the sweep directory's name)
@@ -126,8 +127,12 @@ def write_table(df: pd.DataFrame, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     table = conform(df)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    table.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    try:
+        table.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # e.g. a full disk: the old table stays, no debris
+        raise
     return path
 
 

@@ -185,6 +185,30 @@ def test_a_truncated_table_of_a_finished_sweep_is_rebuilt(reference, tmp_path):
     _same_as(reference[1], out)
 
 
+def test_a_full_disk_on_the_drivers_table_write_stops_in_one_line(reference, tmp_path,
+                                                                   monkeypatch):
+    import errno
+
+    import adrl.results
+
+    out = _copy(reference[0], tmp_path / "sweep")
+    os.truncate(results_path(out), 1000)
+    real = adrl.results.write_table
+
+    def full(df, path):  # the table's temp file cannot be written
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr("adrl.sweep.monitor.write_table", full)
+    with pytest.raises(SweepStorageError) as err:
+        _sweep(out)
+    assert "\n" not in str(err.value) and "No space left on device" in str(err.value)
+    assert results_path(out).stat().st_size == 1000  # untouched; the log still has it all
+    assert not (out / "sweep.lock.json").exists()  # the lock was released
+    monkeypatch.setattr("adrl.sweep.monitor.write_table", real)
+    _sweep(out)
+    _same_as(reference[1], out)
+
+
 def test_a_truncated_race_json_and_journal_are_rebuilt(reference, tmp_path):
     out = _copy(reference[0], tmp_path / "sweep")
     os.truncate(race_path(out), race_path(out).stat().st_size // 2)
