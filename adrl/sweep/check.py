@@ -267,12 +267,13 @@ def gather(sweep_dir: Path) -> Facts:
         if spec.race is None:
             continue
         failed = frozenset(store.read_failed(store.race_root(sweep_dir) / group.key))
-        res = run_race(spec.race, group.aux_delays, spec.seeds, steps, monitor.curves(group),
+        settings = spec.race_for(group)
+        res = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
                        failed)
         g.race_finished = res.finished
         if done and res.finished:
             monitor.set_race_states(group, res, failed)
-            want = runner.race_answer(group, res, spec.race)
+            want = runner.race_answer(group, res, settings)
             g.answer = ("missing" if group.key not in answers
                         else "ok" if answers[group.key] == want else "stale")
             if not runner.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):

@@ -488,14 +488,15 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
     fixed_answers, fixed_studies = [], []
     for group in groups:
         failed = frozenset(store.read_failed(store.race_root(sweep_dir) / group.key))
-        res = run_race(spec.race, group.aux_delays, spec.seeds, steps, monitor.curves(group),
+        settings = spec.race_for(group)
+        res = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
                        failed)
         if not res.finished:  # marked done, yet the table cannot finish its race
             notes.append(f"{group.key}: marked finished but its race is not: racing on")
             _done_mark(sweep_dir, group).unlink(missing_ok=True)
             continue
         monitor.set_race_states(group, res, failed)
-        answer = race_answer(group, res, spec.race)
+        answer = race_answer(group, res, settings)
         if stored is None or stored.get(group.key) != answer:
             write_answer(sweep_dir, group.key, answer, base=stored or {})
             stored = read_answers(sweep_dir)

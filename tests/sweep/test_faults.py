@@ -279,20 +279,19 @@ def _spec_file(tmp_path: Path) -> Path:
 
 
 def _sweep_workers(out: Path) -> list[int]:
-    """Live Tune trainable processes of this sweep's Ray session."""
-    temp = (out / "ray").resolve()
-    nodes = {f.name.rsplit("_", 1)[-1] for f in temp.glob("session_*/gcs_server_port_*")}
+    """Live Tune trainable processes of this sweep's Ray session (their cwd is in its temp
+    dir), not those of any other Ray on the machine."""
+    temp = str((out / "ray").resolve())
     pids = []
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
             continue
         try:
             cmd = (proc / "cmdline").read_bytes().decode(errors="replace")
-            env = (proc / "environ").read_bytes().decode(errors="replace")
+            cwd = os.readlink(proc / "cwd")
         except OSError:
             continue
-        if cmd.startswith("ray::ImplicitFunc") and any(f"RAY_NODE_ID={n}" in env
-                                                        for n in nodes):
+        if cmd.startswith("ray::ImplicitFunc") and cwd.startswith(temp + "/"):
             pids.append(int(proc.name))
     return pids
 
@@ -325,9 +324,13 @@ def test_kill_9_of_a_worker_mid_segment_retries_it_to_the_same_table(reference, 
     spec_file, out = _spec_file(tmp_path), tmp_path / "sweep"
     proc = _cli(spec_file, out, tmp_path / "run.log")
     try:
-        assert _wait_for_rows(out, proc, lambda s: (s == 200).any() and not (s >= 400).any())
-        victims = _sweep_workers(out)
-        assert victims, "no trainable process found"
+        # The first trainable process of round 0 that shows up (a toy segment trains for
+        # milliseconds, so "mid-segment" is as close as a process kill can aim).
+        deadline, victims = time.monotonic() + 600, []
+        while not victims and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+            victims = _sweep_workers(out) if (out / "ray").exists() else []
+        assert victims, (tmp_path / "run.log").read_text()
         os.kill(victims[0], signal.SIGKILL)
         assert proc.wait(timeout=600) == 0, (tmp_path / "run.log").read_text()
     finally:
