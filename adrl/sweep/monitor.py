@@ -179,8 +179,11 @@ class SweepMonitor:
                      "random_return_std": _float(row.get("random_return_std")),
                      "metrics": {c: float(row[c]) for c in self.metric_columns
                                  if c in row and not pd.isna(row[c])}}
+            # The searched hyper-parameters of the trial, from its resolved ones.
+            hp = json.loads(str(row["hparams"])) if isinstance(row["hparams"], str) else {}
+            extra = {p.name: hp[p.name] for p in self.spec.search if p.name in hp}
             record = wal.make_record(
-                group=gk, candidate=tid, aux_delay=aux, extra={}, block=None, step=step,
+                group=gk, candidate=tid, aux_delay=aux, extra=extra, block=None, step=step,
                 seeds=[entry], adrl_version=str(row["adrl_version"]),
                 git_commit=str(row["git_commit"]))
             target = compacted.last_file.get((gk, tid, seed)) or \

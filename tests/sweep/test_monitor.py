@@ -116,3 +116,69 @@ def test_the_progress_line_sums_up_groups_racing_side_by_side(tmp_path):
     assert monitor.progress_line().startswith(
         "[sweep] race: 0 of 2 groups decided; 3 segment(s) of 2 group(s) in this round; "
         "0 env steps = 0% of the full grids so far")
+
+
+def test_the_table_is_compacted_from_the_log_and_each_survives_the_others_loss(tmp_path):
+    import io
+    import json
+    import shutil
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from adrl.results import conform, read_table, results_path
+    from adrl.sweep import wal
+    from adrl.sweep.monitor import SweepMonitor
+    from adrl.sweep.plan import make_plan
+    from adrl.sweep.spec import parse_spec
+
+    spec = parse_spec({"name": "m", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3],
+                       "aux_delays": [0, 2], "profile": "smoke"})
+    (group,) = spec.groups
+    plan = make_plan(spec, 1, probe=False)
+
+    def monitor():
+        return SweepMonitor(spec, tmp_path, plan, io.StringIO(), 1e9)
+
+    first = monitor()
+    for aux in (0, 2):
+        for step in (100, 200):
+            rec = [{"seed": s, "return_mean": aux * 10.0 + step + s, "return_std": 0.0,
+                    "return_count": 1, "wall_s": 1.0, "metrics": {"td_abs": 0.5}}
+                   for s in (0, 1)]
+            record = wal.make_record(group=group.key, candidate=f"dt{aux}", aux_delay=aux,
+                                     extra={}, block=0, step=step, seeds=rec)
+            wal.append(wal.segment_log(tmp_path, group.key, f"dt{aux}", 0, 0), record)
+            first.on_result(SimpleNamespace(config={"work": {"aux_delay": aux}},
+                                            trial_id="x"),
+                            {"step": step, "seeds": json.dumps(rec), "candidate": f"dt{aux}",
+                             "record": json.dumps(record)})
+    table = read_table(tmp_path)
+    assert len(table) == 8 and first.notices == []
+
+    # the table lost: rebuilt from the log, one notice
+    results_path(tmp_path).unlink()
+    rebuilt = monitor()
+    assert len(rebuilt.notices) == 1 and "was missing: rebuilt 8 row(s)" in rebuilt.notices[0]
+    pd.testing.assert_frame_equal(conform(rebuilt.table()), table)
+    rebuilt.flush()  # what the runner does next
+
+    # the log lost (or a sweep made before it): the table's rows kept and logged again
+    shutil.rmtree(tmp_path / "log")
+    kept = monitor()
+    assert len(kept.notices) == 1 and "the log lacked 8 row(s)" in kept.notices[0]
+    pd.testing.assert_frame_equal(conform(kept.table()), table)
+    assert [p.name for p in wal.log_files(tmp_path)] == [f"{wal.TABLE_PREFIX}dt0.jsonl",
+                                                          f"{wal.TABLE_PREFIX}dt2.jsonl"]
+    results_path(tmp_path).unlink()  # ... so that losing the table next loses nothing
+    pd.testing.assert_frame_equal(conform(monitor().table()), table)
+
+    # a restart that replaced a row in the log: the table's stale row is not brought back
+    wal.append(wal.segment_log(tmp_path, group.key, "dt2", 0, 0), wal.make_record(
+        group=group.key, candidate="dt2", aux_delay=2, extra={}, block=0, step=100,
+        seeds=[{"seed": 0, "return_mean": 120.0, "return_std": 0.0, "return_count": 1,
+                "wall_s": 1.0, "metrics": {"td_abs": 0.5}}]))
+    table.to_parquet(results_path(tmp_path))
+    after = monitor().table()
+    assert len(after) == 7  # dt2 seed 0 at 200 was replaced by the restart at 100
+    assert not ((after["aux_delay"] == 2) & (after["seed"] == 0) & (after["step"] == 200)).any()
