@@ -78,13 +78,17 @@ def open_storage(sweep_dir: Path) -> Any:
 def ray_temp_dir(sweep_dir: Path) -> Path:
     """Ray's temp dir: ``<sweep_dir>/ray``, or a short /tmp path linked from there."""
     preferred = sweep_dir.resolve() / "ray"
+    link = sweep_dir / "ray"
     if len(str(preferred)) <= _MAX_TEMP_LEN:
+        if link.is_symlink():  # a directory copied from a longer path: its link is not ours
+            link.unlink()
         preferred.mkdir(parents=True, exist_ok=True)
         return preferred
     digest = hashlib.sha1(str(sweep_dir.resolve()).encode()).hexdigest()[:10]
     short = Path("/tmp") / f"adrl-ray-{digest}"
     short.mkdir(parents=True, exist_ok=True)
-    link = sweep_dir / "ray"
+    if link.is_symlink() and Path(os.readlink(link)) != short:
+        link.unlink()  # copied from another path (or machine): point it at this one's
     if not link.is_symlink() and not link.exists():
         os.symlink(short, link)
     return short

@@ -88,6 +88,28 @@ def test_a_long_sweep_dir_gets_a_short_temp_dir_linked_from_it(tmp_path):
         shutil.rmtree(f"/tmp/adrl-ray-{digest}", ignore_errors=True)
 
 
+def test_a_copied_directory_gets_its_own_temp_dir_not_the_originals(tmp_path):
+    """A sweep directory copied (cp -a) from another path carries a ``ray`` link to the
+    original's temp dir, which may not exist here: it is replaced, not followed."""
+    long = tmp_path / ("long-" * 10)
+    long.mkdir()
+    os.symlink("/tmp/adrl-ray-0000000000-gone", long / "ray")
+    digest = hashlib.sha1(str(long.resolve()).encode()).hexdigest()[:10]
+    try:
+        temp = ray_temp_dir(long)
+        assert temp == Path(f"/tmp/adrl-ray-{digest}")
+        assert (long / "ray").resolve() == temp.resolve()
+    finally:
+        shutil.rmtree(f"/tmp/adrl-ray-{digest}", ignore_errors=True)
+    short = Path(tempfile.mkdtemp(prefix="r", dir="/tmp"))
+    try:
+        os.symlink("/tmp/adrl-ray-0000000000-gone", short / "ray")
+        assert ray_temp_dir(short) == short.resolve() / "ray"
+        assert (short / "ray").is_dir() and not (short / "ray").is_symlink()
+    finally:
+        shutil.rmtree(short, ignore_errors=True)
+
+
 def _sleeper(env: dict[str, str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
                             env={**os.environ, **env})
