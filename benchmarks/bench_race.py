@@ -1,25 +1,27 @@
-"""The race, calibrated on ground truth: replay it on a stored full grid of the tabular toy.
+"""The race, calibrated on ground truth: replay it on every stored full grid.
 
-The toy (``sweeps/toy.yaml``): AD-QL on toy-tradeoff, Δ=5, Δτ ∈ {0..4}; the exact solver
-(docs/tabular.md) rates Δτ ∈ {3, 4} optimal (fixed-point value 80). A full grid (every Δτ ×
-every seed of a pool) is trained once with :func:`generate` and stored under
-``benchmarks/fixtures/``; :func:`replay_calibration` then draws seed sets of ``seeds_max``
-from the pool and calls :func:`adrl.sweep.race.run_race` on each, which replays exactly what a
-sweep would decide on those seeds (it reads only what it needs; ``spend`` counts only that).
+A full grid (every Δτ × every seed of a pool, trained to the end with ``pruner: none``) is
+stored under ``benchmarks/fixtures/`` — the toys by :func:`generate`, real environments by a
+sweep of the spec in ``benchmarks/fixtures/specs/`` and :func:`store` (``python
+benchmarks/bench_race.py store DIR``). :func:`bench_fixture` then draws seed sets from the pool
+and calls :func:`adrl.sweep.race.run_race` on each, which replays exactly what a sweep would
+decide on those seeds (it reads only what it needs; ``spend`` counts only that), with the
+fixture's spec's own race settings — and, on the same sets, *today's* race (before issue 20:
+α split evenly over the looks, per pair, no pooling, futility from the first look).
 
-Figures (per race setting, on disjoint seed sets — truly independent — and on random subsets
-of the pool — overlapping, so not independent; reported apart):
-- plausible ∋ opt: fraction of runs whose plausible set holds a solver-optimal Δτ.
-  Target ≥ 95 %. (pl ⊇ opt, printed beside it: holds both, i.e. no optimum was dropped.)
-- best opt: fraction whose ``best`` is solver-optimal. Target ≥ 80 %.
-- spend: env steps trained as a fraction of the full grid at ``seeds_max`` (mean/min/max).
-  Target mean ≤ 40 % (stretch 25 %).
-- decisive, seeds per candidate (mean), and the full-grid IQM winner of each seed set for
-  comparison (what a sweep without the race would pick, at 100 % spend).
+Figures per fixture, at ``seeds_max`` = 10 and at the quick profile's size, on disjoint seed
+sets (independent) and on random subsets (overlapping, so not independent), reported apart:
+- coverage: the plausible set holds a ground-truth optimum (the exact solver's for the toys;
+  for a real env, the best over all the fixture's seeds). Target ≥ 95 %.
+- power: of the candidates trailing that best by more than ε and by at least one sd of the
+  paired seed differences, the fraction excluded. Target ≥ 80 % at 10 seeds.
+- spend: env steps trained as a fraction of the full grid. Target ≤ 45 % (toys) and ≤ 60 %
+  (real envs) at 10 seeds; stretch 40 % everywhere.
+- plausible-set size and how often the answer is decisive.
 
-The shipped setting (sweeps/toy.yaml's pruner at ``seeds_max`` = 10) decides met/missed;
-the other rows are for choosing settings. ``make bench`` uses the stored fixture and never
-regenerates it; regenerate with ``python benchmarks/bench_race.py generate``.
+``make bench`` uses the stored fixtures and never regenerates them; a fixture not stored yet is
+skipped with a note. ``python benchmarks/bench_race.py explore`` prints other settings
+(spending × pooling × Holm × futility) on the toy for choosing the shipped one.
 """
 
 from __future__ import annotations
@@ -259,21 +261,22 @@ class Fixture(NamedTuple):
     spec: Path
     overrides: dict
     optimal: frozenset[int] | None
-    today: dict = {}  # race settings the spec had before issue 20, where they differ
+    today: tuple = ()  # (key, value) race settings the spec had before issue 20, if they differ
+    candidates: tuple[int, ...] = ()  # the grid's Δτ (a partly stored grid is skipped)
 
 
 FIXTURES = (
     Fixture("toy_tradeoff_d5_200k.parquet", "AD-QL toy-tradeoff Δ=5 (q=0.1)", SPEC,
-            {"profile": "quick"}, OPTIMAL, {"rungs": (0.5, 0.75, 1.0)}),
+            {"profile": "quick"}, OPTIMAL, (("rungs", (0.5, 0.75, 1.0)),)),
     Fixture("toy_tradeoff_d4_150k.parquet", "AD-QL toy-tradeoff Δ=4 (q=0.1)", SPEC,
-            {"profile": "quick"}, OPTIMAL_D4, {"rungs": (0.5, 0.75, 1.0)}),
+            {"profile": "quick"}, OPTIMAL_D4, (("rungs", (0.5, 0.75, 1.0)),)),
     Fixture("acrobot_d10_p0.1_100k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 100k",
             ACROBOT_SPEC, {"profile": "quick"}, None),
     Fixture("acrobot_d10_p0.1_300k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 300k",
-            ACROBOT_SPEC, {"profile": "quick"}, None),
+            ACROBOT_SPEC, {"profile": "quick"}, None, candidates=(0, 2, 5, 8)),
     # No shipped CartPole spec: AD-DQN's (acrobot.yaml's) race, ε in CartPole's return units.
     Fixture("cartpole_d4_p0.1_150k.parquet", "AD-DQN CartPole-v1 p=0.1 Δ=4, 150k",
-            ACROBOT_SPEC, {"profile": "quick"}, None),
+            ACROBOT_SPEC, {"profile": "quick"}, None, candidates=(0, 1, 2, 3)),
 )
 
 
@@ -364,6 +367,10 @@ def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
         print(f"{fixture.file}: not stored (see benchmarks/fixtures/specs/); skipped")
         return None
     curves, steps, pool = load_curves(path)
+    if fixture.candidates and tuple(sorted(curves)) != fixture.candidates:
+        print(f"{fixture.file}: Δτ {sorted(curves)} of {list(fixture.candidates)} stored so far "
+              "(see benchmarks/fixtures/specs/); skipped")
+        return None
     base, quick = spec_race(fixture, min(SEEDS_MAX, len(pool)))
     window = score_window(base, steps)
     best = grid_winner(curves, sorted(curves), pool, steps, window)
@@ -384,7 +391,8 @@ def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
         for kind in ("disjoint", "random"):
             if not sets[kind]:
                 continue
-            old = figures(today(new, **fixture.today), curves, steps, sets[kind], optimal, list(losers))
+            old = figures(today(new, **dict(fixture.today)), curves, steps, sets[kind],
+                          optimal, list(losers))
             now = figures(new, curves, steps, sets[kind], optimal, list(losers))
             print(_fig_row("today", smax, kind, old))
             print(_fig_row("shipped", smax, kind, now))
@@ -447,16 +455,32 @@ def _row(name: str, kind: str, c: Calibration) -> str:
 
 
 def store(sweep_dir: str | Path, out: Path | None = None) -> Path:
-    """Keep a finished full-grid sweep's returns as a fixture (a few KB), named after it."""
+    """Keep a full-grid sweep's finished candidates in a fixture (a few KB), named after it.
+
+    A candidate is kept once every one of its trials is COMPLETE; candidates already in the
+    fixture are replaced, others kept, so a grid can be generated a candidate at a time
+    (``adrl sweep --spec benchmarks/fixtures/specs/X.yaml --aux-delays 2`` into another
+    directory, then ``store`` again) and survives a session that ends mid-grid.
+    """
+    import pandas as pd
+
     from adrl.results import read_table
 
     table = read_table(sweep_dir)
-    if set(table["trial_state"]) != {"COMPLETE"}:
-        raise SystemExit(f"{sweep_dir}: not a finished full grid ({set(table['trial_state'])})")
+    done = [a for a, g in table.groupby("aux_delay") if set(g["trial_state"]) == {"COMPLETE"}]
+    if not done:
+        raise SystemExit(f"{sweep_dir}: no candidate has finished every trial yet")
+    new = table[table["aux_delay"].isin(done)][COLUMNS].astype({"aux_delay": "int64"})
     out = out or HERE / "fixtures" / f"{Path(sweep_dir).name}.parquet"
     out.parent.mkdir(parents=True, exist_ok=True)
-    table[COLUMNS].astype({"aux_delay": "int64"}).sort_values(COLUMNS[:3]).to_parquet(
-        out, index=False)
+    if out.exists():
+        old = pd.read_parquet(out)
+        new = pd.concat([old[~old["aux_delay"].isin(done)], new], ignore_index=True)
+    tmp = out.with_suffix(".tmp")
+    new.sort_values(COLUMNS[:3]).to_parquet(tmp, index=False)
+    os.replace(tmp, out)
+    print(f"{out}: candidates {sorted(int(a) for a in new['aux_delay'].unique())} stored "
+          f"({', '.join(str(int(a)) for a in done)} from {sweep_dir})")
     return out
 
 
@@ -473,10 +497,12 @@ def _cli(argv: list[str]) -> None:
     sub.add_parser("throughput", help="env steps/s of one short trial")
     st = sub.add_parser("store", help="keep a finished full-grid sweep as a fixture")
     st.add_argument("sweep_dir")
+    st.add_argument("--out", type=Path, default=None,
+                    help="fixture file (default: benchmarks/fixtures/<sweep dir name>.parquet)")
     sub.add_parser("explore", help="other race settings on the toy fixture")
     args = ap.parse_args(argv)
     if args.cmd == "store":
-        print(store(args.sweep_dir))
+        store(args.sweep_dir, args.out)
     elif args.cmd == "explore":
         explore()
     elif args.cmd == "generate":

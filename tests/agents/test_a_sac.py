@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from adrl.agents import a_sac
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 from adrl.trial import Trial, run_trial
@@ -49,7 +50,7 @@ def _hand_update(algo, monkeypatch, **hp):
     return agent, replay, before, log_alpha0, batch_tensors_by_hand(batch)
 
 
-@pytest.mark.parametrize("algo", ["a-sac", "sac"])
+@pytest.mark.parametrize("algo", [n for n, s in ALGOS.items() if s.module == a_sac.__name__])
 def test_one_update_by_hand(algo, monkeypatch):
     """Target, critic loss and gradients, critic step, actor loss and gradients, actor step,
     α step and Polyak update of one ``update`` (actor_every = 1), all computed by hand:
@@ -105,6 +106,7 @@ def test_evaluation_is_deterministic_unless_eval_sample():
                               sampler.act(x, None, explore=False))
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 @pytest.mark.parametrize(("env", "delay"), [("Pendulum-v1", 5), ("InvertedPendulum-v4", 3)])
 def test_smoke(env, delay):
     config = TrialConfig(algo="a-sac", env=env, delay=delay, seed=2, total_steps=200,
@@ -134,6 +136,7 @@ def test_block_update_equals_single_seed_updates(actor_every):
     check_block_equals_singles(a_sac, config, aux_delay=None)
 
 
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_trial_trains_each_seed_as_alone():
     check_block_trial_matches_alone("a-sac")
 
