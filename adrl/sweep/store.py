@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -33,6 +34,35 @@ RACE_ROUNDS = "_race"
 _MAX_TEMP_LEN = 36
 
 
+# Errors that mean "the disk cannot take more", not "this candidate is broken": the sweep
+# stops (and resumes later) instead of recording the candidate as failed.
+_STORAGE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def storage_problem(err: BaseException | None) -> str | None:
+    """The storage error behind ``err`` (a worker's, wrapped by Ray/Tune, or the driver's).
+
+    Returns:
+        ``"<strerror>: <file>"`` for a full disk / quota / read-only filesystem; else None.
+    """
+    seen: set[int] = set()
+    stack: list[Any] = [err]
+    while stack:
+        e = stack.pop()
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in _STORAGE_ERRNOS:
+            return f"{e.strerror or os.strerror(e.errno)}" + (f": {e.filename}"
+                                                              if e.filename else "")
+        stack.extend([getattr(e, "cause", None), e.__cause__, e.__context__])
+    text = str(err) if err is not None else ""
+    for code in _STORAGE_ERRNOS:  # only the text survived (a worker's traceback as a string)
+        if f"[Errno {code}]" in text:
+            return os.strerror(code)
+    return None
+
+
 def tune_root(sweep_dir: Path) -> Path:
     return sweep_dir / "tune"
 
@@ -48,13 +78,17 @@ def open_storage(sweep_dir: Path) -> Any:
 def ray_temp_dir(sweep_dir: Path) -> Path:
     """Ray's temp dir: ``<sweep_dir>/ray``, or a short /tmp path linked from there."""
     preferred = sweep_dir.resolve() / "ray"
+    link = sweep_dir / "ray"
     if len(str(preferred)) <= _MAX_TEMP_LEN:
+        if link.is_symlink():  # a directory copied from a longer path: its link is not ours
+            link.unlink()
         preferred.mkdir(parents=True, exist_ok=True)
         return preferred
     digest = hashlib.sha1(str(sweep_dir.resolve()).encode()).hexdigest()[:10]
     short = Path("/tmp") / f"adrl-ray-{digest}"
     short.mkdir(parents=True, exist_ok=True)
-    link = sweep_dir / "ray"
+    if link.is_symlink() and Path(os.readlink(link)) != short:
+        link.unlink()  # copied from another path (or machine): point it at this one's
     if not link.is_symlink() and not link.exists():
         os.symlink(short, link)
     return short
