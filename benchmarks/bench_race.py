@@ -294,7 +294,7 @@ def today(settings, **spec_then):
     first look, the spec's settings of then): printed first, beside the shipped race, on the
     same seed sets."""
     return replace(settings, spending="bonferroni", holm=False, pool=False,
-                   futility_min_seeds=2, **spec_then)
+                   futility_min_seeds=2, futility_spread="point", **spec_then)
 
 
 def clear_losers(curves, steps: Sequence[int], pool: Sequence[int], best: int,

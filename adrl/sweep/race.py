@@ -89,8 +89,8 @@ class RaceSettings:
             leader could close within ``seeds_max`` paired seeds at the current estimates
             (otherwise it stays plausible and the race stops spending on it).
         futility_min_seeds: futility may stop a comparison only once it has this many
-            paired seeds (None: half of ``seeds_max``, rounded up): a spread estimated on 3
-            seeds is too rough to give up on.
+            paired seeds (None: ``seeds_min``, i.e. from the first look on; the rough 3-seed
+            spread is handled by ``futility_spread``).
         spending: how α is spread over the looks (:mod:`adrl.compare`): ``pocock`` (the
             default: Lan–DeMets Pocock type, the calibration's choice: early looks get enough
             α to drop clear losers before they cost seeds), ``obf`` (O'Brien–Fleming type:
@@ -98,6 +98,11 @@ class RaceSettings:
             ``bonferroni`` (α / n_looks at every look: the race before issue 20).
         holm: Holm's step-down over the comparisons of one look (family-wise over the
             candidates); False tests each comparison at the look's level (per pair).
+        futility_spread: the spread futility judges a comparison by: ``lower`` (default) its
+            90 % lower confidence bound, so futility gives up only when even a smaller spread
+            than seen could not close the comparison within ``seeds_max`` — a 3-seed spread is
+            rough, and a clear loser keeps getting the seeds that drop it; ``point`` the
+            spread as seen (the race before issue 20).
         epsilon_fraction: ε as a fraction of the group's score scale (spec ``epsilon: 2%``;
             :meth:`adrl.sweep.spec.SweepSpec.race_for` resolves it per group into
             ``epsilon``); None: ``epsilon`` is in return units as given.
@@ -120,6 +125,7 @@ class RaceSettings:
     holm: bool = True
     pool: bool = True
     epsilon_fraction: float | None = None
+    futility_spread: str = "lower"
 
     def __post_init__(self) -> None:
         r = self.rungs
@@ -144,6 +150,9 @@ class RaceSettings:
         if self.spending not in SPENDING:
             raise ConfigError(f"pruner.spending={self.spending!r} must be one of "
                               f"{list(SPENDING)}")
+        if self.futility_spread not in ("lower", "point"):
+            raise ConfigError(f"pruner.futility_spread={self.futility_spread!r} must be "
+                              "'lower' or 'point'")
         if self.futility_min_seeds is not None and not \
                 2 <= self.futility_min_seeds <= self.seeds_max:
             raise ConfigError(f"pruner.futility_min_seeds={self.futility_min_seeds} must be "
@@ -166,8 +175,8 @@ class RaceSettings:
 
     @property
     def min_seeds_for_futility(self) -> int:
-        return self.futility_min_seeds if self.futility_min_seeds is not None else max(
-            self.seeds_min, math.ceil(self.seeds_max / 2))
+        return self.futility_min_seeds if self.futility_min_seeds is not None else \
+            self.seeds_min
 
     def look_plan(self, blocks: Sequence[Sequence[int]]) -> tuple[LookPlan, ...]:
         """Every look the race can take on these seed blocks, with its information fraction.
@@ -195,7 +204,7 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         ConfigError: naming ``pruner.<key>``.
     """
     allowed = {"rungs", "confidence", "epsilon", "seeds_min", "seeds_step", "seeds_max",
-               "futility", "futility_min_seeds", "spending", "holm", "pool"}
+               "futility", "futility_min_seeds", "futility_spread", "spending", "holm", "pool"}
     bad = sorted(set(args) - allowed)
     if bad:
         raise ConfigError(f"spec key 'pruner.{bad[0]}' is unknown for the race; "
@@ -232,7 +241,8 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         futility_min_seeds=(None if args.get("futility_min_seeds") is None
                             else integer("futility_min_seeds", 0)),
         spending=str(args.get("spending", "pocock")), holm=_flag("holm", args),
-        pool=_flag("pool", args), epsilon_fraction=_fraction(args.get("epsilon", DEFAULT_EPSILON)))
+        pool=_flag("pool", args), futility_spread=str(args.get("futility_spread", "lower")),
+        epsilon_fraction=_fraction(args.get("epsilon", DEFAULT_EPSILON)))
 
 
 # ε when a spec names none: 2 % of the group's score scale (delay-free − random return, from
@@ -537,13 +547,14 @@ def run_race(settings: RaceSettings, candidates: Sequence[Candidate], seeds: Seq
             # More seeds only where they can help: a comparison whose estimated paired-seed
             # need (at its current difference and spread, tested where it would close: the
             # last look) exceeds seeds_max stays open, and its candidate stays plausible, but
-            # gets no more compute. A spread seen on few seeds is too rough to give up on,
-            # so a comparison below min_seeds_for_futility always gets its next block.
+            # gets no more compute. A spread seen on few seeds is rough: the need is judged at
+            # its 90 % lower bound (futility_spread: lower), so a clear loser keeps its seeds.
             final_looks = {x.aux: x for x in looks if x.stage == stage
                            and x.step == rungs[-1]}
             hopeful = [c for c in contested if c in final_looks and (
                 final_looks[c].n < settings.min_seeds_for_futility
-                or ((n := _needed(final_looks[c], settings.epsilon, last_level)) is not None
+                or ((n := _needed(final_looks[c], settings.epsilon, last_level,
+                                  optimistic=settings.futility_spread == "lower")) is not None
                     and n <= settings.seeds_max))]
             if not hopeful:
                 break
@@ -596,11 +607,21 @@ def _look(stage: int, rung: int, at: int, look_index: int, leader: Candidate,
     return out
 
 
-def _needed(look: Look, epsilon: float, level: float) -> int | None:
-    """Paired seeds that would close ``look``'s comparison at its difference and spread."""
+def _needed(look: Look, epsilon: float, level: float, optimistic: bool = False
+            ) -> int | None:
+    """Paired seeds that would close ``look``'s comparison at its difference and spread.
+
+    ``optimistic``: at the 90 % lower confidence bound of the spread, sd·√((n − 1) /
+    χ²_{0.9, n−1}) (``futility_spread: lower``).
+    """
     if look.n < 2:
         return None
-    return seeds_for_margin(look.diff, look.sd, epsilon, level)
+    sd = look.sd
+    if optimistic and math.isfinite(sd):
+        from scipy.stats import chi2
+
+        sd = sd * math.sqrt((look.n - 1) / float(chi2.ppf(0.9, look.n - 1)))
+    return seeds_for_margin(look.diff, sd, epsilon, level)
 
 
 def answer_line(label: str, res: RaceResult, settings: RaceSettings) -> str:

@@ -33,7 +33,7 @@ def legacy(**kw) -> RaceSettings:
     first look): its numbers are small enough to check by hand, and the mechanism they
     check (rungs, blocks, pending work, futility) is the same under the new defaults."""
     return RaceSettings(spending="bonferroni", holm=False, pool=False,
-                        futility_min_seeds=2, **kw)
+                        futility_min_seeds=2, futility_spread="point", **kw)
 
 
 def curves(scores: dict[int, list[float]]) -> dict:
@@ -264,7 +264,10 @@ def test_a_lone_configuration_runs_every_seed_block_to_the_end():
 # ---------------------------------------------------------------------------- issue 20's race
 def test_parse_race_new_defaults_and_their_errors():
     s = parse_race({}, n_seeds=10)
-    assert (s.spending, s.holm, s.pool, s.min_seeds_for_futility) == ("pocock", True, True, 5)
+    assert (s.spending, s.holm, s.pool, s.min_seeds_for_futility, s.futility_spread) == (
+        "pocock", True, True, 3, "lower")
+    with pytest.raises(ConfigError, match=r"pruner\.futility_spread='upper' must be"):
+        parse_race({"futility_spread": "upper"}, n_seeds=10)
     assert parse_race({"futility_min_seeds": 3}, n_seeds=10).min_seeds_for_futility == 3
     with pytest.raises(ConfigError, match=r"pruner\.spending='even' must be one of"):
         parse_race({"spending": "even"}, n_seeds=10)
@@ -336,6 +339,20 @@ def test_futility_waits_for_enough_seeds_to_judge_the_spread():
     assert run_race(s, [1, 2], range(4), STEPS, data).seeds_used[1] == (0, 1)
     waited = run_race(replace(s, futility_min_seeds=4), [1, 2], range(4), STEPS, data)
     assert waited.seeds_used[1] == (0, 1, 2, 3)
+
+
+def test_futility_judges_a_rough_spread_at_its_lower_bound():
+    # Stage 0 (2 seeds): diffs 0.2, 0 → mean 0.1, sd 0.1414; ε = 0, α 0.1/4 per look (rungs
+    # 0.5/1 and blocks 2 + 2 + 2: 4 looks). At the spread as seen a paired test needs more than
+    # seeds_max = 6 seeds (t_{1−α, n−1} · 0.1414 / √n < 0.1 first at n = 11): futile, stop.
+    # At its 90 % lower bound, 0.1414 · √(1 / χ²_{0.9, 1}) = 0.0860, n = 6 would do
+    # (2.571 · 0.0860 / √6 = 0.090): the comparison gets its next block.
+    data = curves({1: [9.8, 10.0, 9.8, 10.0, 9.8, 10.0], 2: [10.0] * 6})
+    s = legacy(rungs=(0.5, 1.0), confidence=0.9, epsilon=0.0, seeds_min=2, seeds_step=2,
+               seeds_max=6)
+    assert run_race(s, [1, 2], range(6), STEPS, data).seeds_used[1] == (0, 1)
+    lower = run_race(replace(s, futility_spread="lower"), [1, 2], range(6), STEPS, data)
+    assert len(lower.seeds_used[1]) > 2
 
 
 def test_answer_says_equivalent_not_separable_and_worse_with_their_evidence():

@@ -30,7 +30,7 @@ TOY = {"name": "toy-smoke", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays":
        # this test names by hand; the new defaults are checked in tests/sweep/test_race.py.
        "pruner": {"type": "race", "rungs": [0.34, 1.0], "confidence": 0.6, "seeds_min": 2,
                   "seeds_step": 2, "spending": "bonferroni", "holm": False, "pool": False,
-                  "futility_min_seeds": 2, "epsilon": 0.0},
+                  "futility_min_seeds": 2, "futility_spread": "point", "epsilon": 0.0},
        "env_kwargs": {"q": 0.1}}  # the toy's default, recorded in every row
 NOT_VALUES = ("wall_s", "git_commit")  # timing and checkout, not results
 
