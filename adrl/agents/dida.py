@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -53,7 +52,13 @@ from torch import nn
 
 from adrl.agents import a_sac
 from adrl.agents.nets import as_tensor, init_generators, mlp, per_seed, seed_rngs
-from adrl.agents.sac_parts import SacHyperparams, metrics_arrays, to_env_actions
+from adrl.agents.sac_parts import (
+    SacHyperparams,
+    is_real,
+    metrics_arrays,
+    sac_fields,
+    to_env_actions,
+)
 from adrl.config import TrialConfig
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TrajectoryReplay
@@ -120,7 +125,7 @@ class Hyperparams(SacHyperparams):
     def __post_init__(self) -> None:
         super().__post_init__()
         f = self.expert_fraction
-        if not _is_real(f) or not 0.0 < f < 1.0:
+        if not is_real(f) or not 0.0 < f < 1.0:
             raise ConfigError(f"expert_fraction={f!r} must be in (0, 1)")
         for name in ("dagger_steps", "imitation_batch_size", "imitation_epochs"):
             int_at_least(name, getattr(self, name), 1)
@@ -139,18 +144,13 @@ class Hyperparams(SacHyperparams):
             raise ConfigError(f"imitation_hidden={hidden!r} must be a tuple of ints >= 1 "
                               "(empty: a linear policy)")
         object.__setattr__(self, "imitation_hidden", tuple(hidden))
-        if not _is_real(self.imitation_lr) or not self.imitation_lr > 0:
+        if not is_real(self.imitation_lr) or not self.imitation_lr > 0:
             raise ConfigError(f"imitation_lr={self.imitation_lr!r} must be > 0")
 
     def expert(self) -> a_sac.Hyperparams:
         """The expert's hyper-parameters: the SAC fields, as ``--algo sac``'s."""
-        return a_sac.Hyperparams(**{f.name: getattr(self, f.name)
-                                    for f in dataclasses.fields(SacHyperparams)})
+        return a_sac.Hyperparams(**sac_fields(self))
 
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(
-        value)
 
 
 def beta_schedule(kind: str, n_iterations: int) -> np.ndarray:

@@ -28,6 +28,7 @@ actor.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -96,11 +97,11 @@ class SacHyperparams:
             int_at_least(name, getattr(self, name), low)
         for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
             value = getattr(self, name)
-            if not _is_real(value) or not value > 0:
+            if not is_real(value) or not value > 0:
                 raise ConfigError(f"{name}={value!r} must be > 0")
-        if not _is_real(self.gamma) or not 0.0 < self.gamma <= 1.0:
+        if not is_real(self.gamma) or not 0.0 < self.gamma <= 1.0:
             raise ConfigError(f"gamma={self.gamma!r} must be in (0, 1]")
-        if not _is_real(self.tau) or not 0.0 < self.tau <= 1.0:
+        if not is_real(self.tau) or not 0.0 < self.tau <= 1.0:
             raise ConfigError(f"tau={self.tau!r} must be in (0, 1]")
         if not isinstance(self.autotune, bool):
             raise ConfigError(f"autotune={self.autotune!r} must be true or false")
@@ -111,10 +112,17 @@ class SacHyperparams:
             )
 
 
-def _is_real(value: Any) -> bool:
+def is_real(value: Any) -> bool:
+    """A finite int or float, not a bool: the check every SAC-family hyper-parameter uses."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(
         value
     )
+
+
+def sac_fields(hp: SacHyperparams) -> dict[str, Any]:
+    """The shared SAC fields of a family member's hyper-parameters (for an agent that runs a
+    whole ``a_sac.ASAC`` inside it, e.g. DIDA's expert, VDPO's reference)."""
+    return {f.name: getattr(hp, f.name) for f in dataclasses.fields(SacHyperparams)}
 
 
 # --------------------------------------------------------------------------------- networks

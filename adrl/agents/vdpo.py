@@ -87,8 +87,10 @@ from adrl.agents.sac_parts import (
     adam,
     adam_step,
     gaussian_noise,
+    is_real,
     metrics_arrays,
     noise_generators,
+    sac_fields,
     to_env_actions,
 )
 from adrl.config import TrialConfig
@@ -141,20 +143,15 @@ class Hyperparams(SacHyperparams):
         if self.embedding_dim % self.n_heads:
             raise ConfigError(f"n_heads={self.n_heads} must divide "
                               f"embedding_dim={self.embedding_dim}")
-        if not _is_real(self.belief_lr) or not self.belief_lr > 0:
+        if not is_real(self.belief_lr) or not self.belief_lr > 0:
             raise ConfigError(f"belief_lr={self.belief_lr!r} must be > 0")
-        if not _is_real(self.dropout) or not 0.0 <= self.dropout < 1.0:
+        if not is_real(self.dropout) or not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"dropout={self.dropout!r} must be in [0, 1)")
 
     def reference(self) -> a_sac.Hyperparams:
         """The reference's hyper-parameters: the SAC fields (``--algo sac`` at these values)."""
-        return a_sac.Hyperparams(**{f.name: getattr(self, f.name)
-                                    for f in dataclasses.fields(SacHyperparams)})
+        return a_sac.Hyperparams(**sac_fields(self))
 
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(
-        value)
 
 
 # --------------------------------------------------------------------------------- inputs
