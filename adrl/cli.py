@@ -70,6 +70,8 @@ def _parse_seeds(text: str) -> tuple[int, ...]:
 
 def _check_device(name: str) -> str:
     """Refuse an unusable --device before any compute (CUDA asked for, none here)."""
+    if name == "cpu":  # always usable; checking it would import torch (~1 s), which a
+        return name  # tabular trial never needs
     from adrl.agents.nets import resolve_device
 
     try:

@@ -108,7 +108,17 @@ class TrajectoryReplay:
 
     def seed(self, k: int) -> TrajectoryReplay:
         """Seed k's ring as a K = 1 replay sharing this block's memory (for per-seed
-        learners such as the tabular ones): it sees every row the block adds."""
+        learners such as the tabular ones): it sees every row the block adds.
+
+        Made once per seed and kept: a per-seed learner asks for it at every step, and the
+        arrays it views are only ever written in place (:meth:`load_state_dict` included).
+        """
+        views = self.__dict__.setdefault("_seed_views", {})
+        if k not in views:
+            views[k] = self._seed_view(k)
+        return views[k]
+
+    def _seed_view(self, k: int) -> TrajectoryReplay:
         view = object.__new__(TrajectoryReplay)
         view.capacity, view.spaces, view.max_delay, view.n_seeds = (
             self.capacity, self.spaces, self.max_delay, 1)
@@ -145,6 +155,10 @@ class TrajectoryReplay:
                 self.n_seeds,):
             raise ValueError(f"add takes one row per seed: state {np.shape(state)} and reward "
                              f"{np.shape(reward)} for {self.n_seeds} seeds")
+        if self.n_seeds == 1:  # a lone seed: scalar writes, several times cheaper at K = 1
+            self.add_one(state[0], action[0], reward[0], terminated[0], truncated[0],
+                         next_state[0])
+            return
         flat = self._flat
         i = self._base + self.total % self.capacity  # (K,) flat slots of the new rows
         flat["states"][i] = state
@@ -168,6 +182,42 @@ class TrajectoryReplay:
             flat["ep_step"][j] = self._ep_t[ended]
             self.total[ended] += 1
             self._ep_t[ended] = 0
+
+    def add_one(self, state: np.ndarray, action: Any, reward: float, terminated: bool,
+                truncated: bool, next_state: np.ndarray) -> None:
+        """:meth:`add` of a one-seed replay (a lone trial, or a block's :meth:`seed` view)
+        with unbatched arguments: the same rows, written through scalar indices.
+
+        Args:
+            state: (S,) encoded s_t.
+            action: (A,) for Box actions, an int for Discrete ones.
+            reward: r_t.
+            terminated: the episode ended in a terminal state.
+            truncated: the episode was cut by a time limit.
+            next_state: (S,) encoded s_{t+1} (written only where the episode ends).
+        """
+        flat, total, cap = self._flat, self.total, self.capacity
+        i = int(total[0]) % cap
+        flat["states"][i] = state
+        flat["actions"][i] = action
+        flat["rewards"][i] = reward
+        flat["terminated"][i] = terminated
+        flat["truncated"][i] = truncated
+        flat["is_end"][i] = False
+        flat["ep_step"][i] = self._ep_t[0]
+        total += 1  # in place: a seed view's counters are the block's
+        self._ep_t += 1
+        if terminated or truncated:
+            j = int(total[0]) % cap
+            flat["states"][j] = next_state
+            flat["actions"][j] = 0
+            flat["rewards"][j] = 0.0
+            flat["terminated"][j] = False
+            flat["truncated"][j] = False
+            flat["is_end"][j] = True
+            flat["ep_step"][j] = self._ep_t[0]
+            total += 1
+            self._ep_t[0] = 0
 
     def cut_episode(self) -> None:
         """Forget that episodes are in progress (the next ``add`` starts new ones).

@@ -29,6 +29,7 @@ from typing import Any, TextIO, cast
 import numpy as np
 
 from adrl.agents import Agent
+from adrl.agents.per_seed import PerSeed
 from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import ObservationDelay, env_spaces, make_env
@@ -99,8 +100,6 @@ def build_agent(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int],
     module = ALGOS[config.algo].load()
     if getattr(module, "BATCHED", False):
         return cast(Agent, module.build(config, spaces, seeds, device))
-    from adrl.agents.per_seed import PerSeed
-
     return PerSeed([module.build(replace(config, seed=s), spaces) for s in seeds])
 
 
@@ -126,7 +125,8 @@ class Trial:
             raise ConfigError(f"seeds={list(self.seeds)} must be distinct and non-empty")
         self.configs = [replace(config, seed=s) for s in self.seeds]
         self.config = self.configs[0]
-        _set_torch_threads(config.torch_threads)
+        if not ALGOS[config.algo].tabular:  # the tabular learners never touch torch: its
+            _set_torch_threads(config.torch_threads)  # import alone is ~1/4 of a toy seed
         self.spaces: EnvSpaces = env_spaces(config.env, config.action_encoding)
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
@@ -141,7 +141,7 @@ class Trial:
         self.eval_envs = envs()
         # Evaluation under random delays too (same start states and noise draws per episode).
         self.random_eval_envs = envs(random_delay=True) if config.eval_delay == "random" else None
-        self.device = _device(device)
+        self.device = _device(device, ALGOS[config.algo].tabular)
         self.agent: Agent = build_agent(config, self.spaces, self.seeds, self.device)
         capacity = getattr(config.hparams, "buffer_size", 1024)
         # A buffer larger than the run (+ one end row per episode) would only reserve memory.
@@ -168,41 +168,17 @@ class Trial:
             Per seed, all its evaluation records (including those before a resume).
         """
         cfg = self.config
-        envs, agent, replay, aux = self.envs, self.agent, self.replay, self.aux_delay
-        k = len(self.seeds)
         t0 = time.perf_counter()
         last_eval_time, last_eval_step = t0, self.step
-        replay.cut_episode()  # fresh episodes start; no view may bridge into them
-        # The block's current x_t, s_t and s_{t+1}, one row per seed, written in place.
-        xs = np.empty((k, self.spaces.obs_dim(self.delay)), np.float32)
-        states = np.empty((k, self.spaces.state_dim), np.float32)
-        next_states = np.empty_like(states)
-        for i, env in enumerate(envs):
-            xs[i], info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
-            states[i] = info["state"]
-        aux_width = None if aux is None else envs[0].view_space(aux).shape[0]
-        true_state = ALGOS[cfg.algo].true_state
-        rewards = np.zeros(k, np.float32)
-        terms, truncs = np.zeros(k, bool), np.zeros(k, bool)
+        self.replay.cut_episode()  # fresh episodes start; no view may bridge into them
+        # Per-seed learners (the tabular ones) step each seed on its own: stacking buys them
+        # nothing and its array plumbing cost a lone toy seed 1.7x its time (issue 23).
+        train_step = (self._per_seed_stepper() if isinstance(self.agent, PerSeed)
+                      else self._stacked_stepper())
         end = cfg.total_steps if stop_at is None else min(stop_at, cfg.total_steps)
         while self.step < end:
-            x_aux: np.ndarray | None = None
-            if true_state:  # an imitation method's expert acts on s_t (AlgoSpec.true_state)
-                x_aux = states
-            elif aux is not None and aux_width is not None:
-                x_aux = _aux_views(envs, aux, aux_width)
-            actions = agent.act(xs, x_aux, explore=True)
-            for i, env in enumerate(envs):
-                xs[i], rewards[i], terms[i], truncs[i], info = env.step(actions[i])
-                next_states[i] = info["state"]
-            replay.add(states, actions, rewards, terms, truncs, next_states)
-            states, next_states = next_states, states
+            train_step(self.step + 1)
             self.step += 1
-            agent.update(replay, self.step)
-            for i in np.flatnonzero(terms | truncs).tolist():
-                self.episodes[i] += 1
-                xs[i], info = envs[i].reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
-                states[i] = info["state"]
             if self.step % cfg.eval_interval == 0 or self.step == cfg.total_steps:
                 now = time.perf_counter()
                 rate = (self.step - last_eval_step) / max(now - last_eval_time, 1e-9)
@@ -218,6 +194,86 @@ class Trial:
         if progress is not None:
             progress.close()
         return self.records
+
+    def _stacked_stepper(self) -> Callable[[int], None]:
+        """One env step of every seed in lockstep, as (K, ·) arrays (the batched agents).
+
+        Returns:
+            ``step(n)``: acts, steps the K envs, stores the K rows, updates the agent as of
+            env step ``n``, and starts the next episode of every seed whose episode ended.
+        """
+        envs, agent, replay, aux = self.envs, self.agent, self.replay, self.aux_delay
+        k = len(self.seeds)
+        # The block's current x_t, s_t and s_{t+1}, one row per seed, written in place.
+        xs = np.empty((k, self.spaces.obs_dim(self.delay)), np.float32)
+        states = np.empty((k, self.spaces.state_dim), np.float32)
+        next_states = np.empty_like(states)
+        for i, env in enumerate(envs):
+            xs[i], info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+            states[i] = info["state"]
+        aux_width = None if aux is None else envs[0].view_space(aux).shape[0]
+        true_state = ALGOS[self.config.algo].true_state
+        rewards = np.zeros(k, np.float32)
+        terms, truncs = np.zeros(k, bool), np.zeros(k, bool)
+        rows = [states, next_states]  # swapped each step: s_{t+1} becomes the next s_t
+
+        def step(n: int) -> None:
+            states, next_states = rows
+            x_aux: np.ndarray | None = None
+            if true_state:  # an imitation method's expert acts on s_t (AlgoSpec.true_state)
+                x_aux = states
+            elif aux is not None and aux_width is not None:
+                x_aux = _aux_views(envs, aux, aux_width)
+            actions = agent.act(xs, x_aux, explore=True)
+            for i, env in enumerate(envs):
+                xs[i], rewards[i], terms[i], truncs[i], info = env.step(actions[i])
+                next_states[i] = info["state"]
+            replay.add(states, actions, rewards, terms, truncs, next_states)
+            rows.reverse()
+            agent.update(replay, n)
+            ended = terms | truncs
+            for i in (np.flatnonzero(ended).tolist() if ended.any() else ()):
+                self.episodes[i] += 1
+                xs[i], info = envs[i].reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+                next_states[i] = info["state"]  # the next step's s_t (rows were swapped)
+
+        return step
+
+    def _per_seed_stepper(self) -> Callable[[int], None]:
+        """One env step of every seed, seed after seed, with unbatched values (per-seed
+        learners: :class:`~adrl.agents.per_seed.PerSeed`). Each seed's learner, env and ring
+        are its own, so this stores and draws exactly what :meth:`_stacked_stepper` does.
+
+        Returns:
+            ``step(n)`` (as :meth:`_stacked_stepper`'s).
+        """
+        envs, aux = self.envs, self.aux_delay
+        learners = cast(PerSeed, self.agent).agents
+        rings = [self.replay.seed(i) for i in range(len(self.seeds))]
+        true_state = ALGOS[self.config.algo].true_state
+        xs, states = [], []
+        for i, env in enumerate(envs):
+            x, info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+            xs.append(np.asarray(x, np.float32))
+            states.append(np.asarray(info["state"], np.float32))
+
+        def step(n: int) -> None:
+            for i, env in enumerate(envs):
+                x_aux = (states[i] if true_state
+                         else env.view(aux) if aux is not None else None)
+                action = learners[i].act(xs[i], x_aux, explore=True)
+                x, reward, terminated, truncated, info = env.step(action)
+                next_state = np.asarray(info["state"], np.float32)
+                rings[i].add_one(states[i], action, float(reward), terminated, truncated,
+                                 next_state)
+                learners[i].update(rings[i], n)
+                if terminated or truncated:
+                    self.episodes[i] += 1
+                    x, info = env.reset(seed=derived_seed(self.seeds[i], self.episodes[i]))
+                    next_state = np.asarray(info["state"], np.float32)
+                xs[i], states[i] = np.asarray(x, np.float32), next_state
+
+        return step
 
     def _episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
         """(K, eval_episodes) undiscounted returns of π; seed s's episode j is seeded by
@@ -412,7 +468,11 @@ def _set_stream_states(streams: Sequence[Any], states: Sequence[Any]) -> None:
             g.set_state(state)
 
 
-def _device(device: Any) -> Any:
+def _device(device: Any, tabular: bool = False) -> Any:
+    """The torch device a trial's agent runs on; a tabular learner (numpy only) runs on
+    "cpu" without torch being imported at all."""
+    if tabular:
+        return "cpu"
     import torch
 
     from adrl.agents.nets import resolve_device
@@ -628,7 +688,8 @@ def train_in_dir(config: TrialConfig, out: str | Path, *,
     sinks, boards = [], []
     for d, cfg in zip(dirs, configs, strict=True):
         d.mkdir(parents=True, exist_ok=True)
-        meta = {**run_metadata(cfg), "block": list(block), "device": str(_device(device))}
+        where = str(_device(device, ALGOS[cfg.algo].tabular))
+        meta = {**run_metadata(cfg), "block": list(block), "device": where}
         (d / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
         sinks.append(CsvEvalSink(d / "evals.csv"))
         shutil.rmtree(d / TB_DIR, ignore_errors=True)  # a re-run writes the whole curve again

@@ -28,6 +28,9 @@ class PerSeed:
 
     def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
         """x: (K, D), x_aux: (K, Dτ) or None (a NaN row: not arrived) → (K,) or (K, A)."""
+        if len(self.agents) == 1:  # a lone seed (the CLI's, a tabular race block): no stack
+            aux = None if x_aux is None or np.isnan(x_aux[0, 0]) else x_aux[0]
+            return np.asarray(self.agents[0].act(x[0], aux, explore=explore))[None]
         out = []
         for k, agent in enumerate(self.agents):
             aux = None if x_aux is None or np.isnan(x_aux[k, 0]) else x_aux[k]
