@@ -248,13 +248,14 @@ def gather(sweep_dir: Path) -> Facts:
         facts.only_in_log, facts.only_in_table, facts.stale_in_table = only_log, only_table, stale
         facts.differ = [f"{k[0]} {k[1]} seed {k[2]} step {k[3]}" for k in differ]
 
-    from adrl.sweep import runner
+    from adrl.sweep import answers as race_files
+    from adrl.sweep import rounds
     from adrl.sweep.monitor import SweepMonitor
     from adrl.sweep.race import run_race
 
-    facts.journal_torn = runner.journal_torn(sweep_dir)
+    facts.journal_torn = race_files.journal_torn(sweep_dir)
     try:
-        answers = runner.read_answers(sweep_dir)
+        answers = race_files.read_answers(sweep_dir)
     except ValueError:
         answers, facts.answers = {}, "damaged"
     monitor = SweepMonitor(spec, sweep_dir, None, io.StringIO(), 1e9,  # type: ignore[arg-type]
@@ -273,14 +274,14 @@ def gather(sweep_dir: Path) -> Facts:
         g.race_finished = res.finished
         if done and res.finished:
             monitor.set_race_states(group, res, failed)
-            want = runner.race_answer(group, res, settings)
+            want = race_files.race_answer(group, res, settings)
             g.answer = ("missing" if group.key not in answers
                         else "ok" if answers[group.key] == want else "stale")
-            if not runner.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
+            if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
                 g.study = "stale"
         elif not done:
             for w in res.pending:
-                frm = runner.checkpoint_gap(sweep_dir, group.key, w)
+                frm = rounds.checkpoint_gap(sweep_dir, group.key, w)
                 if frm is not None:
                     g.missing_checkpoints.append((w.aux, list(w.seeds), w.start, frm))
     return facts

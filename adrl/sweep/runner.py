@@ -1,9 +1,10 @@
 """Run a sweep: per group a race (or one Tune experiment with an Optuna pruner); resume.
 
-    spec → race (the default), every (env, Δ, p, algo) group at once:
-             run_race(table) per unfinished group → their pending segments → one Tune round
-             of train_segment (1 CPU each, ``workers`` concurrent, rung checkpoints) → table
-             → run_race(table) … → per group: race.json + an Optuna study mirroring the table
+    spec → race (the default), every (env, Δ, p, algo) group at once, each on its own
+             (adrl.sweep.rounds): run_race(table) per group → its next round of segments,
+             fed longest first to free workers (train_segment, 1 CPU each, rung
+             checkpoints) → table → that group's run_race(table) … → per group: race.json
+             + an Optuna study mirroring the table (adrl.sweep.answers)
     → otherwise, for each group:  StudySearch (OptunaSearch: grid over Δτ, or TPE with extra
              hyper-parameters) + OptunaPruningScheduler (a registered pruner; Δτ=0 protected)
              or Ray's ASHA → Tuner(train_candidate, 1 CPU per trial)
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import logging
 import os
 import sys
@@ -33,32 +33,24 @@ from typing import Any, TextIO
 
 import pandas as pd
 
-from adrl.results import (
-    eval_steps,
-    race_path,
-    results_path,
-)
+from adrl.results import eval_steps, race_path, results_path
+from adrl.sweep import answers as race_files
 from adrl.sweep import store
 from adrl.sweep.monitor import MonitorProxy, SweepMonitor, best_aux_delays
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.pruning import METRIC, STEP
+from adrl.sweep.rounds import (
+    SweepInterrupted,
+    SweepStorageError,
+    done_mark,
+    interrupted_line,
+    run_races,
+    storage_line,
+)
 from adrl.sweep.spec import Group, SweepSpec
-from adrl.sweep.trainable import candidate_id
 
-
-class SweepInterrupted(RuntimeError):
-    """The sweep stopped before finishing (Ctrl-C); re-running the same command resumes."""
-
-
-class SweepStorageError(RuntimeError):
-    """The sweep directory cannot be written (full disk, quota, read-only): the sweep stopped
-    with everything recorded so far intact; free space and re-run the same command."""
-
-
-def _storage_line(problem: str, sweep_dir: Path) -> str:
-    return (f"cannot write the sweep directory ({problem}); the sweep stopped and everything "
-            f"recorded so far is kept — free space in {sweep_dir}, then re-run the same "
-            "command to resume")
+__all__ = ["SweepInterrupted", "SweepOutcome", "SweepStorageError", "ray_session",
+           "repair_finished", "run_sweep"]
 
 
 @dataclass(frozen=True)
@@ -119,7 +111,7 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
             problem = store.storage_problem(err)
             if problem is None:
                 raise
-            raise SweepStorageError(_storage_line(problem, sweep_dir)) from err
+            raise SweepStorageError(storage_line(problem, sweep_dir)) from err
 
 
 def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: str | None,
@@ -140,7 +132,7 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
             n_workers = workers or n_cpus
             todo = []
             for group in spec.groups:
-                if _done_mark(sweep_dir, group).exists():
+                if done_mark(sweep_dir, group).exists():
                     print(f"[sweep] {group.key}: already finished, kept", file=stream)
                 else:
                     todo.append(group)
@@ -148,26 +140,25 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
                                         sweep_dir, monitor):
                 print(f"[sweep] {line}", file=stream, flush=True)
             if spec.race is not None:
-                answers.update(_run_races(spec, todo, sweep_dir, n_workers, monitor, verbose))
+                answers.update(run_races(spec, todo, sweep_dir, n_workers, monitor, verbose,
+                                         plan.rates or _one_rate(spec, plan)))
                 todo = []
             for group in todo:
-                done_mark = _done_mark(sweep_dir, group)
+                mark = done_mark(sweep_dir, group)
                 _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
                 finished = monitor.reconcile(group)
                 monitor.flush()
                 if finished < spec.samples(group):  # Tune returned early: Ctrl-C
-                    raise SweepInterrupted(
-                        f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
-                        "command to resume")
+                    raise SweepInterrupted(interrupted_line(sweep_dir))
                 _close_orphans(sweep_dir, group)
-                done_mark.write_text("done\n")
+                mark.write_text("done\n")
     finally:
         monitor.close()  # TensorBoard writers
     monitor.flush()
     table = monitor.table()
     best = best_aux_delays(table, window=spec.window)
     if spec.race is not None:
-        answers = read_answers(sweep_dir)
+        answers = race_files.read_answers(sweep_dir)
         best = {key: a["best"] for key, a in answers.items()}
         for a in answers.values():
             print(f"[sweep] {a['line']}", file=stream)
@@ -179,6 +170,11 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
           f"{store.journal_path(sweep_dir)}", file=stream, flush=True)
     return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0,
                         dict(monitor.trial_stats), answers)
+
+
+def _one_rate(spec: SweepSpec, plan: Plan) -> dict[str, float]:
+    """The probe's rate keyed by algorithm for a one-algorithm spec (packing reads it)."""
+    return {spec.algos[0]: plan.steps_per_s} if plan.steps_per_s else {}
 
 
 @contextlib.contextmanager
@@ -276,7 +272,8 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
             space=_search_space(spec, group), metric=METRIC, mode="max",
             sampler=_sampler(spec, group), study_name=group.key,
             storage=store.open_storage(sweep_dir), total_steps=spec.budget.total_steps)
-        for k, v in study_attrs(spec, group).items():  # optuna-dashboard shows what it is
+        # optuna-dashboard shows what the study is
+        for k, v in race_files.study_attrs(spec, group).items():
             searcher.study.set_user_attr(k, v)
         pruner = make_pruner(spec.pruner, spec.pruner_args, spec.budget)
         kind = entry(spec.pruner).kind
@@ -314,143 +311,6 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
     tuner.fit()
 
 
-# ---------------------------------------------------------------------------- the race
-def _done_mark(sweep_dir: Path, group: Group) -> Path:
-    return store.tune_root(sweep_dir) / group.key / store.DONE_MARK
-
-
-def _run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: int,
-               monitor: SweepMonitor, verbose: bool) -> dict[str, dict[str, Any]]:
-    """Race the groups side by side: replay each race on the table, train what they ask for,
-    repeat.
-
-    Each round is one Tune experiment over the pending work of every unfinished group (seed
-    block × candidate, rung to rung), so a many-group sweep (a method table) keeps every
-    worker busy; nothing waits while holding a CPU: a segment ends at its rung and the next
-    round starts from the checkpoints it left. Each race (:func:`adrl.sweep.race.run_race`)
-    reads only the results table and its own group's rows, so its decisions do not depend on
-    the other groups, the worker count or interruptions: a re-run recomputes the same
-    decisions and trains only what is missing.
-
-    Returns:
-        Per finished group key, its answer (also merged into ``race.json``).
-    """
-    from ray import tune
-
-    from adrl.sweep.race import run_race
-    from adrl.sweep.trainable import train_segment
-
-    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
-    exp_root = store.tune_root(sweep_dir) / store.RACE_ROUNDS
-    trainable = tune.with_resources(
-        tune.with_parameters(train_segment, spec=spec, sweep_dir=str(sweep_dir)),
-        dict(spec.resources))
-    failed = {g.key: store.read_failed(store.race_root(sweep_dir) / g.key) for g in groups}
-    launched: dict[str, set[Any]] = {g.key: set() for g in groups}  # the round just run
-    answers: dict[str, dict[str, Any]] = {}
-    open_groups = list(groups)
-    while open_groups:
-        pending: list[tuple[Group, Any]] = []
-        for group in list(open_groups):
-            ckpt_root = store.race_root(sweep_dir) / group.key
-            settings = spec.race_for(group)  # ε resolved from the group's score scale
-            res = run_race(settings, group.aux_delays, spec.seeds, steps,
-                           monitor.curves(group), frozenset(failed[group.key]))
-            if launched[group.key]:
-                # A segment of the round just run that is still pending did not finish and
-                # did not fail: Tune returned early (Ctrl-C). Its rung checkpoints stay.
-                if set(res.pending) & {w for w in launched[group.key]
-                                       if w.aux not in failed[group.key]}:
-                    raise SweepInterrupted(
-                        f"sweep interrupted; state saved in {sweep_dir} — re-run the same "
-                        "command to resume")
-                store.prune_checkpoints(ckpt_root)  # a round completed: older rungs are done
-            monitor.set_race_states(group, res, frozenset(failed[group.key]))
-            launched[group.key] = set()  # filled below with what this round launches
-            if not res.finished:
-                pending.extend((group, w) for w in res.pending)
-                continue
-            answers[group.key] = answer = race_answer(group, res, settings)
-            write_answer(sweep_dir, group.key, answer)
-            monitor.flush()
-            _write_race_study(sweep_dir, group, monitor.table(), res, spec)
-            store.drop_checkpoints(ckpt_root)  # decided: no segment will start again
-            _done_mark(sweep_dir, group).parent.mkdir(parents=True, exist_ok=True)
-            _done_mark(sweep_dir, group).write_text("done\n")
-            open_groups.remove(group)
-        monitor.flush()
-        if not pending:
-            break
-        pending = [(g, _from_checkpoint(sweep_dir, g, w, monitor.stream)) for g, w in pending]
-        for g, w in pending:
-            launched[g.key].add(w)
-        grid = [{"group": g.key, "aux_delay": w.aux, "block": w.block, "seeds": list(w.seeds),
-                 "start": w.start, "stop": w.stop} for g, w in pending]
-        exp_root.mkdir(parents=True, exist_ok=True)
-        name = f"round{sum(1 for _ in exp_root.glob('round*')):03d}"
-        tuner = tune.Tuner(
-            trainable, param_space={"work": tune.grid_search(grid)},
-            tune_config=tune.TuneConfig(num_samples=1, max_concurrent_trials=workers,
-                                        reuse_actors=True),
-            run_config=tune.RunConfig(
-                name=name, storage_path=str(exp_root),
-                failure_config=tune.FailureConfig(max_failures=spec.retries),
-                callbacks=[MonitorProxy(str(sweep_dir))], verbose=1 if verbose else 0))
-        grid_result = tuner.fit()
-        monitor.flush()
-        for i in range(len(grid_result)):
-            r = grid_result[i]
-            problem = store.storage_problem(r.error) if r.error is not None else None
-            if problem is not None:  # the disk, not the candidate: stop, resume later
-                raise SweepStorageError(_storage_line(problem, sweep_dir))
-        for i in range(len(grid_result)):
-            r = grid_result[i]
-            if r.error is not None:
-                work = (r.config or {})["work"]
-                failed[work["group"]].add(work["aux_delay"])
-                print(f"[sweep] {work['group']}: Δτ={work['aux_delay']} failed after "
-                      f"{spec.retries} retries ({type(r.error).__name__}); it leaves the race",
-                      file=monitor.stream)
-        for key in {g.key for g, _ in pending}:
-            store.write_failed(store.race_root(sweep_dir) / key, failed[key])
-    return answers
-
-
-def _from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) -> Any:
-    """The work itself, or, when the rung checkpoint it starts from is gone, the segment
-    that re-creates it.
-
-    A segment restores its block at ``start``; if that checkpoint was deleted (or never
-    written: a copied directory without ``race/``), the block is re-trained from its latest
-    earlier checkpoint (or from 0) up to ``start``, restoring and saving at the same rungs as
-    the first time, so the re-trained rows and the checkpoint are the same as before. The
-    next round then runs the original segment.
-    """
-    prev = checkpoint_gap(sweep_dir, group.key, work)
-    if prev is None:
-        return work
-    print(f"[sweep] {group.key}: Δτ={work.aux} seeds {list(work.seeds)}: the checkpoint at "
-          f"step {work.start} is missing; re-training steps {prev}..{work.start} to rebuild it "
-          "(same values)", file=stream, flush=True)
-    return dataclasses.replace(work, start=prev, stop=work.start)
-
-
-def checkpoint_gap(sweep_dir: Path, group_key: str, work: Any) -> int | None:
-    """None if ``work`` can start (from 0, or its rung checkpoint is there); else the step
-    of the latest earlier checkpoint of its block (0: none) to re-train from."""
-    from adrl.sweep.trainable import segment_checkpoint
-
-    if work.start == 0:
-        return None
-    root = store.race_root(sweep_dir) / group_key
-    if (segment_checkpoint(root, work.aux, work.block, work.start) / "trial.pt").exists():
-        return None
-    earlier = [int(p.parent.name[4:]) for p in
-               segment_checkpoint(root, work.aux, work.block, 0).parent.glob("step*/trial.pt")
-               if p.parent.name[4:].isdigit() and int(p.parent.name[4:]) < work.start]
-    return max(earlier, default=0)
-
-
 def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
                     monitor: SweepMonitor) -> list[str]:
     """Bring a finished group's derived files back in line with the table (on resume).
@@ -467,12 +327,12 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
     from adrl.sweep.race import run_race
 
     notes: list[str] = []
-    if journal_torn(sweep_dir):
-        kept = repair_journal(sweep_dir)
+    if race_files.journal_torn(sweep_dir):
+        kept = race_files.repair_journal(sweep_dir)
         notes.append(f"{store.journal_path(sweep_dir).name} ended in a cut record: kept "
                      f"{kept} complete line(s), the damaged file is beside it (.damaged)")
     try:
-        stored: dict[str, Any] | None = read_answers(sweep_dir)
+        stored: dict[str, Any] | None = race_files.read_answers(sweep_dir)
     except ValueError:
         path = race_path(sweep_dir)
         os.replace(path, path.with_name(path.name + ".damaged"))
@@ -493,16 +353,16 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
                        failed)
         if not res.finished:  # marked done, yet the table cannot finish its race
             notes.append(f"{group.key}: marked finished but its race is not: racing on")
-            _done_mark(sweep_dir, group).unlink(missing_ok=True)
+            done_mark(sweep_dir, group).unlink(missing_ok=True)
             continue
         monitor.set_race_states(group, res, failed)
-        answer = race_answer(group, res, settings)
+        answer = race_files.race_answer(group, res, settings)
         if stored is None or stored.get(group.key) != answer:
-            write_answer(sweep_dir, group.key, answer, base=stored or {})
-            stored = read_answers(sweep_dir)
+            race_files.write_answer(sweep_dir, group.key, answer, base=stored or {})
+            stored = race_files.read_answers(sweep_dir)
             fixed_answers.append(group.key)
-        if not race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
-            _write_race_study(sweep_dir, group, monitor.table(), res, spec)
+        if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
+            race_files.write_race_study(sweep_dir, group, monitor.table(), res, spec)
             fixed_studies.append(group.key)
     if fixed_answers and not damaged:
         notes.append(f"{race_path(sweep_dir).name}: rewrote the answer of "
@@ -512,169 +372,6 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
                      f"{', '.join(fixed_studies)} from the table")
     monitor.flush()
     return notes
-
-
-def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
-    """The JSON-able answer of a finished race (what ``race.json`` holds per group)."""
-    from adrl.sweep.race import answer_line, answer_record
-
-    label = (f"{group.env} Δ={group.delay}" + (f" p={group.noise:g}" if group.noise else "")
-             + f" {group.algo}")
-    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
-            **answer_record(res, settings), "line": answer_line(label, res, settings)}
-
-
-def read_answers(sweep_dir: Path) -> dict[str, dict[str, Any]]:
-    path = race_path(sweep_dir)
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
-def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any],
-                 base: dict[str, dict[str, Any]] | None = None) -> None:
-    """Merge one group's answer into ``race.json`` (atomically); ``base``: the answers to
-    merge into instead of the file's (when the file is damaged)."""
-    answers = dict(base) if base is not None else read_answers(sweep_dir)
-    answers[key] = answer
-    path = race_path(sweep_dir)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(answers, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
-def study_attrs(spec: SweepSpec, group: Group) -> dict[str, Any]:
-    """What a group's Optuna study carries as user attrs (optuna-dashboard shows them)."""
-    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
-            "total_steps": spec.budget.total_steps, "profile": spec.budget.profile,
-            "pruner": spec.pruner, "sweep": spec.name,
-            "env_kwargs": dict(spec.env_kwargs)}
-
-
-def _write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
-                      spec: SweepSpec) -> None:
-    """Mirror the finished race into the group's Optuna study (public API only).
-
-    One Optuna trial per (candidate, seed block): its intermediate values are the block's
-    seed means per step; COMPLETE when the block ran the whole budget, PRUNED when the race
-    stopped it earlier, FAIL for a failed candidate. Written once, from the table, when the
-    race ends (a re-run rewrites it), so the study never disagrees with the table.
-    """
-    import optuna
-    from optuna.distributions import BaseDistribution, CategoricalDistribution
-    from optuna.trial import TrialState, create_trial
-
-    storage = store.open_storage(sweep_dir)
-    with contextlib.suppress(KeyError):
-        optuna.delete_study(study_name=group.key, storage=storage)
-    study = optuna.create_study(study_name=group.key, storage=storage, direction="maximize")
-    for k, v in study_attrs(spec, group).items():
-        study.set_user_attr(k, v)
-    dist: dict[str, BaseDistribution] = {
-        "aux_delay": CategoricalDistribution(list(group.aux_delays))}
-    for t in _race_trials(group, table, res, spec):
-        state = {"COMPLETE": TrialState.COMPLETE, "PRUNED": TrialState.PRUNED,
-                 "FAIL": TrialState.FAIL}[t["state"]]
-        study.add_trial(create_trial(
-            params={"aux_delay": t["aux"]}, distributions=dist, value=t["value"], state=state,
-            intermediate_values=t["intermediate"],
-            user_attrs=t["attrs"]))
-
-
-def _race_trials(group: Group, table: pd.DataFrame, res: Any,
-                 spec: SweepSpec) -> list[dict[str, Any]]:
-    """The Optuna trials mirroring a finished race: one per (candidate, seed block) with
-    rows; COMPLETE when the block ran the whole budget, PRUNED when the race stopped it
-    earlier, FAIL for a failed candidate."""
-    from adrl.sweep.race import seed_blocks
-
-    rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
-                 & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
-    total = int(rows["total_steps"].max()) if not rows.empty else 0
-    out = []
-    for aux in group.aux_delays:
-        tid = candidate_id(aux)
-        for b, block in enumerate(seed_blocks(spec.race, spec.seeds)):
-            part = rows[(rows["tune_trial_id"] == tid) & rows["seed"].isin(block)]
-            if part.empty:
-                continue
-            means = part.groupby("step")["return_mean"].mean()
-            states = set(part["trial_state"])
-            attrs = {"tune_trial_id": tid, "block": b, "seeds": list(block),
-                     "plausible": aux in res.plausible}
-            value: float | None
-            if "FAILED" in states:
-                state, value = "FAIL", None
-            elif int(part["step"].max()) >= total and "PRUNED" not in states:
-                state, value = "COMPLETE", float(means.iloc[-1])
-            else:
-                state, value = "PRUNED", None
-            out.append({"aux": aux, "state": state, "value": value, "attrs": attrs,
-                        "intermediate": {int(k): float(v)  # type: ignore[call-overload]
-                                         for k, v in means.items()}})
-    return out
-
-
-def race_study_mirrors(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
-                       spec: SweepSpec) -> bool:
-    """Whether a finished race's Optuna study holds exactly the trials the table implies."""
-    import optuna
-
-    try:
-        study = optuna.load_study(study_name=group.key, storage=store.open_storage(sweep_dir))
-    except KeyError:
-        return False
-
-    def key(aux: Any, state: str, value: Any, attrs: dict[str, Any],
-            inter: dict[int, float]) -> str:
-        return json.dumps([aux, state, value, attrs, sorted(inter.items())], sort_keys=True,
-                          default=str)
-
-    want = sorted(key(t["aux"], t["state"], t["value"], t["attrs"], t["intermediate"])
-                  for t in _race_trials(group, table, res, spec))
-    have = sorted(key(t.params.get("aux_delay"), t.state.name, t.value, dict(t.user_attrs),
-                      {int(k): float(v) for k, v in t.intermediate_values.items()})
-                  for t in study.get_trials(deepcopy=False))
-    return want == have
-
-
-def journal_torn(sweep_dir: Path) -> bool:
-    """Whether the Optuna journal ends in an incomplete or unreadable record."""
-    path = store.journal_path(sweep_dir)
-    if not path.exists() or path.stat().st_size == 0:
-        return False
-    return _journal_prefix(path.read_bytes()) < path.stat().st_size
-
-
-def _journal_prefix(data: bytes) -> int:
-    """Bytes of the longest prefix of complete, parseable journal lines."""
-    end = 0
-    for line in data.splitlines(keepends=True):
-        if not line.endswith(b"\n"):
-            break
-        try:
-            json.loads(line)
-        except ValueError:
-            break
-        end += len(line)
-    return end
-
-
-def repair_journal(sweep_dir: Path) -> int:
-    """Cut the journal after its last complete record (Optuna skips a cut last line, but the
-    next append would be glued to it); the damaged file is kept as ``.damaged``.
-
-    Returns:
-        How many complete lines were kept.
-    """
-    import shutil
-
-    path = store.journal_path(sweep_dir)
-    data = path.read_bytes()
-    end = _journal_prefix(data)
-    shutil.copyfile(path, path.with_name(path.name + ".damaged"))
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data[:end])
-    os.replace(tmp, path)
-    return data[:end].count(b"\n")
 
 
 def _close_orphans(sweep_dir: Path, group: Group) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import shutil
 import signal
 import subprocess
@@ -112,7 +113,9 @@ def test_killed_race_resumes_to_the_uninterrupted_table(tmp_path, family):
         assert rc == 0 and race_path(ref_dir).exists(), ref_log
         ref = read_table(ref_dir)
         ref_answers = _answers(ref_dir)
-        rounds = list((ref_dir / "tune").glob("*/round*"))
+        # the group's rounds, as the driver logs them ("<group>: round 2 — 4 segment(s)")
+        rounds = [int(n) for n in re.findall(r": round (\d+) — ", ref_log)]
+        assert rounds and rounds == list(range(1, len(rounds) + 1)), ref_log
         assert len(rounds) >= 2, (rounds, ref_answers)
         if family != "dqn":  # block 1 was raced too: 3 rounds
             assert len(rounds) == 3 and set(ref["seed"]) == {0, 1, 2, 3}, ref_answers

@@ -139,3 +139,43 @@ def test_two_node_cluster_by_address_survives_losing_the_worker_node(tmp_path):
     check_storage_agrees_with_table(out, table, spec.groups[0].key)
     assert outcome.best
 
+
+
+@pytest.mark.slow
+def test_two_group_race_on_a_two_node_cluster_equals_one_worker(tmp_path):
+    # Per-group rounds on a cluster reached by address: a lone a-ql candidate (one round,
+    # straight to the end) and an AD-QL race over Δτ (rung to rung, several rounds) share
+    # the workers; the groups' rounds interleave, and the table is the 1-worker one value
+    # for value.
+    from ray.cluster_utils import Cluster
+
+    from adrl.sweep.runner import run_sweep
+    from adrl.sweep.spec import parse_spec
+
+    raw = {k: v for k, v in SPEC.items() if k != "algo"}
+    spec = parse_spec({**raw, "name": "cluster-race", "algos": ["a-ql", "ad-ql"],
+                       "aux_delays": [0, 2, 3],
+                       "profiles": {"smoke": {"total_steps": 2000, "eval_interval": 250,
+                                              "eval_episodes": 1, "seeds": 4}},
+                       "pruner": {"type": "race", "rungs": [0.5, 1.0], "confidence": 0.6,
+                                  "seeds_min": 2, "seeds_step": 2, "epsilon": 0.0}})
+    cluster = Cluster(initialize_head=True, head_node_args={
+        "num_cpus": 1, "include_dashboard": False})
+    cluster.add_node(num_cpus=1)
+    log = io.StringIO()
+    try:
+        on_cluster = run_sweep(spec, tmp_path / "cluster", address=cluster.address,
+                               probe=False, stream=log)
+    finally:
+        cluster.shutdown()
+    alone = run_sweep(spec, tmp_path / "one", workers=1, probe=False, stream=io.StringIO())
+    not_values = ["wall_s", "git_commit"]
+    pd.testing.assert_frame_equal(read_table(tmp_path / "cluster").drop(columns=not_values),
+                                  read_table(tmp_path / "one").drop(columns=not_values))
+    assert on_cluster.answers == alone.answers and len(on_cluster.answers) == 2
+    lone, raced = (g.key for g in spec.groups)
+    lines = log.getvalue().splitlines()
+    decided = [i for i, line in enumerate(lines) if f"{lone}: decided after 1 round" in line]
+    later = [i for i, line in enumerate(lines) if f"{raced}: round " in line]
+    # the lone candidate's group is done while the race still has rounds to run
+    assert decided and len(later) >= 2 and decided[0] < later[-1], log.getvalue()
