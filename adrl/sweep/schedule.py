@@ -541,5 +541,5 @@ def plan_lines(spec: SweepSpec, workers: int, probed: Mapping[str, float] | None
 
 
 def _hms(seconds: float) -> str:
-    s = int(round(seconds))
+    s = round(seconds)
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
