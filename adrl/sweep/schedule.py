@@ -1,6 +1,7 @@
 """How long a sweep takes on N workers, and how busy it keeps them (pure; no Ray).
 
-Three pieces, each a plain function of its inputs:
+Three pieces, each a plain function of its inputs (plus the rates they are fed where no
+probe ran, :func:`reference_rate`, and the plan's lines, :func:`plan_lines`):
 
 - **A segment cost model** (:func:`segment_seconds`): a segment (a candidate's seed block
   trained from one env step to another) takes ``(stop − start) × len(seeds) / rate`` seconds,
@@ -33,6 +34,7 @@ them apart), evaluation time, and Optuna pruning (a pruned trial is charged its 
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import zlib
@@ -205,11 +207,12 @@ def longest_first(items: Sequence[T], cost: Callable[[T], float]) -> list[T]:
 
 
 # ---------------------------------------------------------------------------- curves
-CurveSource = Callable[[Group], Curves]
+# A group's full returns (what a sweep would measure if it trained everything).
+CurveSource = Callable[[SweepSpec, Group], Curves]
 
 
 def synthetic(seed: int = 0, gap: float = 6.0, seed_sd: float = 3.0, pair_sd: float = 2.0,
-              eval_sd: float = 0.5) -> Callable[[SweepSpec, Group], Curves]:
+              eval_sd: float = 0.5) -> CurveSource:
     """Synthetic full grids, deterministic from ``seed`` and the group's key.
 
     In units of the group's ε (1 where ε = 0): one candidate is best, every other trails it by
@@ -242,7 +245,7 @@ def synthetic(seed: int = 0, gap: float = 6.0, seed_sd: float = 3.0, pair_sd: fl
     return make
 
 
-def table_curves(table: Any) -> Callable[[SweepSpec, Group], Curves]:
+def table_curves(table: Any) -> CurveSource:
     """Stored curves from a results table (``adrl.results`` schema, or a fixture's
     ``aux_delay, seed, step, return_mean``): a group's rows when the table has the group
     columns (env, delay, noise, algo), else every row for every group. A missing Δτ (NaN) is
@@ -396,7 +399,7 @@ class _GroupState:
 
 
 def simulate(spec: SweepSpec, rates: Rates, workers: int, scheduler: str = "per-group",
-             curves: Callable[[SweepSpec, Group], Curves] | None = None) -> Simulation:
+             curves: CurveSource | None = None) -> Simulation:
     """Replay a sweep's scheduling on ``workers`` workers (module doc).
 
     Args:
@@ -443,8 +446,7 @@ def list_schedule(jobs: Sequence[Job], workers: int, t0: float = 0.0) -> list[Jo
 
 
 def _at(job: Job, began: float) -> Job:
-    return Job(job.group, job.round, job.aux, job.block, job.seeds, job.start, job.stop,
-               job.seconds, began, began + job.seconds)
+    return dataclasses.replace(job, began=began, ended=began + job.seconds)
 
 
 def _barrier(states: list[_GroupState], workers: int, race: bool) -> list[Job]:
