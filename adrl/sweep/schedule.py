@@ -527,7 +527,7 @@ def plan_lines(spec: SweepSpec, workers: int, probed: Mapping[str, float] | None
     rates = model_rates(spec, probed)
     missing = sorted({g.algo for g in spec.groups if (g.algo, g.env, g.delay) not in rates})
     if missing:
-        return [f"[sweep]   not simulated: no probe and no reference rate for "
+        return [f"[sweep]   not simulated: no probe rate and no reference rate for "
                 f"{', '.join(missing)} (drop --no-probe)"]
     sims = {s: simulate(spec, rates, workers, s) for s in SCHEDULERS}
     bar, new = sims["barrier"], sims["per-group"]

@@ -255,7 +255,7 @@ def test_plan_lines_compare_both_schedulers_in_three_lines():
     assert "today (one barrier per round)" in lines[1] and "per-group" in lines[1]
     assert "critical path" in lines[2] and "bound" in lines[2]
     assert S.plan_lines(spec, 3, None) == [
-        "[sweep]   not simulated: no probe and no reference rate for a-ql, ad-ql "
+        "[sweep]   not simulated: no probe rate and no reference rate for a-ql, ad-ql "
         "(drop --no-probe)"]
 
 
