@@ -192,6 +192,27 @@ def model_rates(spec: SweepSpec, probed: Mapping[str, float] | None = None
     return out
 
 
+def segment_cost(spec: SweepSpec, rates: Rates | None = None
+                 ) -> Callable[[tuple[Group, Segment]], float]:
+    """The cost :func:`longest_first` needs for a runner's ``(group, work)`` pairs.
+
+    Seconds at ``rates`` (e.g. :func:`model_rates` of the plan's probe) when every group of
+    the spec has a rate; otherwise seed-steps, ``(stop − start) × len(seeds)``, for all of
+    them (one unit for all, so the order never mixes seconds with steps).
+    """
+    def has_rate(g: Group) -> bool:
+        try:
+            rate_for(rates or {}, g.algo, g.env, g.delay)
+        except (KeyError, ValueError):
+            return False
+        return True
+
+    if rates and all(has_rate(g) for g in spec.groups):
+        known = rates
+        return lambda gw: segment_seconds(gw[1], gw[0].algo, gw[0].env, known, gw[0].delay)
+    return lambda gw: float((gw[1].stop - gw[1].start) * len(gw[1].seeds))
+
+
 # ---------------------------------------------------------------------------- packing
 def longest_first(items: Sequence[T], cost: Callable[[T], float]) -> list[T]:
     """``items`` longest first by ``cost``; equal costs keep their order in ``items``.

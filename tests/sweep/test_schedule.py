@@ -90,6 +90,19 @@ def test_the_width_law_passes_through_its_two_measured_rates():
     assert S.reference_rate("ad-ql", "toy-tradeoff", 5) is None
 
 
+def test_segment_cost_orders_runner_pairs_in_seconds_or_else_in_seed_steps():
+    spec = two_group_spec()
+    ad, a = spec.groups
+    pairs = [(ad, Work(0, 0, (0, 1, 2), 0, 500)), (a, Work(None, 0, (0, 1, 2), 0, 1000))]
+    secs = S.segment_cost(spec, TWO_RATES)
+    assert [secs(p) for p in pairs] == [1.0, 1.5]
+    # A rate missing for one group: seed-steps for every pair (one unit), never a KeyError.
+    steps = S.segment_cost(spec, {"ad-ql": 1500.0})
+    assert [steps(p) for p in pairs] == [1500.0, 3000.0] == [S.segment_cost(spec)(p)
+                                                            for p in pairs]
+    assert S.longest_first(pairs, secs) == pairs[::-1]
+
+
 # ---------------------------------------------------------------------------- packing
 def test_longest_first_orders_by_cost_and_keeps_spec_order_on_ties():
     items = [("a", 2.0), ("b", 3.0), ("c", 2.0), ("d", 1.0), ("e", 3.0)]
