@@ -20,7 +20,7 @@ and "this segment ended" events, which the Tune searcher forwards (and tests for
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -31,7 +31,7 @@ from adrl.sweep.monitor import MonitorProxy, SweepMonitor
 from adrl.sweep.spec import Group, SweepSpec
 
 __all__ = ["RaceFeeder", "RaceRounds", "SweepInterrupted", "SweepStorageError",
-           "checkpoint_gap", "done_mark", "run_races", "segment_cost", "storage_line"]
+           "checkpoint_gap", "done_mark", "run_races", "storage_line"]
 
 
 class SweepInterrupted(RuntimeError):
@@ -60,15 +60,6 @@ def done_mark(sweep_dir: Path, group: Group) -> Path:
     return store.tune_root(sweep_dir) / group.key / store.DONE_MARK
 
 
-def segment_cost(group: Group, work: Any, rates: Mapping[str, float]) -> float:
-    """Seconds a segment should take on one worker: its env steps over its seeds, at the
-    probe's rate for the group's algorithm (env steps per second summed over a block's
-    seeds); without a rate, its env steps (the order is then by size alone)."""
-    steps = (work.stop - work.start) * len(work.seeds)
-    rate = rates.get(group.algo)
-    return steps / rate if rate and rate > 0 else float(steps)
-
-
 @dataclass
 class _Group:
     """One group's place in the race (driver state of this invocation only)."""
@@ -91,17 +82,20 @@ class RaceRounds:
         groups: the unfinished groups, in spec order.
         sweep_dir: the sweep directory (rung checkpoints, answers, failures, done marks).
         monitor: the live monitor (its table is what each race is replayed on).
-        rates: the probe's env steps/s per algorithm (packing only; may be empty).
+        cost: a ``(group, work)`` segment's expected seconds, for packing only
+            (:func:`adrl.sweep.schedule.segment_cost`; default: its seed-steps).
     """
 
     def __init__(self, spec: SweepSpec, groups: list[Group], sweep_dir: Path,
-                 monitor: SweepMonitor, rates: Mapping[str, float] | None = None):
+                 monitor: SweepMonitor, cost: Callable[[tuple[Group, Any]], float] | None = None):
+        from adrl.sweep.schedule import segment_cost
+
         self.spec, self.sweep_dir, self.monitor = spec, sweep_dir, monitor
-        self.rates = dict(rates or {})
+        self.cost = cost or segment_cost(spec)
         self.steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
         self.groups = {g.key: _Group(g, i, store.read_failed(self._root(g)))
                        for i, g in enumerate(groups)}
-        self.ready: list[tuple[float, int, int, str, Any]] = []  # (−cost, order, i, key, w)
+        self.ready: list[tuple[int, int, Group, Any]] = []  # (group order, i, group, work)
         self.live: dict[str, tuple[str, Any]] = {}  # trial id → (group key, work)
         self.due: list[str] = [k for k in self.groups]  # groups to replay the race of
         self.answers: dict[str, dict[str, Any]] = {}
@@ -122,7 +116,8 @@ class RaceRounds:
         self._advance_due()
         if not self.ready:
             return None
-        _, _, _, key, work = self.ready.pop(0)
+        _, _, group, work = self.ready.pop(0)
+        key = group.key
         self.live[trial_id] = (key, work)
         return {"work": {"group": key, "aux_delay": work.aux, "block": work.block,
                          "seeds": list(work.seeds), "start": work.start, "stop": work.stop}}
@@ -171,10 +166,7 @@ class RaceRounds:
                      for w in res.pending]
             st.launched, st.running = set(works), len(works)
             st.rounds += 1
-            for i, w in enumerate(works):
-                self.ready.append((-segment_cost(group, w, self.rates), st.order, i,
-                                   group.key, w))
-            self.ready.sort(key=lambda item: item[:3])  # longest first; ties: spec order
+            self._queue([(st.order, i, group, w) for i, w in enumerate(works)])
             print(f"[sweep] {group.key}: round {st.rounds} — {len(works)} segment(s)",
                   file=self.stream, flush=True)
             return
@@ -189,6 +181,14 @@ class RaceRounds:
         st.finished = True
         print(f"[sweep] {group.key}: decided after {st.rounds} round(s) in this run",
               file=self.stream, flush=True)
+
+    def _queue(self, items: list[tuple[int, int, Group, Any]]) -> None:
+        """Add ready segments; the queue is kept longest first, ties in spec order (group,
+        then the race's order of its pending work), whenever they became ready."""
+        from adrl.sweep.schedule import longest_first
+
+        ready = sorted(self.ready + items, key=lambda item: item[:2])
+        self.ready = longest_first(ready, lambda item: self.cost((item[2], item[3])))
 
     def record_failures(self, failures: list[tuple[str, Any, str]]) -> None:
         """After an experiment: candidates whose segment failed for good (group key, Δτ,
@@ -267,9 +267,11 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
     """
     from ray import tune
 
+    from adrl.sweep.schedule import model_rates, segment_cost
     from adrl.sweep.trainable import train_segment
 
-    rounds = RaceRounds(spec, groups, sweep_dir, monitor, rates)
+    rounds = RaceRounds(spec, groups, sweep_dir, monitor,
+                        segment_cost(spec, model_rates(spec, rates)))
     exp_root = store.tune_root(sweep_dir) / store.RACE_ROUNDS
     trainable = tune.with_resources(
         tune.with_parameters(train_segment, spec=spec, sweep_dir=str(sweep_dir)),

@@ -16,7 +16,8 @@ import pytest
 
 from adrl.sweep import answers
 from adrl.sweep.race import Work
-from adrl.sweep.rounds import RaceRounds, segment_cost
+from adrl.sweep.rounds import RaceRounds
+from adrl.sweep.schedule import segment_cost
 from adrl.sweep.spec import parse_spec
 from adrl.sweep.trainable import segment_checkpoint
 
@@ -158,11 +159,12 @@ def test_ready_segments_go_longest_first_ties_in_spec_order(tmp_path, no_study):
     raw = {k: v for k, v in RAW.items() if k != "algo"}
     spec = parse_spec({**raw, "algos": ["ad-ql", "a-ql"]})
     rates = {"ad-ql": 1000.0, "a-ql": 100.0}  # a-ql 10x slower per env step
-    rr = RaceRounds(spec, list(spec.groups), tmp_path, FakeMonitor(), rates)  # type: ignore
+    cost = segment_cost(spec, rates)
+    rr = RaceRounds(spec, list(spec.groups), tmp_path, FakeMonitor(), cost)  # type: ignore
     order = []
     while (cfg := rr.next_segment(f"t{len(order)}")) is not None:
         order.append((cfg["work"]["group"], cfg["work"]["aux_delay"], cfg["work"]["stop"]))
-    costs = [segment_cost(spec.group(g), Work(a, 0, (0, 1), 0, s), rates) for g, a, s in order]
+    costs = [cost((spec.group(g), Work(a, 0, (0, 1), 0, s))) for g, a, s in order]
     assert costs == sorted(costs, reverse=True)
     # a lone a-ql candidate trains straight to the end, 10x slower: it goes first
     assert order[0][1] is None and order[0][2] == 400
