@@ -166,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--pruner-arg", action="append", default=[], metavar="KEY=VALUE",
                     help="one argument of the pruner, over the spec's (repeatable), e.g. "
                     "epsilon=2 or rungs=[0.5,1.0]")
+    sw.add_argument("--confirm-seeds", type=int, default=None, metavar="N",
+                    help="after the race, re-train Δτ_best and Δτ=0 on N fresh seeds and "
+                    "report the out-of-sample gain next to the in-race one (spec key "
+                    "confirm_seeds)")
     sw.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
                     help="env constructor argument for every trial, e.g. q=0.3 (repeatable)")
     sw.add_argument("--behavior", choices=("paper", "delayed"), default=None,

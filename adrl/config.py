@@ -247,7 +247,7 @@ class TrialConfig:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
         out["hparams"] = dataclasses.asdict(self.hparams)
         if ALGOS[self.algo].options:  # a variant records what makes it one (provenance)
-            out["options"] = dataclasses.asdict(self.options)
+            out["options"] = self._registry_options()
         if not self.env_kwargs:  # absent, as in configs written before the field existed
             del out["env_kwargs"]
         else:
@@ -270,11 +270,16 @@ class TrialConfig:
         if unknown:
             raise ConfigError(f"config key {unknown[0]!r} is not a TrialConfig field")
         config = cls(**data)
-        current = None if config.options is None else dataclasses.asdict(config.options)
+        current = config._registry_options() if ALGOS[config.algo].options else None
         if recorded is not None and recorded != current:
             raise ConfigError(f"config options {recorded} are not algo={config.algo}'s "
                               f"registry options {current}")
         return config
+
+    def _registry_options(self) -> dict[str, Any]:
+        """The option fields the registry entry sets, with their values: only those, so a field
+        added to the module's ``Options`` later leaves every recorded variant's identity as is."""
+        return {k: getattr(self.options, k) for k in ALGOS[self.algo].options}
 
     def replace(self, **changes: Any) -> TrialConfig:
         """A copy with some fields changed (validated again, hparams kept unless given)."""

@@ -18,7 +18,9 @@ holds exactly the log's rows. One row per evaluation of a trial (long format):
     return_std    float64   std of evaluation returns (ddof=0)
     return_count  int64     evaluation episodes
     total_steps   int64     the trial's budget (never mix budgets in one comparison)
-    trial_state   string    RUNNING | COMPLETE | PRUNED | FAILED (the trial's latest state)
+    trial_state   string    RUNNING | COMPLETE | PRUNED | FAILED (the trial's latest state) |
+                            CONFIRM (a fresh seed trained after the race to confirm its answer:
+                            never part of the race's or the report's comparisons)
     wall_s        float64   seconds since the trial started
     hparams       string    JSON of the resolved hyper-parameters
     adrl_version  string    provenance
@@ -57,7 +59,7 @@ import pandas as pd
 RESULTS_FILE = "results.parquet"
 # The sweep's Optuna JournalStorage (one study per group); optuna-dashboard reads it.
 JOURNAL_FILE = "optuna.journal"
-TRIAL_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAILED")
+TRIAL_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAILED", "CONFIRM")
 GROUP_KEYS = ("env", "delay", "noise", "algo")
 
 OPTIONAL_COLUMNS: dict[str, str] = {"tune_trial_id": "string", "env_kwargs": "string",

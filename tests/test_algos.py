@@ -108,3 +108,24 @@ def test_an_unknown_family_is_refused_when_the_registry_is_built():
 
     with pytest.raises(ValueError, match="family='dqm' must be one of"):
         AlgoSpec("x", "adrl.agents.a_dqn", frozenset({"discrete"}), "dqm")
+
+
+def test_a_field_added_to_options_later_keeps_every_recorded_variant(monkeypatch):
+    # A contributor adds a field to a_dqn.Options for a new variant: a-ddqn's record (and so
+    # its resumes and checkpoints, which compare records) must not change.
+    import dataclasses
+
+    from adrl.agents import a_dqn
+    from adrl.config import TrialConfig
+
+    @dataclasses.dataclass(frozen=True)
+    class Wider(a_dqn.Options):
+        loss: str = "mse"
+
+    old = TrialConfig(algo="a-ddqn", env="CartPole-v1", delay=2, seed=0,
+                      total_steps=20_000).to_dict()
+    monkeypatch.setattr(a_dqn, "Options", Wider)
+    config = TrialConfig(algo="a-ddqn", env="CartPole-v1", delay=2, seed=0, total_steps=20_000)
+    assert isinstance(config.options, Wider) and config.options.loss == "mse"
+    assert config.to_dict()["options"] == old["options"] == {"target": "double"}
+    assert TrialConfig.from_dict(old).options == config.options

@@ -148,6 +148,16 @@ def answer_card(ans: dict[str, Any]) -> tuple[str, list[str]]:
                 text += ("; no number of seeds would separate them" if need is None
                          else f"; about {need} paired seeds in all would close it")
             lines.append(text)
+    conf = ans.get("confirm")
+    if conf:  # the winner's curse, measured on seeds the race never saw
+        lo = "−∞" if conf.get("lo") is None else f"{conf['lo']:.4g}"
+        hi = "∞" if conf.get("hi") is None else f"{conf['hi']:.4g}"
+        text = (f"confirmed on {len(conf['seeds'])} fresh seeds: Δτ={fmt(conf['best'])} "
+                f"beats Δτ={fmt(conf['reference'])} by {conf['gain']:.4g} [{lo}, {hi}]")
+        if conf.get("in_race_gain") is not None:
+            text += (f" (in the race: {conf['in_race_gain']:.4g} on {conf['in_race_seeds']} "
+                     "seeds)")
+        lines.append(text)
     return head, lines
 
 

@@ -21,8 +21,8 @@ from adrl.sweep import store
 from adrl.sweep.spec import Group, SweepSpec
 from adrl.sweep.trainable import candidate_id
 
-__all__ = ["journal_torn", "race_answer", "race_study_mirrors", "race_trials", "read_answers",
-           "repair_journal", "study_attrs", "write_answer", "write_race_study"]
+__all__ = ["group_answer", "journal_torn", "race_answer", "race_study_mirrors", "race_trials",
+           "read_answers", "repair_journal", "study_attrs", "write_answer", "write_race_study"]
 
 
 def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
@@ -33,6 +33,25 @@ def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
              + f" {group.algo}")
     return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
             **answer_record(res, settings), "line": answer_line(label, res, settings)}
+
+
+def group_answer(spec: SweepSpec, group: Group, res: Any, curves: Any) -> dict[str, Any] | None:
+    """A finished group's whole answer: the race's, plus its confirmation on fresh seeds when
+    the spec asks for one (``confirm``); None while confirmation rows are still missing."""
+    from adrl.results import eval_steps
+    from adrl.sweep.confirm import confirm_summary, confirm_work
+
+    settings = spec.race_for(group)
+    answer = race_answer(group, res, settings)
+    fresh = spec.confirm_seed_ids
+    if not fresh:
+        return answer
+    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+    if confirm_work(res, fresh, settings.seeds_min, steps, curves):
+        return None
+    answer["confirm"] = confirm_summary(res, settings, fresh, steps, curves,
+                                        answer.get("evidence", {}))
+    return answer
 
 
 def read_answers(sweep_dir: Path) -> dict[str, dict[str, Any]]:

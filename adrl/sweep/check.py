@@ -274,7 +274,7 @@ def gather(sweep_dir: Path) -> Facts:
         g.race_finished = res.finished
         if done and res.finished:
             monitor.set_race_states(group, res, failed)
-            want = race_files.race_answer(group, res, settings)
+            want = race_files.group_answer(spec, group, res, monitor.curves(group))
             g.answer = ("missing" if group.key not in answers
                         else "ok" if answers[group.key] == want else "stale")
             if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):

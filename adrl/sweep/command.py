@@ -77,6 +77,7 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
         "train_delay": getattr(args, "train_delay", None),
         "eval_delay": getattr(args, "eval_delay", None),
         "action_encoding": getattr(args, "action_encoding", None),
+        "confirm_seeds": getattr(args, "confirm_seeds", None),
     }
     pruner_args = parse_pruner_args(getattr(args, "pruner_arg", None) or [])
     if args.pruner or pruner_args:  # merged over the spec's pruner (spec.merge_pruner)

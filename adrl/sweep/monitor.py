@@ -309,9 +309,12 @@ class SweepMonitor:
                     state = "RUNNING"
                 for seed in block:
                     state_of[(candidate_id(aux), seed)] = state
+        fresh = set(self.spec.confirm_seed_ids)  # never raced: their own state
         for (gk, tid, seed, _), row in self.rows.items():
             if gk == group.key and (tid, seed) in state_of:
                 row["trial_state"] = state_of[(tid, seed)]
+            elif gk == group.key and seed in fresh:
+                row["trial_state"] = "CONFIRM"
         self._races[group.key] = (group, res)
 
     def on_end(self, trial: Any, failed: bool) -> None:

@@ -147,30 +147,38 @@ class RaceRounds:
 
     def _advance(self, st: _Group) -> None:
         """Replay one group's race on the table: queue its next round, or write its answer."""
+        from adrl.sweep.confirm import confirm_work
         from adrl.sweep.race import run_race
 
         group, spec = st.group, self.spec
         settings = spec.race_for(group)  # ε resolved from the group's score scale
         res = run_race(settings, group.aux_delays, spec.seeds, self.steps,
                        self.monitor.curves(group), frozenset(st.failed))
+        curves = self.monitor.curves(group)
+        # After the race, its answer's confirmation on fresh seeds (spec confirm_seeds).
+        confirm = (confirm_work(res, spec.confirm_seed_ids, settings.seeds_min, self.steps,
+                                curves) if res.finished else ())
         if st.launched:
             # Every segment of the round just run ended without an error, so none of them
             # can still be pending; if one is, its rows never arrived (Tune stopped early).
-            if set(res.pending) & {w for w in st.launched if w.aux not in st.failed}:
+            if {*res.pending, *confirm} & {w for w in st.launched if w.aux not in st.failed}:
                 raise SweepInterrupted(interrupted_line(self.sweep_dir))
             store.prune_checkpoints(self._root(group))  # a round completed: older rungs done
         self.monitor.set_race_states(group, res, frozenset(st.failed))
         st.launched = set()
-        if not res.finished:
+        if not res.finished or confirm:
             works = [from_checkpoint(self.sweep_dir, group, w, self.stream)
-                     for w in res.pending]
+                     for w in res.pending] or list(confirm)
             st.launched, st.running = set(works), len(works)
             st.rounds += 1
             self._queue([(st.order, i, group, w) for i, w in enumerate(works)])
-            print(f"[sweep] {group.key}: round {st.rounds} — {len(works)} segment(s)",
+            what = "confirmation on fresh seeds" if res.finished else f"round {st.rounds}"
+            print(f"[sweep] {group.key}: {what} — {len(works)} segment(s)",
                   file=self.stream, flush=True)
             return
-        self.answers[group.key] = answer = answers.race_answer(group, res, settings)
+        answer = answers.group_answer(spec, group, res, curves)
+        assert answer is not None  # no confirmation segment is missing
+        self.answers[group.key] = answer
         answers.write_answer(self.sweep_dir, group.key, answer)
         self.monitor.flush()
         answers.write_race_study(self.sweep_dir, group, self.monitor.table(), res, spec)

@@ -351,12 +351,13 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
         settings = spec.race_for(group)
         res = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
                        failed)
-        if not res.finished:  # marked done, yet the table cannot finish its race
+        answer = (race_files.group_answer(spec, group, res, monitor.curves(group))
+                  if res.finished else None)
+        if answer is None:  # marked done, yet the table cannot finish its race (or confirm)
             notes.append(f"{group.key}: marked finished but its race is not: racing on")
             done_mark(sweep_dir, group).unlink(missing_ok=True)
             continue
         monitor.set_race_states(group, res, failed)
-        answer = race_files.race_answer(group, res, settings)
         if stored is None or stored.get(group.key) != answer:
             race_files.write_answer(sweep_dir, group.key, answer, base=stored or {})
             stored = race_files.read_answers(sweep_dir)

@@ -30,6 +30,8 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
                               # | threshold | asha | none (all but race and none depend on
                               # timing: which peers happened to report first)
     retries: 2                # re-runs of a crashed / diverged trial before it is FAILED
+    confirm_seeds: 0          # after the race: Δτ_best and Δτ=0 on this many fresh seeds
+                              # (the winner's curse, measured; adrl.sweep.confirm)
 
 Several algorithms (a method-comparison table, e.g. ``sweeps/mujoco-table1.yaml``) replace
 ``algo`` with ``algos``; each gets its own groups::
@@ -76,7 +78,7 @@ _TOP_KEYS = {
     "name", "algo", "envs", "delays", "noises", "aux_delays", "seeds", "profile", "profiles",
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
     "checkpoint_every", "description", "score", "env_kwargs", "train_delay", "eval_delay",
-    "device", "resources", "action_encoding", "algos", "algo_hparams",
+    "device", "resources", "action_encoding", "algos", "algo_hparams", "confirm_seeds",
 }
 _REQUIRED = ("envs", "delays")
 
@@ -156,6 +158,8 @@ class SweepSpec:
             the worker that runs the trial).
         resources: what one trial (a candidate's seed block) asks Ray for, e.g.
             ``{"cpu": 1, "gpu": 0.25}`` packs four trials on a GPU.
+        confirm_seeds: with the race, fresh seeds (:attr:`confirm_seed_ids`) on which each
+            group's answer and its reference are re-trained after the race (0: none).
     """
 
     name: str
@@ -181,6 +185,13 @@ class SweepSpec:
     action_encoding: str = "onehot"
     device: str = "cpu"
     resources: Mapping[str, float] = field(default_factory=lambda: {"cpu": 1.0})
+    confirm_seeds: int = 0
+
+    @property
+    def confirm_seed_ids(self) -> tuple[int, ...]:
+        """The confirmation seeds: the ids right after the spec's largest seed, never raced."""
+        first = max(self.seeds) + 1
+        return tuple(range(first, first + self.confirm_seeds))
 
     @property
     def window(self) -> int:
@@ -263,6 +274,8 @@ class SweepSpec:
             out.pop("action_encoding")
         if not out["algo_hparams"]:  # likewise
             out.pop("algo_hparams")
+        if not out["confirm_seeds"]:  # likewise
+            out.pop("confirm_seeds")
         return json.loads(json.dumps(out, default=str))
 
 
@@ -448,7 +461,11 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         action_encoding=str(data.get("action_encoding", "onehot")),
         device=_device(data.get("device", "cpu")),
         resources=_resources(data.get("resources")),
+        confirm_seeds=_int("confirm_seeds", data.get("confirm_seeds", 0), 0),
     )
+    if spec.confirm_seeds and race is None:
+        raise ConfigError(f"spec key 'confirm_seeds'={spec.confirm_seeds} confirms a race's "
+                          f"answer: it needs pruner: race (this spec's pruner is {pruner})")
     check_trials(spec)
     from adrl.sweep.pruners import make_pruner
 

@@ -193,3 +193,48 @@ def test_a_failed_segment_holds_only_its_group_until_it_is_recorded(tmp_path, no
     assert rr.groups[short.key].failed == {0} and not rr.groups[short.key].stalled
     assert "Δτ=0 failed after 2 retries (DivergenceError)" in fake.stream.getvalue()
     assert (tmp_path / "race" / short.key / "failed.json").exists()
+
+
+def test_confirmation_runs_after_the_race_on_fresh_seeds_and_joins_the_answer(tmp_path,
+                                                                             no_study):
+    raw = {**RAW, "confirm_seeds": 2}
+    spec = parse_spec(raw)
+    assert spec.confirm_seed_ids == (4, 5)
+    fake = FakeMonitor()
+    rr = RaceRounds(spec, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
+    live: dict[str, dict[str, Any]] = {}
+    handed: list[dict[str, Any]] = []
+    n = 0
+    while True:
+        while (cfg := rr.next_segment(f"t{n}")) is not None:
+            live[f"t{n}"] = cfg
+            handed.append(cfg["work"])
+            n += 1
+        if not live:
+            break
+        _end(rr, fake, tmp_path, next(iter(live)), live)
+    fresh = [w for w in handed if set(w["seeds"]) & {4, 5}]
+    # per group: the answer and Δτ=0 on seeds 4, 5, one whole-budget block each, after the race
+    key = spec.groups[1].key
+    assert sorted((w["aux_delay"], w["start"], w["stop"]) for w in fresh
+                  if w["group"] == key) == [(0, 0, 400), (1, 0, 400)]
+    assert all(w["seeds"] == [4, 5] and w["block"] >= 1000 for w in fresh)
+    conf = rr.answers[key]["confirm"]
+    assert conf["best"] == 1 and conf["reference"] == 0 and conf["seeds"] == [4, 5]
+    # _return: Δτ=1 − Δτ=0 = 20 plus the seed pattern (the same for both): gain exactly 20
+    assert conf["gain"] == pytest.approx(20.0)
+    assert "confirmation on fresh seeds — 2 segment(s)" in fake.stream.getvalue()
+    # the race itself is the one without confirmation
+    plain, _, _ = _drive(tmp_path / "plain", 1, no_study)
+    assert {k: v for k, v in rr.answers[key].items() if k != "confirm"} == plain.answers[key]
+
+
+def test_confirm_seeds_needs_the_race():
+    from adrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"'confirm_seeds'=3 .* needs pruner: race"):
+        parse_spec({**RAW, "confirm_seeds": 3, "pruner": "median"})
+    with pytest.raises(ConfigError, match="confirm_seeds"):
+        parse_spec({**RAW, "confirm_seeds": -1})
+    assert "confirm_seeds" not in parse_spec(RAW).identity()  # old sweeps keep their identity
+    assert parse_spec({**RAW, "confirm_seeds": 2}).identity()["confirm_seeds"] == 2

@@ -177,9 +177,10 @@ def test_groups_racing_side_by_side_give_the_same_table_on_one_and_two_workers(r
                                                                              tmp_path):
     # Two groups whose candidates share ids (dt0, dt1) race in common Tune rounds: each
     # group's rows stay its own, and the worker count changes no value.
+    # With confirm_seeds each group's answer is then re-trained with Δτ=0 on seeds 4 and 5.
     raw = {**TOY, "name": "two-groups", "delays": [3, 4], "aux_delays": [0, 1],
            "profiles": {"smoke": {"total_steps": 400, "eval_interval": 200,
-                                  "eval_episodes": 1, "seeds": 4}}}
+                                  "eval_episodes": 1, "seeds": 4}}, "confirm_seeds": 2}
     spec = parse_spec(raw)
     one = run_sweep(spec, tmp_path / "w1", workers=1, probe=False, stream=io.StringIO())
     two = run_sweep(spec, tmp_path / "w2", workers=2, probe=False, stream=io.StringIO())
@@ -192,6 +193,17 @@ def test_groups_racing_side_by_side_give_the_same_table_on_one_and_two_workers(r
     assert t2["trial_id"].nunique() == t2.groupby(["delay", "aux_delay", "seed"]).ngroups
     for group in spec.groups:
         check_race_storage_agrees_with_table(tmp_path / "w2", t2, group.key, spec)
+        conf = two.answers[group.key]["confirm"]
+        rows = t2[(t2["delay"] == group.delay) & t2["seed"].isin([4, 5])]
+        assert conf["seeds"] == [4, 5] and {conf["best"], conf["reference"]} == {0, 1}
+        assert set(rows["trial_state"]) == {"CONFIRM"} and set(rows["aux_delay"]) == {0, 1}
+        assert rows["step"].max() == 400 and len(rows) == 2 * 2 * 2  # 2 Δτ × 2 seeds × 2 evals
+        final = rows[rows["step"] == 400].pivot(index="seed", columns="aux_delay",
+                                                values="return_mean")
+        gain = (final[conf["best"]] - final[conf["reference"]]).mean()
+        assert conf["gain"] == pytest.approx(gain)
+    # the report's tables never mix the fresh seeds into the race's comparisons
+    assert not t2[t2["trial_state"] == "COMPLETE"]["seed"].isin([4, 5]).any()
 
 
 def test_a_failing_group_leaves_the_others_racing_and_is_recorded(ray_local, tmp_path):
