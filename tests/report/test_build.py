@@ -169,3 +169,21 @@ def test_answer_card_lists_the_evidence_and_the_table_agrees_with_the_race(
     assert (row["aux_delay_best"], row["tied_with"], row["worse"]) == (1, "2", "0")
     page = (report.out_dir / "index.html").read_text()
     assert "<li>Δτ=0: worse — trails Δτ=1 by 0.4 [0.31, ∞] on 4 paired seeds</li>" in page
+
+
+def test_the_answer_card_shows_the_confirmation_beside_the_in_race_gain() -> None:
+    from adrl.report.build import answer_card
+
+    ans = {"line": "toy Δ=5 ad-ql: use Δτ=3; worse: 0 (decisive at 95 %)", "best": 3,
+           "not_separable": [], "epsilon": 2.0,
+           "evidence": {"3": {"verdict": "best"},
+                        "0": {"verdict": "worse", "vs": 3, "diff": 14.0, "lo": 9.5, "hi": None,
+                              "seeds": 6, "step": 100}},
+           "confirm": {"best": 3, "reference": 0, "seeds": [10, 11, 12], "gain": 11.25,
+                       "lo": 8.0, "hi": 14.5, "in_race_gain": 14.0, "in_race_seeds": 6,
+                       "shrinkage": 2.75}}
+    head, lines = answer_card(ans)
+    assert head == "toy Δ=5 ad-ql: use Δτ=3"
+    assert lines[-1] == ("confirmed on 3 fresh seeds: Δτ=3 beats Δτ=0 by 11.25 [8, 14.5] "
+                         "(in the race: 14 on 6 seeds)")
+    assert len(answer_card({k: v for k, v in ans.items() if k != "confirm"})[1]) == 1
