@@ -196,28 +196,30 @@ class TrajectoryReplay:
             truncated: the episode was cut by a time limit.
             next_state: (S,) encoded s_{t+1} (written only where the episode ends).
         """
-        flat, total, cap = self._flat, self.total, self.capacity
-        i = int(total[0]) % cap
+        flat, total, ep_t, cap = self._flat, self.total, self._ep_t, self.capacity
+        # Scalar reads and writes of the (1,) counters (in place: a seed view's counters are
+        # the block's); a ufunc on them would cost more than the rest of the step.
+        n, t = int(total[0]), int(ep_t[0])
+        i = n % cap
         flat["states"][i] = state
         flat["actions"][i] = action
         flat["rewards"][i] = reward
         flat["terminated"][i] = terminated
         flat["truncated"][i] = truncated
         flat["is_end"][i] = False
-        flat["ep_step"][i] = self._ep_t[0]
-        total += 1  # in place: a seed view's counters are the block's
-        self._ep_t += 1
+        flat["ep_step"][i] = t
         if terminated or truncated:
-            j = int(total[0]) % cap
+            j = (n + 1) % cap
             flat["states"][j] = next_state
             flat["actions"][j] = 0
             flat["rewards"][j] = 0.0
             flat["terminated"][j] = False
             flat["truncated"][j] = False
             flat["is_end"][j] = True
-            flat["ep_step"][j] = self._ep_t[0]
-            total += 1
-            self._ep_t[0] = 0
+            flat["ep_step"][j] = t + 1
+            total[0], ep_t[0] = n + 2, 0
+        else:
+            total[0], ep_t[0] = n + 1, t + 1
 
     def cut_episode(self) -> None:
         """Forget that episodes are in progress (the next ``add`` starts new ones).
