@@ -26,6 +26,8 @@ from typing import Any
 # (adrl.agents.dqn_parts, docs/dqn.md), "tabular" (adrl.tabular, docs/tabular.md: it needs a
 # toy env) or "reference" (no learning: the normaliser's random baseline).
 FAMILIES = ("sac", "dqn", "tabular", "reference")
+# The behaviour rules an AD agent can act by while training (TrialConfig.behavior).
+BEHAVIORS = ("paper", "delayed")
 FAMILY_DOCS = {"sac": "docs/sac.md", "dqn": "docs/dqn.md", "tabular": "docs/tabular.md"}
 
 
@@ -43,6 +45,12 @@ class AlgoSpec:
         true_state: it learns from the true current state s_t while training (an imitation
             method's delay-free expert): the trial passes s_t, (K, S), as ``x_aux`` to
             ``act`` while training (never at evaluation, where it acts on x_t alone).
+        behavior: the default of ``TrialConfig.behavior`` for it (a config or spec that does
+            not name one): "paper" (the paper's two-policy rule, reading x^τ_t) or "delayed"
+            (act on x_t alone). Only AD agents read it. AD-SAC defaults to "delayed": in
+            stochastic tasks the paper's rule biases what π learns, most at Δτ = 0 (docs/sac.md,
+            "The behaviour rule in stochastic tasks"); AD-DQN and AD-QL keep "paper" (their rule
+            departs from "delayed" only on exact ties).
         options: what makes this entry a variant of its module: values of the module's
             ``Options`` fields (checked when a config is built, naming the field); the
             module's defaults where empty. Not hyper-parameters: ``--set`` cannot reach them.
@@ -56,6 +64,7 @@ class AlgoSpec:
     uses_aux_delay: bool = False
     delay_free: bool = False
     true_state: bool = False
+    behavior: str = "paper"
     options: Mapping[str, Any] = field(default_factory=dict, hash=False)
     summary: str = ""
 
@@ -63,6 +72,9 @@ class AlgoSpec:
         if self.family not in FAMILIES:  # a registry typo: fail at import, not in a trial
             raise ValueError(f"AlgoSpec {self.name!r}: family={self.family!r} must be one of "
                              f"{FAMILIES}")
+        if self.behavior not in BEHAVIORS:
+            raise ValueError(f"AlgoSpec {self.name!r}: behavior={self.behavior!r} must be one "
+                             f"of {BEHAVIORS}")
         object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
 
     @property
@@ -87,6 +99,7 @@ ALGOS: dict[str, AlgoSpec] = {
         # Continuous control. The delay-free references reuse the augmented-state module: the
         # runner forces Δ = 0 for them (AlgoSpec.delay_free), so there is nothing else to code.
         AlgoSpec("ad-sac", "adrl.agents.ad_sac", _CONT, "sac", uses_aux_delay=True,
+                 behavior="delayed",
                  summary="AD-SAC (the paper's): π on x_t; π^τ and twin Q^τ on (x^τ_t, a)"),
         AlgoSpec("a-sac", "adrl.agents.a_sac", _CONT, "sac",
                  summary="SAC on the augmented state: π on x_t, twin Q on (x_t, a)"),
@@ -119,6 +132,27 @@ ALGOS: dict[str, AlgoSpec] = {
                  summary="tabular Q-learning on the augmented state of the toy MDPs"),
     )
 }
+
+
+# The paper's Table 1 column order (A-SAC, DC/AC, DIDA, BPQL, AD-SAC): methods tables list
+# these first, in this order, then every other method in registry order (:func:`method_order`).
+PAPER_ORDER = ("a-sac", "dcac", "dida", "bpql", "ad-sac")
+
+
+def method_order(names: Iterable[str]) -> list[str]:
+    """``names`` (distinct) in the order methods tables show them: the paper's
+    (:data:`PAPER_ORDER`), then the other registered ones in registry order, then any name the
+    registry no longer has (a stored result's), alphabetically."""
+    registry = list(ALGOS)
+
+    def rank(name: str) -> tuple[int, int, str]:
+        if name in PAPER_ORDER:
+            return (0, PAPER_ORDER.index(name), name)
+        if name in ALGOS:
+            return (1, registry.index(name), name)
+        return (2, 0, name)
+
+    return sorted(dict.fromkeys(names), key=rank)
 
 
 def in_family(family: str) -> tuple[str, ...]:

@@ -104,9 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", required=True, help="output directory")
     train.add_argument("--eval-interval", type=int, default=5000)
     train.add_argument("--eval-episodes", type=int, default=5)
-    train.add_argument("--behavior", choices=("paper", "delayed"), default="paper",
+    train.add_argument("--behavior", choices=("paper", "delayed"), default=None,
                        help="paper: the paper's two-policy rule (uses x^τ_t); delayed: act on "
-                       "x_t alone")
+                       "x_t alone (default: the algorithm's, delayed for ad-sac, paper for "
+                       "ad-dqn and ad-ql)")
     train.add_argument("--eval-sample", action="store_true",
                        help="evaluate with sampled rather than deterministic actions")
     train.add_argument("--torch-threads", type=int, default=1)

@@ -12,11 +12,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from adrl.algos import ALGOS
+from adrl.algos import ALGOS, BEHAVIORS
 from adrl.errors import ConfigError, int_at_least
 from adrl.spaces import ACTION_ENCODINGS
 
-BEHAVIORS = ("paper", "delayed")
 # How the env delays observations (adrl.envs.RandomDelay: Δ with probability 0.9, else uniform
 # in [1, Δ], the paper's stochastic-delay setting after BPQL).
 DELAY_KINDS = ("constant", "random")
@@ -127,7 +126,10 @@ class TrialConfig:
         eval_interval: env steps between evaluations (the last step is always evaluated).
         eval_episodes: episodes per evaluation.
         behavior: "paper" (act by the paper's conservative two-policy rule, using x^τ_t) or
-            "delayed" (act with the Δ-delayed policy alone, as a truly delayed agent must).
+            "delayed" (act with the Δ-delayed policy alone, as a truly delayed agent must);
+            None (the default) resolves to the algorithm's own default,
+            :attr:`adrl.algos.AlgoSpec.behavior` ("delayed" for ad-sac, "paper" for the
+            others), so a built config always holds one of the two.
         eval_sample: evaluate with sampled instead of deterministic actions.
         torch_threads: torch intra-op threads (1: two threads per trial are 3–30× slower when
             the other core is busy).
@@ -154,7 +156,7 @@ class TrialConfig:
     noise: float = 0.0
     eval_interval: int = 5000
     eval_episodes: int = 5
-    behavior: str = "paper"
+    behavior: str | None = None
     eval_sample: bool = False
     torch_threads: int = 1
     hparams: Any = field(default=None, compare=True)
@@ -178,6 +180,8 @@ class TrialConfig:
         int_at_least("torch_threads", self.torch_threads, 1)
         if not isinstance(self.noise, (int, float)) or not 0.0 <= self.noise <= 1.0:
             raise ConfigError(f"noise={self.noise} must be in [0, 1]")
+        if self.behavior is None:
+            object.__setattr__(self, "behavior", spec.behavior)
         if self.behavior not in BEHAVIORS:
             raise ConfigError(f"behavior={self.behavior!r} must be one of {list(BEHAVIORS)}")
         for name in ("train_delay", "eval_delay"):

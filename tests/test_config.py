@@ -91,3 +91,64 @@ def test_action_encoding_is_validated_and_enters_identity() -> None:
     assert "action_encoding" not in onehot.to_dict()  # default: earlier identities unchanged
     assert index.to_dict()["action_encoding"] == "index" and index != onehot
     assert TrialConfig.from_dict(index.to_dict()) == index
+
+
+# ------------------------------------------------------------------ the behaviour rule's default
+def test_behaviour_default_is_delayed_for_ad_sac_and_paper_for_the_other_ad_agents():
+    """docs/sac.md ("Behaviour while training") and README: `delayed` is AD-SAC's default,
+    AD-DQN and AD-QL keep `paper`; an explicit rule is kept; the resolved rule is recorded."""
+    from adrl.algos import ALGOS, BEHAVIORS
+
+    sac = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=3, aux_delay=0, seed=0,
+                      total_steps=6000)
+    dqn = TrialConfig(algo="ad-dqn", env="CartPole-v1", delay=3, aux_delay=0, seed=0,
+                      total_steps=20_000)
+    ql = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=5, aux_delay=3, seed=0,
+                     total_steps=100)
+    assert (sac.behavior, dqn.behavior, ql.behavior) == ("delayed", "paper", "paper")
+    assert sac.replace(behavior="paper").behavior == "paper"
+    assert sac.to_dict()["behavior"] == "delayed"
+    assert TrialConfig.from_dict(sac.to_dict()) == sac
+    assert {a: s.behavior for a, s in ALGOS.items() if s.behavior != "paper"} == {
+        "ad-sac": "delayed"}
+    assert all(s.behavior in BEHAVIORS for s in ALGOS.values())
+
+
+def test_the_docs_state_the_behaviour_defaults():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sac = " ".join((root / "docs" / "sac.md").read_text().split())
+    assert "`delayed` (**the default for `ad-sac`**)" in sac
+    readme = " ".join((root / "README.md").read_text().split())
+    assert "`delayed` for `ad-sac`" in readme and "`paper` for `ad-dqn` and `ad-ql`" in readme
+    dqn = " ".join((root / "docs" / "dqn.md").read_text().split())
+    assert "`paper` (AD-DQN's default" in dqn
+
+
+def test_adrl_train_without_behavior_uses_the_algorithms_default():
+    from adrl.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--algo", "ad-sac", "--env", "Pendulum-v1",
+                                      "--delay", "3", "--steps", "10", "--out", "x"])
+    assert args.behavior is None  # TrialConfig resolves it (the test above)
+
+
+def test_a_spec_without_behavior_gives_each_algorithm_its_default():
+    from adrl.sweep.spec import parse_spec
+
+    raw = {"name": "t", "algos": ["ad-sac", "a-sac"], "envs": ["Pendulum-v1"], "delays": [3],
+           "aux_delays": [0], "profile": "smoke", "hparams": {"learning_starts": 100}}
+    spec = parse_spec(raw)
+    assert spec.behavior is None
+    rules = {g.algo: spec.trial_config(g, 0 if g.algo == "ad-sac" else None, 0).behavior
+             for g in spec.groups}
+    assert rules == {"ad-sac": "delayed", "a-sac": "paper"}
+    assert spec.identity()["behavior"] == {"ad-sac": "delayed", "a-sac": "paper"}
+    assert parse_spec({**raw, "behavior": "paper"}).identity()["behavior"] == "paper"
+    # A one-rule sweep keeps the identity it had when every default was "paper".
+    toy = parse_spec({"name": "t", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5],
+                      "profile": "smoke"})
+    assert toy.identity()["behavior"] == "paper"
+    with pytest.raises(ConfigError, match="behavior='greedy'"):
+        parse_spec({**raw, "behavior": "greedy"})

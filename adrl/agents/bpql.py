@@ -59,17 +59,23 @@ BATCHED = True  # build() takes the block's seeds
 @dataclass(frozen=True)
 class Hyperparams(SacHyperparams):
     """BPQL's hyper-parameters: the shared SAC-family defaults (:class:`SacHyperparams`, the
-    paper's Appendix A) except ``n_step = 1``.
+    paper's Appendix A) except where BPQL's authors define their own (docs/sac.md, "Per-algorithm
+    defaults"; Kim et al. 2023, NeurIPS, and the authors' code github.com/jangwonkim-cocel/BPQL):
 
-    BPQL is 1-step in its source (Kim et al. 2023, NeurIPS, and the authors' code
-    github.com/jangwonkim-cocel/BPQL, ``bpql.py``: y = r + γ (1 − d)(min Q̂(s') − α log π(x'))).
-    The paper adds multi-step returns to AD-SAC only. ``--set n_step=3`` gives the controlled
-    comparison with AD-SAC's target. (The authors' code differs elsewhere too — critic and α
-    learning rates 3e-4, α starting at 1, 10k random steps; docs/sac.md lists them — those we
-    keep at the shared values so that the baselines differ from AD-SAC only where the
-    algorithms do.)
+    - ``n_step = 1``: ``bpql.py`` ``train_critic``, y = r + γ (1 − d)(min Q̂(s') − α log π(x')).
+      The paper adds multi-step returns to AD-SAC only; ``--set n_step=3`` gives the controlled
+      comparison with AD-SAC's target.
+    - ``critic_lr = alpha_lr = 3e-4``: ``main.py`` ``--critic-lr`` and ``--temperature-lr``.
+    - ``init_alpha = 1.0``: ``bpql.py`` starts tuning at log α = 0 (``torch.zeros(1)``).
+    - ``learning_starts = 10_000``: ``main.py`` ``--start-step`` (uniform random actions). The
+      authors' first updates come at step 1000 (``--update_after``), on those random rows; here
+      updates start with the learned policy, as for every SAC-family agent.
     """
 
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    init_alpha: float = 1.0
+    learning_starts: int = 10_000
     n_step: int = 1
 
 

@@ -49,8 +49,9 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 class SacHyperparams:
     """Hyper-parameters of the SAC family (defaults: the paper's Appendix A, MuJoCo column).
 
-    AD-SAC uses these as they are; ``a_sac.Hyperparams`` (a-sac, sac) and ``bpql.Hyperparams``
-    change only ``n_step`` to 1, as in those algorithms' sources (docs/sac.md).
+    AD-SAC uses these as they are; ``a_sac.Hyperparams`` (a-sac, sac) changes only ``n_step``
+    to 1, and ``bpql.Hyperparams`` also takes its authors' learning rates, α₀ and warm-up, as
+    in those algorithms' sources (docs/sac.md, "Per-algorithm defaults").
 
     Attributes:
         hidden: hidden layer widths of every actor and critic MLP (ReLU).

@@ -11,7 +11,8 @@ Three tables, all keyed by a group (env, Δ, p, algo) and its budget:
   ``tied_with`` (not shown worse: equivalent or not separable), ``equivalent`` and ``worse``
   (space-separated Δτ; ``tied_with`` empty = decisive).
 - ``normalized_scores``: methods × envs (the paper's Table 2 view), AD algorithms at their
-  Δτ_best, normalized by the references each row names.
+  Δτ_best, normalized by the references each row names; method columns in the paper's order
+  (A-SAC, DC/AC, DIDA, BPQL, AD-SAC), then the others (:func:`adrl.algos.method_order`).
 
 Scores are delay-free-normalized when a reference exists (``scale = normalized``), otherwise raw
 returns (``scale = raw``); the scale and the reference are columns, never implicit.
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from adrl.algos import method_order
 from adrl.compare import plausible_set
 from adrl.envs import LOCAL_ENVS
 from adrl.report import stats
@@ -524,7 +526,7 @@ def render_normalized(a: Analysis) -> Rendered:
     """``normalized_scores`` wide: one row per (env, p, Δ, budget), one column per method, and
     the best method with every method the data cannot separate from it."""
     long = a.normalized_scores
-    methods = sorted(set(long["algo"]))
+    methods = method_order(long["algo"])  # the paper's columns first (adrl.algos)
     headers = ["env", "p", "Δ", "budget", "Ret_df", "Ret_rand", "reference", *methods, "best"]
     tex = ["env", "$p$", r"$\Delta$", "budget", r"Ret$_{df}$", r"Ret$_{rand}$", "reference",
            *methods, "best"]

@@ -144,7 +144,8 @@ class SweepSpec:
         sampler: resolved sampler name ("grid", "tpe" or "random") and ``sampler_seed``.
         pruner: pruner name and its keyword arguments.
         retries: re-runs of a crashed or diverged trial before it is recorded FAILED.
-        behavior: TrialConfig.behavior of every trial.
+        behavior: TrialConfig.behavior of every trial; None (a spec without the key): each
+            algorithm's own default (:attr:`adrl.algos.AlgoSpec.behavior`).
         checkpoint_every: save a trial checkpoint every this many evaluations.
         score_window: evaluations averaged into a seed's score (None: the default of
             :func:`adrl.results.default_window`).
@@ -171,7 +172,7 @@ class SweepSpec:
     pruner: str = "median"
     pruner_args: Mapping[str, Any] = field(default_factory=dict)
     retries: int = 2
-    behavior: str = "paper"
+    behavior: str | None = None
     checkpoint_every: int = 1
     score_window: int | None = None
     race: Any = None  # adrl.sweep.race.RaceSettings
@@ -263,6 +264,13 @@ class SweepSpec:
             out.pop("action_encoding")
         if not out["algo_hparams"]:  # likewise
             out.pop("algo_hparams")
+        if out["behavior"] is None:  # each algorithm's default, resolved (an AD-DQN or AD-QL
+            # sweep made while "paper" was every algorithm's default keeps its identity)
+            from adrl.algos import ALGOS
+
+            rules = {a: ALGOS[a].behavior for a in self.algos}
+            one = set(rules.values())
+            out["behavior"] = one.pop() if len(one) == 1 else rules
         return json.loads(json.dumps(out, default=str))
 
 
@@ -438,7 +446,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         pruner=pruner,
         pruner_args=pruner_args,
         retries=_int("retries", data.get("retries", 2), 0),
-        behavior=str(data.get("behavior", "paper")),
+        behavior=_behavior(data.get("behavior")),
         checkpoint_every=_int("checkpoint_every", data.get("checkpoint_every", 1), 1),
         score_window=window,
         race=race,
@@ -694,6 +702,18 @@ def _name(value: Any) -> str:
     if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
         raise ConfigError(f"spec key 'name'={name!r} may only hold letters, digits and _.+-")
     return name
+
+
+def _behavior(value: Any) -> str | None:
+    """The spec's ``behavior``: absent (None) leaves each algorithm's default."""
+    if value is None:
+        return None
+    from adrl.algos import BEHAVIORS
+
+    if value not in BEHAVIORS:
+        raise ConfigError(f"behavior={value!r} must be one of {list(BEHAVIORS)} (or absent: "
+                          "each algorithm's default)")
+    return str(value)
 
 
 def _int(key: str, value: Any, low: int) -> int:

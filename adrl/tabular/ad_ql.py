@@ -143,7 +143,7 @@ class ADQLAgent:
 
 def build(config: TrialConfig, spaces: EnvSpaces) -> ADQLAgent:
     """Construct the agent for a validated trial config (a toy env, 0 ≤ Δτ < Δ)."""
-    assert config.aux_delay is not None
+    assert config.aux_delay is not None and config.behavior is not None  # TrialConfig resolved
     gamma, q_init = resolve(config.hparams, config.env)
     return ADQLAgent(config.hparams, spaces.n_actions, config.delay, config.aux_delay, gamma,
                      q_init, config.behavior, config.seed)

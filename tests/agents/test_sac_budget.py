@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
+from pathlib import Path
 
 import pytest
 
@@ -51,17 +53,46 @@ def test_every_sac_algorithm_of_the_registry_is_checked_or_excluded_by_name():
         rc.algos(_sac_family, {**OWN_RULES, "a-dqn": "not a SAC"})
 
 
+def _documented_defaults() -> dict[str, dict[str, float]]:
+    """docs/sac.md's "Per-algorithm defaults" table: algo → {field: value} that differ from
+    the shared column (every `name` followed by a number in the row's second cell)."""
+    text = (Path(__file__).parents[2] / "docs" / "sac.md").read_text()
+    section = text.split("### Per-algorithm defaults", 1)[1].split("\n### ", 1)[0]
+    out: dict[str, dict[str, float]] = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 3 or not cells[0].startswith("`"):
+            continue
+        values = {m[0]: float(m[1]) for m in re.findall(r"`(\w+)` ([0-9.e+-]+)", cells[1])}
+        for algo in re.findall(r"`([\w-]+)`", cells[0]):
+            out[algo] = values
+    return out
+
+
+def test_the_documented_per_algorithm_defaults_name_real_fields():
+    documented = _documented_defaults()
+    assert set(AUTHORS_N_STEP) <= set(documented)
+    assert documented["bpql"] == {"n_step": 1, "critic_lr": 3e-4, "alpha_lr": 3e-4,
+                                  "init_alpha": 1.0, "learning_starts": 10_000}
+    names = {f.name for f in dataclasses.fields(SacHyperparams)}
+    assert all(set(v) <= names for v in documented.values())
+
+
 @pytest.mark.parametrize("algo", SAC_ALGOS)
-def test_each_algorithm_has_its_authors_n_step_and_otherwise_the_shared_defaults(algo):
+def test_each_algorithm_has_its_documented_defaults_and_otherwise_the_shared_ones(algo):
+    """Each Hyperparams() is the shared SAC defaults except exactly the fields docs/sac.md
+    lists for it (its authors' n-step; BPQL's learning rates, α₀ and warm-up too)."""
     hp = ALGOS[algo].load().Hyperparams()
-    assert isinstance(hp, SacHyperparams) and hp.n_step == AUTHORS_N_STEP[algo]
+    own = _documented_defaults()[algo]
+    assert isinstance(hp, SacHyperparams) and hp.n_step == AUTHORS_N_STEP[algo] == own["n_step"]
     shared = SacHyperparams()
     for f in dataclasses.fields(SacHyperparams):
-        if f.name != "n_step":
-            assert getattr(hp, f.name) == getattr(shared, f.name), f.name
+        expected = own.get(f.name, getattr(shared, f.name))
+        assert getattr(hp, f.name) == pytest.approx(expected), f.name
     config = TrialConfig(algo=algo, env="Pendulum-v1", delay=3,
-                         aux_delay=0 if algo == "ad-sac" else None, seed=0, total_steps=6000)
-    assert config.hparams.n_step == AUTHORS_N_STEP[algo]
+                         aux_delay=0 if algo == "ad-sac" else None, seed=0,
+                         total_steps=hp.learning_starts + 1000)
+    assert config.hparams == hp
 
 
 @pytest.mark.parametrize("algo", SAC_ALGOS)

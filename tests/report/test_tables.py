@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -85,8 +86,22 @@ def test_normalized_scores_use_best_aux_delay_and_skip_references(golden: Analys
         pytest.approx([0.15, 0.05])
     assert n.loc[("toy-stochastic", 4, "ad-ql"), "aux_delay"] == 1
     wide = render_normalized(golden)
-    assert wide.headers[-4:] == ["a-ql", "ad-ql", "ad-sac", "best"]
+    # The paper's columns first (adrl.algos.method_order), then the others in registry order.
+    assert wide.headers[-4:] == ["ad-sac", "ad-ql", "a-ql", "best"]
     assert "0.55 ± 0.05 (Δτ=1)" in wide.rows[1]
+
+
+def test_normalized_columns_follow_the_papers_order_then_the_others(golden: Analysis) -> None:
+    """A-SAC, DC/AC, DIDA, BPQL, AD-SAC (the paper's Table 1), then VDPO and the rest, whatever
+    order the rows come in (here: the golden rows relabelled as a Table 1 sweep's methods)."""
+    long = golden.normalized_scores
+    names = ["vdpo", "ad-sac", "bpql", "dida", "dcac", "a-sac", "old-method", "ad-dqn"]
+    relabel = {a: names[i] for i, a in enumerate(sorted(set(long["algo"])))}
+    extra = long.iloc[[0] * 5].assign(algo=names[3:])  # one row each for the other names
+    table1 = pd.concat([long.assign(algo=long["algo"].map(relabel)), extra], ignore_index=True)
+    wide = render_normalized(dataclasses.replace(golden, normalized_scores=table1))
+    assert wide.headers[7:-1] == ["a-sac", "dcac", "dida", "bpql", "ad-sac", "vdpo", "ad-dqn",
+                                  "old-method"]
 
 
 def _methods(seed_scores: dict[str, list[float]]) -> pd.DataFrame:
