@@ -222,10 +222,10 @@ class Trial:
     def _episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
         """(K, eval_episodes) undiscounted returns of π; seed s's episode j is seeded by
         (s, "eval", j). The seeds' episodes run side by side; a seed whose episode ended
-        waits (its last observation is still passed to ``act``, its action unused). An agent
-        may draw at evaluation (the random agent, AD-QL's ties, SAC's ``eval_sample``), so a
-        waiting seed's own generators are put back, when the episode ends for all, to where
-        its episode ended: every seed draws exactly what it would draw alone."""
+        waits, marked inactive in ``act``'s ``active`` mask (its last observation is still
+        passed, its action unused). An agent may draw at evaluation (the random agent, AD-QL's
+        ties, SAC's ``eval_sample``); an inactive seed draws nothing (the agent protocol,
+        :mod:`adrl.agents`), so every seed draws exactly what it would draw alone."""
         cfg = self.config
         k = len(self.seeds)
         returns = np.zeros((k, cfg.eval_episodes))
@@ -233,18 +233,13 @@ class Trial:
             xs = [env.reset(seed=derived_seed(s, _EVAL_SEED_TAG, j))[0]
                   for s, env in zip(self.seeds, envs, strict=True)]
             running = np.ones(k, bool)
-            parked: list[tuple[list[Any], list[Any]]] = []  # a finished seed's streams, states
             while running.any():
-                actions = self.agent.act(np.stack(xs), None, explore=False)
+                actions = self.agent.act(np.stack(xs), None, explore=False,
+                                         active=running.copy())
                 for i in np.flatnonzero(running):
                     xs[i], reward, terminated, truncated, _ = envs[i].step(actions[i])
                     returns[i, j] += float(reward)
                     running[i] = not (terminated or truncated)
-                    if not running[i] and running.any():
-                        streams = list(_seed_streams(self.agent, int(i), k))
-                        parked.append((streams, _stream_states(streams)))
-            for streams, states in parked:
-                _set_stream_states(streams, states)
         return returns
 
     def _side_episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
@@ -379,24 +374,6 @@ def _random_streams(agent: object) -> Iterator[np.random.Generator | Any]:
                 yield item
             elif hasattr(item, "act") and hasattr(item, "update"):  # a per-seed sub-agent
                 yield from _random_streams(item)
-
-
-def _seed_streams(agent: object, k: int, n_seeds: int
-                  ) -> Iterator[np.random.Generator | Any]:
-    """The generators of seed k of a block of ``n_seeds`` an agent holds: item k of every
-    per-seed list of generators (``rngs``, ``gens``) and every stream of the k-th per-seed
-    sub-agent (:class:`~adrl.agents.per_seed.PerSeed`). Generators the block shares (a coin)
-    are not seed k's."""
-    import torch
-
-    for value in vars(agent).values():
-        if not isinstance(value, (list, tuple)) or len(value) != n_seeds:
-            continue
-        item = value[k]
-        if isinstance(item, (np.random.Generator, torch.Generator)):
-            yield item
-        elif hasattr(item, "act") and hasattr(item, "update"):
-            yield from _random_streams(item)
 
 
 def _stream_states(streams: Sequence[Any]) -> list[Any]:

@@ -211,12 +211,12 @@ def test_random_delay_training_acts_without_an_unarrived_aux_view() -> None:
     seen: list[list[bool]] = []
     act = trial.agent.act
 
-    def spy(x, x_aux, *, explore):
+    def spy(x, x_aux, *, explore, active=None):
         if explore:
             assert x_aux is not None and x_aux.shape[0] == x.shape[0] == 2
             seen.append([bool(np.isnan(row).all()) for row in x_aux])  # NaN row: not arrived
             assert not np.isnan(x_aux[~np.isnan(x_aux).all(axis=1)]).any()
-        return act(x, x_aux, explore=explore)
+        return act(x, x_aux, explore=explore, active=active)
 
     trial.agent.act = spy  # type: ignore[method-assign]
     trial.run()

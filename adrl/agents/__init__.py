@@ -16,12 +16,21 @@ axis on every tensor. Each agent module exposes:
 
 and the returned agent object provides (duck-typed, see :class:`Agent`):
 
-    act(x, x_aux, *, explore) -> actions     x: (K, S + Δ·A) x_t; x_aux: (K, S + Δτ·A) x^τ_t or
+    act(x, x_aux, *, explore, active=None) -> actions
+                                             x: (K, S + Δ·A) x_t; x_aux: (K, S + Δτ·A) x^τ_t or
                                              None (a NaN row: that seed's x^τ_t has not
                                              arrived); for a ``true_state`` algorithm
                                              (adrl.algos) x_aux is s_t, (K, S), while
                                              training and None at evaluation; returns (K,)
-                                             ints or (K, A) floats
+                                             ints or (K, A) floats.
+                                             active: (K,) bool or None (all), read at
+                                             evaluation (``explore=False``; training steps
+                                             every seed): a seed marked False draws nothing
+                                             from any of its generators and its action is
+                                             unspecified (the caller ignores it). The trial
+                                             passes it while a seed's evaluation episode has
+                                             ended and its block mates' have not, so every
+                                             seed draws exactly what it would draw alone.
     update(replay, step) -> None             called after every env step; the agent keeps
                                              its own schedule (learning starts, train frequency)
     metrics() -> list[dict[str, float]]      per seed: latest losses etc., read at evaluation
@@ -41,7 +50,8 @@ from adrl.replay import TrajectoryReplay
 class Agent(Protocol):
     """What the trial runner calls; see the module docstring."""
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray: ...
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray: ...
 
     def update(self, replay: TrajectoryReplay, step: int) -> None: ...
 

@@ -100,9 +100,10 @@ class ADQNAgent:
         self.step = 0  # env steps done (as last told by update)
         self.stats = RunningMean(len(self.seeds))
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
         """ε-greedy (explore) or greedy actions of Q(x_t), (K,) int64; x: (K, S + Δ·A).
-        x_aux is unused."""
+        x_aux is unused; so is ``active`` (greedy evaluation draws nothing)."""
         if not explore:
             return self._greedy(x).argmax(axis=-1)
         epsilon = epsilon_at(self.step, self.hp)

@@ -104,12 +104,14 @@ class ADDQNAgent:
         self._aux_taken = np.zeros(k)  # ... and the rule took Q^τ's
 
     # ------------------------------------------------------------------ acting
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
         """Actions (K,) int64 for x: (K, S + Δ·A) x_t and x_aux: (K, S + Δτ·A) x^τ_t (None
         at evaluation; a NaN row where that seed's x^τ_t has not arrived).
 
         With x_aux, behaviour "paper" applies the conservative rule; otherwise (evaluation,
         or behaviour "delayed") the greedy action of Q(x_t). ε-greedy when ``explore``.
+        ``active`` is unused: greedy evaluation draws nothing.
         """
         if x_aux is None or self.behavior == "delayed":
             def greedy() -> np.ndarray:

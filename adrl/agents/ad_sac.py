@@ -129,7 +129,8 @@ class ADSAC:
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
         """Actions in the Box bounds, (K, A) float32.
 
         Args:
@@ -138,12 +139,14 @@ class ADSAC:
                 of NaNs means that seed's x^τ_t has not arrived (random delays): that seed
                 acts with π(x_t) alone (and draws no π^τ noise).
             explore: training (warm-up, then the behaviour rule) vs evaluation (π alone).
+            active: (K,) bool or None, at evaluation: an inactive seed draws no
+                ``eval_sample`` noise (its action is to be ignored).
         """
         if explore and self.step < self.hp.learning_starts:
             return uniform_actions(self.rngs, self.low, self.high)
         xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, S + Δ·A)
         if not explore:
-            a = (self.actor.sample(xt, self.gens)[0] if self.eval_sample
+            a = (self.actor.sample(xt, self.gens, draw=active)[0] if self.eval_sample
                  else self.actor.mode(xt))
             return to_env_actions(a, self.low, self.high)
         a, _ = self.actor.sample(xt, self.gens)  # (K, 1, A)

@@ -250,10 +250,11 @@ class DCAC:
         self.step = 0
         self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
         """Actions in the Box bounds, (K, A) float32, from π(x_t), x: (K, S + Δ·A)
         (:func:`~adrl.agents.sac_parts.act_with`); ``x_aux`` is unused."""
-        return act_with(self, x, explore=explore)
+        return act_with(self, x, explore=explore, active=active)
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         """One actor step and one critic step every env step after the warm-up."""

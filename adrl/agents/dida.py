@@ -266,8 +266,10 @@ class DIDA:
         return to_env_actions(self.policy(xt), self.low, self.high)
 
     @torch.no_grad()
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """Actions (K, A) float32. Evaluation: π_D(x_t), ``x_aux`` unread. Training: the
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
+        """Actions (K, A) float32. Evaluation: π_D(x_t), deterministic (``x_aux`` and
+        ``active`` unread: nothing is drawn). Training: the
         expert's on s_t = ``x_aux`` (K, S) in phase 1; the β-mixture in phase 2.
 
         Raises:

@@ -26,13 +26,21 @@ class PerSeed:
     def __init__(self, agents: Sequence[Any]):
         self.agents = list(agents)
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """x: (K, D), x_aux: (K, Dτ) or None (a NaN row: not arrived) → (K,) or (K, A)."""
-        out = []
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
+        """x: (K, D), x_aux: (K, Dτ) or None (a NaN row: not arrived) → (K,) or (K, A).
+
+        A seed marked False in ``active`` (evaluation) is not asked at all: it draws nothing
+        and its action is a zero of the others' kind."""
+        out: list[np.ndarray | None] = []
         for k, agent in enumerate(self.agents):
+            if active is not None and not active[k]:
+                out.append(None)
+                continue
             aux = None if x_aux is None or np.isnan(x_aux[k, 0]) else x_aux[k]
-            out.append(agent.act(x[k], aux, explore=explore))
-        return np.stack([np.asarray(a) for a in out])
+            out.append(np.asarray(agent.act(x[k], aux, explore=explore)))
+        shown = next((a for a in out if a is not None), np.zeros((), np.int64))
+        return np.stack([shown * 0 if a is None else a for a in out])
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         for k, agent in enumerate(self.agents):

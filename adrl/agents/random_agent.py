@@ -30,13 +30,17 @@ class RandomAgent:
         self.spaces = spaces
         self.rngs = [np.random.default_rng([seed, 0xAC7]) for seed in seeds]
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """(K,) int64 or (K, A) float32 uniform actions."""
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
+        """(K,) int64 or (K, A) float32 uniform actions; a seed marked False in ``active``
+        draws nothing (its action: the lowest one)."""
+        on = np.ones(len(self.rngs), bool) if active is None else active
+        low, high = self.spaces.action_low, self.spaces.action_high
         if self.spaces.discrete:
-            return np.array([rng.integers(self.spaces.n_actions) for rng in self.rngs],
-                            np.int64)
-        return np.stack([rng.uniform(self.spaces.action_low, self.spaces.action_high)
-                         for rng in self.rngs]).astype(np.float32)
+            return np.array([rng.integers(self.spaces.n_actions) if on[k] else 0
+                             for k, rng in enumerate(self.rngs)], np.int64)
+        return np.stack([rng.uniform(low, high) if on[k] else np.asarray(low)
+                         for k, rng in enumerate(self.rngs)]).astype(np.float32)
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         return None

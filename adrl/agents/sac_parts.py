@@ -388,7 +388,8 @@ def uniform_actions(rngs: Sequence[np.random.Generator], low: np.ndarray, high: 
 
 
 @torch.no_grad()
-def act_with(agent: Any, x: np.ndarray, *, explore: bool) -> np.ndarray:
+def act_with(agent: Any, x: np.ndarray, *, explore: bool, active: np.ndarray | None = None
+             ) -> np.ndarray:
     """The acting rule of the SAC agents whose policy reads x_t alone (a-sac, sac, bpql,
     dcac): uniform during the warm-up, a sample of π(x_t) while training, π's mode at
     evaluation (a sample with ``eval_sample``).
@@ -398,6 +399,8 @@ def act_with(agent: Any, x: np.ndarray, *, explore: bool) -> np.ndarray:
 
     Args:
         x: (K, S + Δ·A) the block's x_t.
+        active: (K,) bool or None, at evaluation: an inactive seed draws no ``eval_sample``
+            noise (its action is then π's mean, to be ignored).
 
     Returns:
         (K, A) float32 actions in the Box bounds.
@@ -406,7 +409,9 @@ def act_with(agent: Any, x: np.ndarray, *, explore: bool) -> np.ndarray:
         return uniform_actions(agent.rngs, agent.low, agent.high)
     xt = as_tensor(x, device=agent.device).unsqueeze(1)  # (K, 1, S + Δ·A)
     if explore or agent.eval_sample:
-        return to_env_actions(agent.actor.sample(xt, agent.gens)[0], agent.low, agent.high)
+        draw = None if explore else active
+        return to_env_actions(agent.actor.sample(xt, agent.gens, draw=draw)[0], agent.low,
+                              agent.high)
     return to_env_actions(agent.actor.mode(xt), agent.low, agent.high)
 
 

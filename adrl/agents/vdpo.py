@@ -406,10 +406,13 @@ class VDPO:
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
-    def delayed_actions(self, x: np.ndarray, *, explore: bool) -> np.ndarray:
+    def delayed_actions(self, x: np.ndarray, *, explore: bool,
+                        active: np.ndarray | None = None) -> np.ndarray:
         """π_D(x_t), (K, A) float32, x: (K, S + Δ·A): the last real token's policy (a sample
         while exploring or with ``eval_sample``, else the mode; dropout while exploring);
-        uniform from ``rngs[k]`` for a seed with no pending action yet."""
+        uniform from ``rngs[k]`` for a seed with no pending action yet. A seed marked False
+        in ``active`` (evaluation only) draws nothing; its action is to be ignored."""
+        draw = None if explore else active
         anchor, actions, n = belief_inputs(x[:, None], self.state_dim, self.action_dim,
                                            self.delay)  # (K, 1, ·)
         h = self.belief(as_tensor(anchor, device=self.device),
@@ -419,15 +422,18 @@ class VDPO:
         h_t = h[torch.arange(len(self.seeds)), 0, last[:, 0]][:, None]  # (K, 1, E) belief of s_t
         mean, std = self.belief.policy(h_t)
         if explore or self.eval_sample:
-            mean = mean + std * gaussian_noise(self.gens, mean.shape[1:], self.device)
+            mean = mean + std * gaussian_noise(self.gens, mean.shape[1:], self.device, draw)
         out = to_env_actions(self.belief.squash(mean), self.low, self.high)
         for k in np.flatnonzero(n[:, 0] == 0):  # the episode's first step: no token
-            out[k] = self.rngs[k].uniform(self.low, self.high)
+            if draw is None or draw[k]:
+                out[k] = self.rngs[k].uniform(self.low, self.high)
         return out
 
     @torch.no_grad()
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """Actions (K, A) float32. Evaluation: π_D(x_t), ``x_aux`` unread. Training: uniform
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
+        """Actions (K, A) float32. Evaluation: π_D(x_t), ``x_aux`` unread, an inactive seed
+        (``active``) drawing nothing. Training: uniform
         in the warm-up, then π_R's on s_t = ``x_aux`` (K, S) or π_D's, whichever min Q_R rates
         lower (the authors' rule).
 
@@ -435,7 +441,7 @@ class VDPO:
             ValueError: training without s_t.
         """
         if not explore:
-            return self.delayed_actions(x, explore=False)
+            return self.delayed_actions(x, explore=False, active=active)
         if x_aux is None:
             raise ValueError("vdpo trains with the true state s_t as x_aux (AlgoSpec.true_state)")
         if self.step < self.hp.learning_starts:

@@ -229,7 +229,9 @@ def test_behaviour_rule_keeps_the_lower_valued_action(behavior, sign, expected):
 
 
 def _block(seeds=(5, 6, 7), **kw):
-    config = tiny_config("ad-sac", delay=3, aux_delay=1, **kw)
+    """A block acting by the paper's rule (these tests exercise it; ad-sac's default is
+    ``delayed``)."""
+    config = tiny_config("ad-sac", delay=3, aux_delay=1, **kw).replace(behavior="paper")
     return ad_sac.build(config, env_spaces("Pendulum-v1"), seeds)
 
 
