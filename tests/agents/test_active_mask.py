@@ -111,8 +111,8 @@ def _state(streams: list[Any]) -> list[Any]:
 
 
 def _same_state(a: list[Any], b: list[Any]) -> bool:
-    return len(a) == len(b) and all(
-        torch.equal(x, y) if isinstance(x, torch.Tensor) else x == y for x, y in zip(a, b, strict=True))
+    return len(a) == len(b) and all(torch.equal(x, y) if isinstance(x, torch.Tensor) else x == y
+                                    for x, y in zip(a, b, strict=True))
 
 
 def _run(config: TrialConfig, obs: list[list[np.ndarray]], quiet: tuple[int, ...]
