@@ -32,15 +32,21 @@ class PerSeed:
 
         A seed marked False in ``active`` (evaluation) is not asked at all: it draws nothing
         and its action is a zero of the others' kind."""
-        out: list[np.ndarray | None] = []
+        if active is None:  # every training step: the hot path
+            out = []
+            for k, agent in enumerate(self.agents):
+                aux = None if x_aux is None or np.isnan(x_aux[k, 0]) else x_aux[k]
+                out.append(agent.act(x[k], aux, explore=explore))
+            return np.stack([np.asarray(a) for a in out])
+        acted: list[np.ndarray | None] = []
         for k, agent in enumerate(self.agents):
-            if active is not None and not active[k]:
-                out.append(None)
+            if not active[k]:
+                acted.append(None)
                 continue
             aux = None if x_aux is None or np.isnan(x_aux[k, 0]) else x_aux[k]
-            out.append(np.asarray(agent.act(x[k], aux, explore=explore)))
-        shown = next((a for a in out if a is not None), np.zeros((), np.int64))
-        return np.stack([shown * 0 if a is None else a for a in out])
+            acted.append(np.asarray(agent.act(x[k], aux, explore=explore)))
+        shown = next((a for a in acted if a is not None), np.zeros((), np.int64))
+        return np.stack([shown * 0 if a is None else a for a in acted])
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         for k, agent in enumerate(self.agents):
