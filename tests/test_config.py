@@ -152,3 +152,14 @@ def test_a_spec_without_behavior_gives_each_algorithm_its_default():
     assert toy.identity()["behavior"] == "paper"
     with pytest.raises(ConfigError, match="behavior='greedy'"):
         parse_spec({**raw, "behavior": "greedy"})
+
+
+def test_action_encoding_default_is_onehot_as_documented():
+    """docs/dqn.md, "The default, decided on a second task": one-hot stays the default for
+    discrete actions (index did not learn faster on CartPole Δ=4)."""
+    from pathlib import Path
+
+    cfg = make(env="CartPole-v1")
+    assert cfg.action_encoding == "onehot" and "action_encoding" not in cfg.to_dict()
+    doc = " ".join((Path(__file__).resolve().parents[1] / "docs" / "dqn.md").read_text().split())
+    assert "the default stays `onehot`" in doc
