@@ -67,6 +67,7 @@ def block_rate(algo: str, env: str, delay: int, seeds: tuple[int, ...], warm: in
     aux = 0 if ALGOS[algo].uses_aux_delay else None
     cfg = TrialConfig(algo=algo, env=env, delay=delay, aux_delay=aux, seed=seeds[0],
                       total_steps=total, eval_interval=total, eval_episodes=1,
+                      behavior="paper",  # the rule the recorded figures ran (issue 24)
                       hparams={"learning_starts": warm, **hparams})
     trial = Trial(cfg, seeds)
     timer = Timer(warm, warm + steps)
@@ -107,7 +108,8 @@ from adrl.config import TrialConfig
 from adrl.trial import Trial
 warm, steps = {warm}, {steps}
 total = warm + steps + 1
-cfg = TrialConfig(algo="ad-sac", env="HalfCheetah-v4", delay=25, aux_delay=0, seed=0,
+cfg = TrialConfig(algo="ad-sac",
+                  behavior="paper", env="HalfCheetah-v4", delay=25, aux_delay=0, seed=0,
                   total_steps=total, eval_interval=total, eval_episodes=1,
                   hparams={{"learning_starts": warm}})
 trial = Trial(cfg)
@@ -167,7 +169,8 @@ def sac_breakdown(warm: int, steps: int) -> dict[str, float]:
     from adrl.agents import ad_sac
 
     total = warm + steps + 1
-    cfg = TrialConfig(algo="ad-sac", env="HalfCheetah-v4", delay=25, aux_delay=0, seed=0,
+    cfg = TrialConfig(algo="ad-sac",
+                      behavior="paper", env="HalfCheetah-v4", delay=25, aux_delay=0, seed=0,
                       total_steps=total, eval_interval=total, eval_episodes=1,
                       hparams={"learning_starts": warm})
     trial = Trial(cfg)
@@ -229,7 +232,7 @@ import resource, torch
 torch.set_num_threads(1)
 from adrl.config import TrialConfig
 from adrl.trial import Trial
-cfg = TrialConfig(algo="ad-sac", env="Ant-v4", delay=50, aux_delay=0, seed=0,
+cfg = TrialConfig(algo="ad-sac", behavior="paper", env="Ant-v4", delay=50, aux_delay=0, seed=0,
                   total_steps=1_000_000, eval_interval=1_000_000, eval_episodes=1,
                   hparams={"learning_starts": 300})
 trial = Trial(cfg, tuple(range(10)))

@@ -66,7 +66,8 @@ def _trial(env_id: str, delay: int, **hp: Any) -> Any:
     from adrl.config import TrialConfig
     from adrl.trial import Trial
 
-    config = TrialConfig(algo="ad-sac", env=env_id, delay=delay, aux_delay=0, seed=0,
+    config = TrialConfig(algo="ad-sac",
+                         behavior="paper", env=env_id, delay=delay, aux_delay=0, seed=0,
                          total_steps=1_000_000, eval_interval=1_000_000, hparams=hp)
     return Trial(config)
 
