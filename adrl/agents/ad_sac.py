@@ -24,7 +24,8 @@ Behaviour (``config.behavior``): "paper" samples a ~ π(x_t) and a^τ ~ π^τ(x^
 one with the lower min_i Q^τ_i(x^τ_t, ·) (the paper's conservative rule; it reads x^τ_t, which a
 truly Δ-delayed agent cannot observe at time t); "delayed" acts with a ~ π(x_t) alone, and is
 ad-sac's default (``AlgoSpec.behavior``: the paper's rule biases π in stochastic tasks, most at
-Δτ = 0; docs/sac.md). Evaluation always uses π alone: its mean action, or a sample with ``eval_sample``.
+Δτ = 0; docs/sac.md). Evaluation always uses π alone: its mean action, or a sample with
+``eval_sample``.
 
 A block of K seeds trains as one agent (networks stacked on a leading seed axis; every tensor
 below is (K, B, ...)). Each seed samples its replay rows, warm-up actions and Gaussian noise
