@@ -22,8 +22,10 @@ Both critics enter the min of the π step (the reference code reads Q^τ_1 twice
 
 Behaviour (``config.behavior``): "paper" samples a ~ π(x_t) and a^τ ~ π^τ(x^τ_t) and keeps the
 one with the lower min_i Q^τ_i(x^τ_t, ·) (the paper's conservative rule; it reads x^τ_t, which a
-truly Δ-delayed agent cannot observe at time t); "delayed" acts with a ~ π(x_t) alone.
-Evaluation always uses π alone: its mean action, or a sample with ``eval_sample``.
+truly Δ-delayed agent cannot observe at time t); "delayed" acts with a ~ π(x_t) alone, and is
+ad-sac's default (``AlgoSpec.behavior``: the paper's rule biases π in stochastic tasks, most at
+Δτ = 0; docs/sac.md). Evaluation always uses π alone: its mean action, or a sample with
+``eval_sample``.
 
 A block of K seeds trains as one agent (networks stacked on a leading seed axis; every tensor
 below is (K, B, ...)). Each seed samples its replay rows, warm-up actions and Gaussian noise
@@ -129,7 +131,8 @@ class ADSAC:
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
         """Actions in the Box bounds, (K, A) float32.
 
         Args:
@@ -138,12 +141,14 @@ class ADSAC:
                 of NaNs means that seed's x^τ_t has not arrived (random delays): that seed
                 acts with π(x_t) alone (and draws no π^τ noise).
             explore: training (warm-up, then the behaviour rule) vs evaluation (π alone).
+            active: (K,) bool or None, at evaluation: an inactive seed draws no
+                ``eval_sample`` noise (its action is to be ignored).
         """
         if explore and self.step < self.hp.learning_starts:
             return uniform_actions(self.rngs, self.low, self.high)
         xt = as_tensor(x, device=self.device).unsqueeze(1)  # (K, 1, S + Δ·A)
         if not explore:
-            a = (self.actor.sample(xt, self.gens)[0] if self.eval_sample
+            a = (self.actor.sample(xt, self.gens, draw=active)[0] if self.eval_sample
                  else self.actor.mode(xt))
             return to_env_actions(a, self.low, self.high)
         a, _ = self.actor.sample(xt, self.gens)  # (K, 1, A)

@@ -26,16 +26,30 @@ class PerSeed:
     def __init__(self, agents: Sequence[Any]):
         self.agents = list(agents)
 
-    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool) -> np.ndarray:
-        """x: (K, D), x_aux: (K, Dτ) or None (a NaN row: not arrived) → (K,) or (K, A)."""
-        if len(self.agents) == 1:  # a lone seed (the CLI's, a tabular race block): no stack
+    def act(self, x: np.ndarray, x_aux: np.ndarray | None, *, explore: bool,
+            active: np.ndarray | None = None) -> np.ndarray:
+        """x: (K, D), x_aux: (K, Dτ) or None (a NaN row: not arrived) → (K,) or (K, A).
+
+        A seed marked False in ``active`` (evaluation) is not asked at all: it draws nothing
+        and its action is a zero of the others' kind."""
+        if len(self.agents) == 1 and (active is None or active[0]):  # a lone seed: no stack
             aux = None if x_aux is None or np.isnan(x_aux[0, 0]) else x_aux[0]
             return np.asarray(self.agents[0].act(x[0], aux, explore=explore))[None]
-        out = []
+        if active is None:
+            out = []
+            for k, agent in enumerate(self.agents):
+                aux = None if x_aux is None or np.isnan(x_aux[k, 0]) else x_aux[k]
+                out.append(agent.act(x[k], aux, explore=explore))
+            return np.stack([np.asarray(a) for a in out])
+        acted: list[np.ndarray | None] = []
         for k, agent in enumerate(self.agents):
+            if not active[k]:
+                acted.append(None)
+                continue
             aux = None if x_aux is None or np.isnan(x_aux[k, 0]) else x_aux[k]
-            out.append(agent.act(x[k], aux, explore=explore))
-        return np.stack([np.asarray(a) for a in out])
+            acted.append(np.asarray(agent.act(x[k], aux, explore=explore)))
+        shown = next((a for a in acted if a is not None), np.zeros((), np.int64))
+        return np.stack([shown * 0 if a is None else a for a in acted])
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         for k, agent in enumerate(self.agents):

@@ -49,8 +49,9 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 class SacHyperparams:
     """Hyper-parameters of the SAC family (defaults: the paper's Appendix A, MuJoCo column).
 
-    AD-SAC uses these as they are; ``a_sac.Hyperparams`` (a-sac, sac) and ``bpql.Hyperparams``
-    change only ``n_step`` to 1, as in those algorithms' sources (docs/sac.md).
+    AD-SAC uses these as they are; ``a_sac.Hyperparams`` (a-sac, sac) changes only ``n_step``
+    to 1, and ``bpql.Hyperparams`` also takes its authors' learning rates, α₀ and warm-up, as
+    in those algorithms' sources (docs/sac.md, "Per-algorithm defaults").
 
     Attributes:
         hidden: hidden layer widths of every actor and critic MLP (ReLU).
@@ -387,7 +388,8 @@ def uniform_actions(rngs: Sequence[np.random.Generator], low: np.ndarray, high: 
 
 
 @torch.no_grad()
-def act_with(agent: Any, x: np.ndarray, *, explore: bool) -> np.ndarray:
+def act_with(agent: Any, x: np.ndarray, *, explore: bool, active: np.ndarray | None = None
+             ) -> np.ndarray:
     """The acting rule of the SAC agents whose policy reads x_t alone (a-sac, sac, bpql,
     dcac): uniform during the warm-up, a sample of π(x_t) while training, π's mode at
     evaluation (a sample with ``eval_sample``).
@@ -397,6 +399,8 @@ def act_with(agent: Any, x: np.ndarray, *, explore: bool) -> np.ndarray:
 
     Args:
         x: (K, S + Δ·A) the block's x_t.
+        active: (K,) bool or None, at evaluation: an inactive seed draws no ``eval_sample``
+            noise (its action is then π's mean, to be ignored).
 
     Returns:
         (K, A) float32 actions in the Box bounds.
@@ -405,7 +409,9 @@ def act_with(agent: Any, x: np.ndarray, *, explore: bool) -> np.ndarray:
         return uniform_actions(agent.rngs, agent.low, agent.high)
     xt = as_tensor(x, device=agent.device).unsqueeze(1)  # (K, 1, S + Δ·A)
     if explore or agent.eval_sample:
-        return to_env_actions(agent.actor.sample(xt, agent.gens)[0], agent.low, agent.high)
+        draw = None if explore else active
+        return to_env_actions(agent.actor.sample(xt, agent.gens, draw=draw)[0], agent.low,
+                              agent.high)
     return to_env_actions(agent.actor.mode(xt), agent.low, agent.high)
 
 
