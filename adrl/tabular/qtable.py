@@ -141,9 +141,20 @@ class QTable:
 
 
 def argmax_random(q: np.ndarray, rng: np.random.Generator) -> int:
-    """An argmax of q, ties broken uniformly (fresh tables are all ties)."""
-    best = np.flatnonzero(q == q.max())
-    return int(best[0]) if len(best) == 1 else int(rng.choice(best))
+    """An argmax of q, ties broken uniformly (fresh tables are all ties).
+
+    On Python floats: q has a handful of actions and this runs twice per env step, where
+    numpy's per-call overhead was a quarter of a tabular seed's time. The tie draw is the
+    same ``rng.choice`` over the same indices, so every draw is as before.
+    """
+    values = q.tolist()
+    top = max(values)
+    if top != top:  # NaN (a diverged table): numpy's rule, whatever it makes of it
+        best = np.flatnonzero(q == q.max())
+        return int(best[0]) if len(best) == 1 else int(rng.choice(best))
+    if values.count(top) == 1:
+        return values.index(top)
+    return int(rng.choice([i for i, v in enumerate(values) if v == top]))
 
 
 def epsilon_greedy(greedy_action: int, n_actions: int, epsilon: float,

@@ -129,3 +129,17 @@ def test_step_tracker_skips_steps_it_did_not_see():
     # the replay holds another action than observed
     replay.add(s[None], np.array([2]), np.array([1.0]), no, no, s[None])
     assert tracker.collect(replay) == []
+
+
+def test_argmax_random_draws_exactly_as_the_numpy_rule():
+    # The rule it replaced (np.flatnonzero of the maxima, rng.choice among them): the same
+    # answer and the same generator stream on tables with and without ties.
+    def numpy_rule(q: np.ndarray, rng: np.random.Generator) -> int:
+        best = np.flatnonzero(q == q.max())
+        return int(best[0]) if len(best) == 1 else int(rng.choice(best))
+
+    tables = np.random.default_rng(7).integers(0, 3, size=(500, 4)).astype(float)
+    r1, r2 = np.random.default_rng(3), np.random.default_rng(3)
+    assert [argmax_random(q, r1) for q in tables] == [numpy_rule(q, r2) for q in tables]
+    assert r1.bit_generator.state == r2.bit_generator.state
+    assert argmax_random(np.array([np.inf, 1.0]), r1) == 0
