@@ -488,7 +488,8 @@ def test_a_single_run_and_a_block_never_share_a_run_directory(tmp_path) -> None:
 # Tiny settings for every registered algorithm (each takes the keys its Hyperparams has).
 TINY = {"hidden": (8,), "batch_size": 8, "learning_starts": 40, "buffer_size": 500,
         "train_freq": 2, "target_update_freq": 40, "dagger_steps": 50,
-        "imitation_hidden": (8,), "imitation_batch_size": 8, "embedding_dim": 8, "kl_freq": 40}
+        "imitation_hidden": (8,), "imitation_batch_size": 8, "embedding_dim": 8, "kl_freq": 40,
+        "n_layers": 1}
 RESUME_ENV = {"tabular": "toy-tradeoff", "discrete": "CartPole-v1", "continuous": "Pendulum-v1"}
 
 

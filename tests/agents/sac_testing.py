@@ -509,14 +509,16 @@ def check_block_equals_singles(module: Any, config: TrialConfig, aux_delay: int 
     return block, singles
 
 
-def check_block_trial_matches_alone(algo: str) -> None:
+def check_block_trial_matches_alone(algo: str, **hparams: Any) -> None:
     """Through the trial loop (envs, replay, acting, updates): seed 6 of the block [5, 6, 7]
-    gets the evaluations and metrics of seed 6 run alone; its block mates differ."""
+    gets the evaluations and metrics of seed 6 run alone; its block mates differ.
+    ``hparams``: the algorithm's own small sizes (e.g. VDPO's transformer)."""
     from adrl.trial import run_trial
 
     config = TrialConfig(algo=algo, env="Pendulum-v1", delay=2, seed=0, total_steps=120,
                          eval_interval=60, eval_episodes=1,
-                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20})
+                         hparams={"hidden": (8, 8), "batch_size": 4, "learning_starts": 20,
+                                  **hparams})
     block, (alone,) = run_trial(config, seeds=(5, 6, 7)), run_trial(config, seeds=(6,))
     for got, want in zip(block[1], alone, strict=True):
         assert got.return_mean == pytest.approx(want.return_mean, rel=1e-4)

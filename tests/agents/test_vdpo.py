@@ -371,7 +371,8 @@ def test_block_equals_single_seeds_through_kl_phases():
 
 @pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_a_block_trial_trains_each_seed_as_alone():
-    check_block_trial_matches_alone("vdpo")
+    # a one-block, width-8 belief: the same batching code at a tenth of the default's cost
+    check_block_trial_matches_alone("vdpo", embedding_dim=8, n_layers=1, kl_freq=10)
 
 
 def test_state_dict_round_trip_of_a_block_resumes_exactly():

@@ -143,8 +143,10 @@ def test_the_table1_spec_gives_every_method_a_row_on_all_seeds(ray_local, tmp_pa
     from adrl.sweep.command import SPEC_DIR
     from adrl.sweep.spec import load_spec
 
+    # Δ=5 instead of the spec's 25: the wiring is the same, and DC/AC's per-Δ actor passes
+    # and VDPO's belief tokens cost a third of the test's time at Δ=25.
     spec = load_spec(SPEC_DIR / "mujoco-table1.yaml",
-                     {"profile": "smoke", "envs": ["Reacher-v4"]})
+                     {"profile": "smoke", "envs": ["Reacher-v4"], "delays": [5]})
     methods = ["ad-sac", "a-sac", "dcac", "dida", "bpql", "vdpo"]
     assert spec.algos == (*methods, "sac", "random")
     run_sweep(spec, tmp_path, workers=2, probe=False, stream=io.StringIO())
