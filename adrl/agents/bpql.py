@@ -19,7 +19,6 @@ from its own generators (``rngs[k]``, ``gens[k]``), so a seed trains exactly as 
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,15 +26,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from adrl.agents.nets import init_generators, per_seed, seed_rngs, soft_update
+from adrl.agents.nets import per_seed, seed_rngs, soft_update
 from adrl.agents.sac_parts import (
     SacHyperparams,
-    TanhGaussianActor,
-    Temperature,
-    TwinCritic,
     act_with,
     actor_loss,
-    adam,
     adam_step,
     agent_state,
     batch_tensors,
@@ -46,6 +41,7 @@ from adrl.agents.sac_parts import (
     metrics_arrays,
     n_step_target,
     noise_generators,
+    sac_networks,
     soft_value,
     temperature_loss,
 )
@@ -106,16 +102,11 @@ class BPQL:
         self.rngs = seed_rngs(self.seeds, _SEED_TAG)  # per seed: replay rows, warm-up
         self.gens = noise_generators(self.seeds, _SEED_TAG)  # per seed: action noise
         obs_dim = spaces.obs_dim(self.delay)
-        self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high,
-                                       init_generators(self.seeds, _ACTOR_TAG)).to(self.device)
-        self.critic = TwinCritic(spaces.state_dim, spaces.action_dim, hp.hidden,
-                                 init_generators(self.seeds, _Q1_TAG),
-                                 init_generators(self.seeds, _Q2_TAG)).to(self.device)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.alpha = Temperature(hp.init_alpha, len(self.seeds)).to(self.device)
-        # π and α step together (sac_parts.adam_step), each at its own learning rate.
-        self.actor_opt = adam((self.actor, hp.actor_lr), (self.alpha, hp.alpha_lr))
-        self.critic_opt = adam((self.critic, hp.critic_lr))
+        # x_t → π; the twin critic on the undelayed s_t (the belief projection).
+        (self.actor, self.critic, self.critic_target, self.alpha, self.actor_opt,
+         self.critic_opt) = sac_networks(hp, self.seeds, obs_dim, spaces.state_dim,
+                                         spaces.action_dim, self.low, self.high,
+                                         (_ACTOR_TAG, _Q1_TAG, _Q2_TAG), self.device)
         self.step = 0
         self._metrics: dict[str, torch.Tensor | np.ndarray] = {}  # name → (K,)
 

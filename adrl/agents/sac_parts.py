@@ -33,13 +33,13 @@ import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
 from torch import nn
 
-from adrl.agents.nets import StackedLinear, as_tensor, mlp, net_seed
+from adrl.agents.nets import StackedLinear, as_tensor, init_generators, mlp, net_seed
 from adrl.errors import ConfigError, int_at_least
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
@@ -364,6 +364,39 @@ def adam_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
 
 
 # --------------------------------------------------------------------------------- plumbing
+class SacNetworks(NamedTuple):
+    """One SAC learner's networks and optimisers, stacked over a block's seeds."""
+
+    actor: TanhGaussianActor
+    critic: TwinCritic
+    critic_target: TwinCritic
+    alpha: Temperature
+    actor_opt: torch.optim.Adam
+    critic_opt: torch.optim.Adam
+
+
+def sac_networks(hp: SacHyperparams, seeds: Sequence[int], actor_in: int, critic_in: int,
+                 action_dim: int, low: np.ndarray, high: np.ndarray, tags: tuple[int, int, int],
+                 device: torch.device) -> SacNetworks:
+    """π(·|actor input), twin Q(critic input, a) and its frozen target copy, α, and their Adam
+    optimisers; each seed's weights drawn from its own generator (``tags``: actor, Q1, Q2).
+
+    A-SAC's critic reads x_t (``critic_in`` = ``actor_in``), BPQL's the undelayed s_t; nothing
+    else differs, so both build here. π and α step together (:func:`adam_step`), each at its
+    own learning rate.
+    """
+    actor_tag, q1_tag, q2_tag = tags
+    actor = TanhGaussianActor(actor_in, hp.hidden, low, high,
+                              init_generators(seeds, actor_tag)).to(device)
+    critic = TwinCritic(critic_in, action_dim, hp.hidden, init_generators(seeds, q1_tag),
+                        init_generators(seeds, q2_tag)).to(device)
+    critic_target = copy.deepcopy(critic).requires_grad_(False)
+    alpha = Temperature(hp.init_alpha, len(seeds)).to(device)
+    return SacNetworks(actor, critic, critic_target, alpha,
+                       adam((actor, hp.actor_lr), (alpha, hp.alpha_lr)),
+                       adam((critic, hp.critic_lr)))
+
+
 def noise_generators(seeds: Sequence[int], tag: int) -> list[torch.Generator]:
     """The agent's private generators of action noise, one per seed (saved with its
     checkpoint)."""
