@@ -18,6 +18,7 @@ import csv
 import json
 import math
 import os
+import pickle
 import shutil
 import sys
 import time
@@ -356,24 +357,19 @@ class Trial:
         state here); the race saves and restores at the same rungs on every run, which keeps
         its results a pure function of (spec, seeds).
         """
-        import torch
-
         directory = Path(directory)
         tmp = directory.with_name(directory.name + f".tmp{os.getpid()}")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         np.savez(tmp / "replay.npz", **self.replay.state_dict())
-        torch.save(
-            {
-                "configs": [c.to_dict() for c in self.configs],
-                "agent": self.agent.state_dict(),
-                "step": self.step,
-                "episodes": list(self.episodes),
-                "records": [[asdict(r) for r in mine] for mine in self.records],
-                "wall_s": self._wall_before,
-            },
-            tmp / "trial.pt",
-        )
+        _save_blob(tmp / "trial.pt", {
+            "configs": [c.to_dict() for c in self.configs],
+            "agent": self.agent.state_dict(),
+            "step": self.step,
+            "episodes": list(self.episodes),
+            "records": [[asdict(r) for r in mine] for mine in self.records],
+            "wall_s": self._wall_before,
+        }, ALGOS[self.config.algo].tabular)
         old = directory.with_name(directory.name + ".old")
         shutil.rmtree(old, ignore_errors=True)
         if directory.exists():
@@ -387,12 +383,9 @@ class Trial:
                 seeds: Sequence[int] | None = None, device: Any = None) -> Trial:
         """Rebuild a block from :meth:`save`; refuses a checkpoint of another config or
         another block of seeds (a block restores as a whole)."""
-        import torch
-
         directory = Path(directory)
         trial = cls(config, seeds, device)
-        blob = torch.load(directory / "trial.pt", weights_only=False,
-                          map_location=trial.device)
+        blob = _load_blob(directory / "trial.pt", trial.device, ALGOS[config.algo].tabular)
         if blob.get("configs") != [c.to_dict() for c in trial.configs]:
             raise ValueError(f"checkpoint {directory} belongs to a different config or block")
         with np.load(directory / "replay.npz") as arrays:
@@ -409,6 +402,32 @@ class Trial:
             env.close()
 
 
+def _save_blob(path: Path, blob: dict[str, Any], tabular: bool) -> None:
+    """A checkpoint's state: torch's format for torch agents, a plain pickle for the tabular
+    learners (numpy only: importing torch to write it cost a tabular race worker ~2 s)."""
+    if tabular:
+        with path.open("wb") as f:
+            pickle.dump(blob, f, protocol=pickle.HIGHEST_PROTOCOL)
+        return
+    import torch
+
+    torch.save(blob, path)
+
+
+def _load_blob(path: Path, device: Any, tabular: bool) -> dict[str, Any]:
+    """What :func:`_save_blob` wrote (a tabular checkpoint written by torch, before the
+    pickle, still loads)."""
+    if tabular:
+        with path.open("rb") as f:
+            head = f.read(2)
+            f.seek(0)
+            if head != b"PK":  # torch's files are zip archives
+                return cast(dict[str, Any], pickle.load(f))
+    import torch
+
+    return cast(dict[str, Any], torch.load(path, weights_only=False, map_location=device))
+
+
 def _aux_views(envs: list[ObservationDelay], aux: int, width: int) -> np.ndarray:
     """(K, S + Δτ·A) x^τ_t of every seed; a row is NaN where s_{t−Δτ} has not arrived yet
     (random delays), which the AD agents read as "act on x_t alone" for that seed."""
@@ -421,12 +440,13 @@ def _aux_views(envs: list[ObservationDelay], aux: int, width: int) -> np.ndarray
 
 def _random_streams(agent: object) -> Iterator[np.random.Generator | Any]:
     """Every numpy / torch generator an agent holds (attributes, lists of them, sub-agents)."""
-    import torch
-
+    # An agent holding a torch generator has imported torch; a tabular one need not pay for it.
+    torch = sys.modules.get("torch")
+    kinds = (np.random.Generator,) if torch is None else (np.random.Generator, torch.Generator)
     for value in vars(agent).values():
         items = value if isinstance(value, (list, tuple)) else [value]
         for item in items:
-            if isinstance(item, (np.random.Generator, torch.Generator)):
+            if isinstance(item, kinds):
                 yield item
             elif hasattr(item, "act") and hasattr(item, "update"):  # a per-seed sub-agent
                 yield from _random_streams(item)

@@ -531,3 +531,61 @@ def test_the_resume_check_catches_an_agent_that_forgets_a_stream(tmp_path, monke
     monkeypatch.setattr(a_dqn.ADQNAgent, "load_state_dict", forgetful)
     with pytest.raises(AssertionError):
         check_resume(_tiny_config("a-dqn"), (2, 5), 80, tmp_path / "ckpt")
+
+
+_NO_TORCH = """
+import sys
+from adrl.config import TrialConfig
+from adrl.trial import Trial
+cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
+                  total_steps=400, eval_interval=200, eval_episodes=1)
+trial = Trial(cfg, (0, 1))
+trial.run(stop_at=200)
+trial.save(sys.argv[1])
+again = Trial.restore(cfg, sys.argv[1], (0, 1))
+again.run()
+print("torch" in sys.modules, again.records[0][-1].return_mean)
+"""
+
+
+@pytest.mark.smoke
+def test_a_tabular_block_trains_saves_and_restores_without_importing_torch(tmp_path):
+    # The tabular learners are numpy only: a race worker running them must not pay torch's
+    # import (~2 s a worker), for threads, the device or the checkpoint file.
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _NO_TORCH, str(tmp_path / "ck")],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "False"
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
+                      total_steps=400, eval_interval=200, eval_episodes=1)
+    block = Trial(cfg, (0, 1))  # the same block, saved and restored at the same step here
+    block.run(stop_at=200)
+    block.save(tmp_path / "here")
+    block = Trial.restore(cfg, tmp_path / "here", (0, 1))
+    block.run()
+    assert float(out[1]) == block.records[0][-1].return_mean
+
+
+def test_a_tabular_checkpoint_written_by_torch_still_restores(tmp_path):
+    # Checkpoints of tabular blocks were torch.save files before they became plain pickles.
+    import pickle
+
+    import torch
+
+    cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
+                      total_steps=400, eval_interval=200, eval_episodes=1)
+    trial = Trial(cfg, (0, 1))
+    trial.run(stop_at=200)
+    trial.save(tmp_path / "new")
+    trial.save(tmp_path / "old")
+    with (tmp_path / "old" / "trial.pt").open("rb") as f:
+        blob = pickle.load(f)  # the new format is a plain pickle
+    torch.save(blob, tmp_path / "old" / "trial.pt")  # as the old format wrote it
+    runs = [Trial.restore(cfg, tmp_path / d, (0, 1)) for d in ("new", "old")]
+    assert [r.step for r in runs] == [200, 200]
+    for r in runs:
+        r.run()
+    (a, b) = ([(e.step, e.return_mean, e.metrics) for e in r.records[1]] for r in runs)
+    assert a == b and len(a) == 2
