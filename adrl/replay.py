@@ -161,25 +161,14 @@ class TrajectoryReplay:
             return
         flat = self._flat
         i = self._base + self.total % self.capacity  # (K,) flat slots of the new rows
-        flat["states"][i] = state
-        flat["actions"][i] = action
-        flat["rewards"][i] = reward
-        flat["terminated"][i] = terminated
-        flat["truncated"][i] = truncated
-        flat["is_end"][i] = False
-        flat["ep_step"][i] = self._ep_t
+        _put(flat, i, state, action, reward, terminated, truncated, False, self._ep_t)
         self.total += 1
         self._ep_t += 1
         ended = np.flatnonzero(np.asarray(terminated) | np.asarray(truncated))
         if ended.size:
             j = self._base[ended] + self.total[ended] % self.capacity
-            flat["states"][j] = np.asarray(next_state)[ended]
-            flat["actions"][j] = 0
-            flat["rewards"][j] = 0.0
-            flat["terminated"][j] = False
-            flat["truncated"][j] = False
-            flat["is_end"][j] = True
-            flat["ep_step"][j] = self._ep_t[ended]
+            _put(flat, j, np.asarray(next_state)[ended], 0, 0.0, False, False, True,
+                 self._ep_t[ended])
             self.total[ended] += 1
             self._ep_t[ended] = 0
 
@@ -201,22 +190,10 @@ class TrajectoryReplay:
         # the block's); a ufunc on them would cost more than the rest of the step.
         n, t = int(total[0]), int(ep_t[0])
         i = n % cap
-        flat["states"][i] = state
-        flat["actions"][i] = action
-        flat["rewards"][i] = reward
-        flat["terminated"][i] = terminated
-        flat["truncated"][i] = truncated
-        flat["is_end"][i] = False
-        flat["ep_step"][i] = t
+        _put(flat, i, state, action, reward, terminated, truncated, False, t)
         if terminated or truncated:
             j = (n + 1) % cap
-            flat["states"][j] = next_state
-            flat["actions"][j] = 0
-            flat["rewards"][j] = 0.0
-            flat["terminated"][j] = False
-            flat["truncated"][j] = False
-            flat["is_end"][j] = True
-            flat["ep_step"][j] = t + 1
+            _put(flat, j, next_state, 0, 0.0, False, False, True, t + 1)
             total[0], ep_t[0] = n + 2, 0
         else:
             total[0], ep_t[0] = n + 1, t + 1
@@ -440,3 +417,16 @@ class TrajectoryReplay:
 
 
 _ARRAYS = ("states", "actions", "rewards", "terminated", "truncated", "is_end", "ep_step")
+
+
+def _put(flat: dict[str, np.ndarray], i: Any, state: Any, action: Any, reward: Any,
+         terminated: Any, truncated: Any, is_end: bool, ep_step: Any) -> None:
+    """Write rows ``i`` (a flat slot, or a (K,) array of them) of every stored array: a
+    step's row, or an episode's end row (``is_end``, no action or reward of its own)."""
+    flat["states"][i] = state
+    flat["actions"][i] = action
+    flat["rewards"][i] = reward
+    flat["terminated"][i] = terminated
+    flat["truncated"][i] = truncated
+    flat["is_end"][i] = is_end
+    flat["ep_step"][i] = ep_step

@@ -181,9 +181,7 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
         print(plan.describe(spec))
         from adrl.sweep.schedule import plan_lines
 
-        probed = dict(plan.rates) or ({spec.algos[0]: plan.steps_per_s}
-                                      if plan.steps_per_s else None)
-        print("\n".join(plan_lines(spec, plan.workers, probed)))
+        print("\n".join(plan_lines(spec, plan.workers, dict(plan.rates) or None)))
         print(f"[sweep] would write to {sweep_dir}")
         return 0, None
     from adrl.sweep.lock import check_free

@@ -22,7 +22,8 @@ class Plan:
         steps_per_s: measured training env steps per second of one trial, summed over its
             seeds (they share one CPU), or None.
         rates: per algorithm, that rate (a several-algorithm spec probes each: a DC/AC trial
-            and a random one differ by orders of magnitude); empty without a probe.
+            and a random one differ by orders of magnitude; a one-algorithm spec's is
+            ``steps_per_s``); empty without a probe.
         work_s: one worker's seconds for every trial's full budget at those rates, or None.
     """
 
@@ -79,8 +80,9 @@ def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
     if not probe:
         return Plan(len(spec.groups), trials, seed_runs, env_steps, workers)
     if len(spec.algos) == 1:
-        return Plan(len(spec.groups), trials, seed_runs, env_steps, workers,
-                    probe_throughput(spec, probe_steps))
+        rate = probe_throughput(spec, probe_steps)
+        return Plan(len(spec.groups), trials, seed_runs, env_steps, workers, rate,
+                    {spec.algos[0]: rate})
     rates = {algo: probe_throughput(spec, probe_steps, algo=algo) for algo in spec.algos}
     work = sum(spec.samples(g) * len(spec.seeds) * spec.budget.total_steps / rates[g.algo]
                for g in spec.groups)

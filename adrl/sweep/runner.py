@@ -141,7 +141,7 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
                 print(f"[sweep] {line}", file=stream, flush=True)
             if spec.race is not None:
                 answers.update(run_races(spec, todo, sweep_dir, n_workers, monitor, verbose,
-                                         plan.rates or _one_rate(spec, plan)))
+                                         plan.rates))
                 todo = []
             for group in todo:
                 mark = done_mark(sweep_dir, group)
@@ -170,11 +170,6 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
           f"{store.journal_path(sweep_dir)}", file=stream, flush=True)
     return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0,
                         dict(monitor.trial_stats), answers)
-
-
-def _one_rate(spec: SweepSpec, plan: Plan) -> dict[str, float]:
-    """The probe's rate keyed by algorithm for a one-algorithm spec (packing reads it)."""
-    return {spec.algos[0]: plan.steps_per_s} if plan.steps_per_s else {}
 
 
 @contextlib.contextmanager
