@@ -263,20 +263,37 @@ class Fixture(NamedTuple):
     optimal: frozenset[int] | None
     today: tuple = ()  # (key, value) race settings the spec had before issue 20, if they differ
     candidates: tuple[int, ...] = ()  # the grid's Δτ (a partly stored grid is skipped)
+    blocks: tuple | str = ()  # DQN_BLOCKS-like pairs, TABULAR, or () where not measured
 
+
+# The specs' race settings before issue 20 (cc3537a), for *today*'s figures; seeds_step None
+# is parse_race's default at the set's size (min(seeds_min, seeds_max − seeds_min)).
+TOY_THEN = (("rungs", (0.5, 0.75, 1.0)), ("seeds_step", 2))
+ACROBOT_THEN = (("rungs", (0.5, 1.0)), ("seeds_step", None))
+
+# What a seed block saves (aggregate env steps per CPU second of a k-seed block over one
+# seed's: ``bench_batched.compare_blocks``, AD-DQN Acrobot-v1 Δ=10, 3000 steps after a 1000-step
+# warm-up, median of 3, one torch thread, the other core busy; 2026-12-17). Spend counts
+# env steps; a race trains later blocks of few seeds, the full grid one block of seeds_max,
+# so for a batched agent its CPU share is larger than its env-step share. The tabular
+# learners step each seed on its own (``Trial._per_seed_stepper``): no saving, either way.
+DQN_BLOCKS = ((1, 1.0), (3, 1.70), (10, 2.35))
+TABULAR = "tabular"
 
 FIXTURES = (
     Fixture("toy_tradeoff_d5_200k.parquet", "AD-QL toy-tradeoff Δ=5 (q=0.1)", SPEC,
-            {"profile": "quick"}, OPTIMAL, (("rungs", (0.5, 0.75, 1.0)),)),
+            {"profile": "quick"}, OPTIMAL, TOY_THEN, blocks=TABULAR),
     Fixture("toy_tradeoff_d4_150k.parquet", "AD-QL toy-tradeoff Δ=4 (q=0.1)", SPEC,
-            {"profile": "quick"}, OPTIMAL_D4, (("rungs", (0.5, 0.75, 1.0)),)),
+            {"profile": "quick"}, OPTIMAL_D4, TOY_THEN, blocks=TABULAR),
     Fixture("acrobot_d10_p0.1_100k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 100k",
-            ACROBOT_SPEC, {"profile": "quick"}, None),
+            ACROBOT_SPEC, {"profile": "quick"}, None, ACROBOT_THEN, blocks=DQN_BLOCKS),
     Fixture("acrobot_d10_p0.1_300k.parquet", "AD-DQN Acrobot-v1 p=0.1 Δ=10, 300k",
-            ACROBOT_SPEC, {"profile": "quick"}, None, candidates=(0, 2, 5, 8)),
+            ACROBOT_SPEC, {"profile": "quick"}, None, ACROBOT_THEN, candidates=(0, 2, 5, 8),
+            blocks=DQN_BLOCKS),
     # No shipped CartPole spec: AD-DQN's (acrobot.yaml's) race, ε in CartPole's return units.
     Fixture("cartpole_d4_p0.1_150k.parquet", "AD-DQN CartPole-v1 p=0.1 Δ=4, 150k",
-            ACROBOT_SPEC, {"profile": "quick"}, None, candidates=(0, 1, 2, 3)),
+            ACROBOT_SPEC, {"profile": "quick"}, None, ACROBOT_THEN, candidates=(0, 1, 2, 3),
+            blocks=DQN_BLOCKS),
 )
 
 
@@ -293,6 +310,9 @@ def today(settings, **spec_then):
     """The race before issue 20 (α split evenly over the looks, per pair, futility from the
     first look, the spec's settings of then): printed first, beside the shipped race, on the
     same seed sets."""
+    if spec_then.get("seeds_step", 0) is None:
+        spec_then["seeds_step"] = max(1, min(settings.seeds_min,
+                                             settings.seeds_max - settings.seeds_min))
     return replace(settings, spending="bonferroni", holm=False, pool=False,
                    futility_min_seeds=2, futility_spread="point", **spec_then)
 
@@ -327,14 +347,36 @@ class Figures(NamedTuple):
     spend_max: float
     plausible_size: float
     decisive: float
+    cpu_spend: float = math.nan  # CPU against the full grid's (NaN: block gains not measured)
+
+
+def block_gain(blocks: tuple | str, k: int) -> float:
+    """Aggregate env steps per CPU second of a k-seed block over one seed's (NaN: unknown)."""
+    if blocks == TABULAR:
+        return 1.0
+    return dict(blocks).get(k, math.nan)  # type: ignore[arg-type]
+
+
+def cpu_spend(settings, res, seeds: Sequence[int], total: int, blocks: tuple | str) -> float:
+    """CPU of the race's blocks against the full grid's (every candidate one block of all
+    ``seeds_max`` seeds), each env step of a k-seed block costing 1 / block_gain(k)."""
+    from adrl.sweep.race import seed_blocks
+
+    cut = seed_blocks(settings, seeds)
+    cost = sum(at * len(cut[b]) / block_gain(blocks, len(cut[b]))
+               for (_, b), at in res.block_reached.items())
+    full = len(res.env_steps) * settings.seeds_max * total / block_gain(blocks,
+                                                                       settings.seeds_max)
+    return cost / full
 
 
 def figures(settings, curves, steps: Sequence[int], sets: Sequence[Sequence[int]],
-            optimal: frozenset[int], losers: Sequence[int]) -> Figures:
+            optimal: frozenset[int], losers: Sequence[int], blocks: tuple | str = ()
+            ) -> Figures:
     from adrl.sweep.race import run_race
 
     cands = sorted(curves)
-    cov, excl, spend, size, dec = [], [], [], [], []
+    cov, excl, spend, size, dec, cpu = [], [], [], [], [], []
     for seeds in sets:
         res = run_race(settings, cands, list(seeds), list(steps), curves)
         if not res.finished:
@@ -345,15 +387,17 @@ def figures(settings, curves, steps: Sequence[int], sets: Sequence[Sequence[int]
         spend.append(res.spend)
         size.append(len(res.plausible))
         dec.append(res.decisive)
+        cpu.append(cpu_spend(settings, res, seeds, steps[-1], blocks))
     return Figures(len(sets), float(np.mean(cov)), float(np.mean(excl)) if excl else math.nan,
                    float(np.mean(spend)), float(np.max(spend)), float(np.mean(size)),
-                   float(np.mean(dec)))
+                   float(np.mean(dec)), float(np.mean(cpu)))
 
 
 def _fig_row(label: str, smax: int, kind: str, f: Figures) -> str:
     power = "   -" if math.isnan(f.power) else f"{f.power:>4.0%}"
+    cpu = "   -" if math.isnan(f.cpu_spend) else f"{f.cpu_spend:>4.0%}"
     return (f"  {label:<8} seeds {smax:>2} {kind:<8} {f.runs:>4} runs: coverage {f.coverage:>4.0%}"
-            f"  power {power}  spend {f.spend:>4.0%} (max {f.spend_max:>4.0%})"
+            f"  power {power}  spend {f.spend:>4.0%} (max {f.spend_max:>4.0%}, CPU {cpu})"
             f"  |plausible| {f.plausible_size:.2f}  decisive {f.decisive:>4.0%}")
 
 
@@ -392,14 +436,22 @@ def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
             if not sets[kind]:
                 continue
             old = figures(today(new, **dict(fixture.today)), curves, steps, sets[kind],
-                          optimal, list(losers))
-            now = figures(new, curves, steps, sets[kind], optimal, list(losers))
+                          optimal, list(losers), fixture.blocks)
+            now = figures(new, curves, steps, sets[kind], optimal, list(losers),
+                          fixture.blocks)
             print(_fig_row("today", smax, kind, old))
             print(_fig_row("shipped", smax, kind, now))
             ok = ok and now.coverage >= COVERAGE
-            if smax == SEEDS_MAX:
+            # A pool of exactly seeds_max seeds has one disjoint set, and its "random
+            # subsets" are that set in other orders: not evidence about other seeds (issue 20:
+            # 10 seeds leave 10-seed subsets meaningless), so they are printed, not judged.
+            judged = kind == "disjoint" or len(pool) > smax
+            if smax == SEEDS_MAX and judged:
                 ok = ok and (math.isnan(now.power) or now.power >= POWER)
                 ok = ok and now.spend <= SPEND["real" if real else "toy"]
+            elif smax == SEEDS_MAX:
+                print(f"  (random subsets of a {len(pool)}-seed pool are its seeds reordered:"
+                      " not judged)")
     print(f"  → targets {'met' if ok else 'missed'} (coverage ≥ {COVERAGE:.0%}; at "
           f"{SEEDS_MAX} seeds power ≥ {POWER:.0%}, spend ≤ "
           f"{SPEND['real' if real else 'toy']:.0%})")

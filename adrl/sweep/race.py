@@ -627,8 +627,9 @@ def _needed(look: Look, epsilon: float, level: float, optimistic: bool = False
 def answer_line(label: str, res: RaceResult, settings: RaceSettings) -> str:
     """The one-line answer, e.g. "toy Δ=5: use Δτ=3 (or 4: equivalent within ε=2); worse: 0,
     1, 2 (decisive at 95 %; 41 % of the full grid's env steps)". While a comparison with the
-    best is open: "use Δτ=4 or 3 — not separable (…; 4 vs 3: about 30)" naming, for each open
-    comparison, the paired seeds that would close it."""
+    best is open: "use Δτ=4 or 3 — not separable (…; 4 vs 3: about 30); worse: 0, 1, 2 (not
+    decisive: 1 comparison open at 95 %; …)" naming, for each open comparison, the paired
+    seeds that would close it."""
     conf = f"{100 * settings.confidence:g} %"
     spend = f"{100 * res.spend:.0f} % of the full grid's env steps"
     if len(res.env_steps) == 1:  # a lone configuration: nothing was compared
@@ -655,7 +656,12 @@ def answer_line(label: str, res: RaceResult, settings: RaceSettings) -> str:
         text = f"use Δτ={best}{eq}"
     rest = [f"worse: {_list(worse)}"] if worse else []
     rest += [f"failed: {_list(failed)}"] if failed else []
-    state = "decisive" if res.decisive else "undecided"
+    # Not "undecided": what the data showed (worse, equivalent) is said above; only the open
+    # comparisons are not decided, and the count says how many.
+    n_open = len(res.open)
+    state = "decisive" if res.decisive else (
+        f"not decisive: {n_open} comparison{'s' if n_open != 1 else ''} open" if n_open
+        else "not decisive")
     return f"{label}: {text}{'; ' if rest else ''}{'; '.join(rest)} ({state} at {conf}; {spend})"
 
 

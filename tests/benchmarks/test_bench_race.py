@@ -95,3 +95,20 @@ def test_partial_seed_is_left_out_of_the_pool(bench, tmp_path):
     assert bench.load_curves(fx)[2] == [0, 1, 2]
     with pytest.raises(ValueError, match="fewer than seeds_max"):
         bench.replay_calibration(fx, RaceSettings(seeds_max=3), seeds_max=4)
+
+
+def test_cpu_spend_weighs_each_block_by_its_measured_gain(bench, tmp_path):
+    # The clear winner of the first test: the race stops after its first block (3 seeds), Δτ=1
+    # at half the budget, Δτ=0 and 2 at the end: 3 × (100 + 50 + 100) env steps in blocks of 3.
+    fx = _fixture(tmp_path / "clear.parquet", {0: 50.0, 1: 60.0, 2: 90.0}, 6, 1.0)
+    curves, steps, pool = bench.load_curves(fx)
+    settings = RaceSettings(rungs=(0.5, 1.0), epsilon=0.0, seeds_min=3, seeds_step=2,
+                            seeds_max=6)
+    res = run_race(settings, [0, 1, 2], pool, steps, curves)
+    assert res.spend == pytest.approx(750 / 1800)
+    # A 3-seed block trains 2× as fast per seed as one seed, a 6-seed block 4×: the race pays
+    # 750 / 2 CPU units, the full grid 3 × 6 × 100 / 4.
+    gains = ((1, 1.0), (3, 2.0), (6, 4.0))
+    assert bench.cpu_spend(settings, res, pool, 100, gains) == pytest.approx(375 / 450)
+    assert bench.cpu_spend(settings, res, pool, 100, bench.TABULAR) == pytest.approx(res.spend)
+    assert np.isnan(bench.cpu_spend(settings, res, pool, 100, ((1, 1.0),)))  # 3 not measured

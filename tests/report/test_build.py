@@ -146,7 +146,7 @@ def test_answer_card_lists_the_evidence_and_the_table_agrees_with_the_race(
     sweep = make_sweep(golden_table())
     line = ("toy-stochastic Δ=4 p=0.1 ad-ql: use Δτ=1 or 2 — not separable (highest score "
             "Δτ=1; paired seeds in all that would close it: 1 vs 2: about 12); worse: 0 "
-            "(undecided at 95 %; 40 % of the full grid's env steps)")
+            "(not decisive: 1 comparison open at 95 %; 40 % of the full grid's env steps)")
     (sweep / "race.json").write_text(json.dumps({"toy-stochastic_d4_p0.1_ad-ql": {
         "line": line, "best": 1, "plausible": [1, 2], "decisive": False, "confidence": 0.95,
         "epsilon": 2.0, "spend": 0.4, "equivalent": [], "not_separable": [2], "worse": [0],

@@ -368,7 +368,8 @@ def test_answer_says_equivalent_not_separable_and_worse_with_their_evidence():
     assert line.startswith("toy Δ=5: use Δτ=3 or 2 (or 4: equivalent within ε=0) — not "
                            "separable (highest score Δτ=3; paired seeds in all that would "
                            "close it: 3 vs 2: about ")
-    assert line.endswith("; worse: 0 (undecided at 90 %; 100 % of the full grid's env steps)")
+    assert line.endswith("; worse: 0 (not decisive: 1 comparison open at 90 %; 100 % of the "
+                         "full grid's env steps)")
     assert res.seeds_needed_by[2] == res.seeds_needed and res.seeds_needed > 4
     rec = answer_record(res, s)
     assert (rec["equivalent"], rec["not_separable"], rec["worse"]) == ([4], [2], [0])
