@@ -280,8 +280,8 @@ def gather(sweep_dir: Path) -> Facts:
             if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
                 g.study = "stale"
         elif not done:
-            for w in res.pending:
-                frm = rounds.checkpoint_gap(sweep_dir, group.key, w)
+            for w in (p for pending in res.pending for p in rounds.segments(group, pending)):
+                frm = rounds.checkpoint_gap(sweep_dir, group, w)
                 if frm is not None:
                     g.missing_checkpoints.append((w.aux, list(w.seeds), w.start, frm))
     return facts

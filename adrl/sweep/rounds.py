@@ -31,7 +31,7 @@ from adrl.sweep.monitor import MonitorProxy, SweepMonitor
 from adrl.sweep.spec import Group, SweepSpec
 
 __all__ = ["RaceFeeder", "RaceRounds", "SweepInterrupted", "SweepStorageError",
-           "checkpoint_gap", "done_mark", "run_races", "storage_line"]
+           "checkpoint_gap", "done_mark", "run_races", "segments", "storage_line"]
 
 
 class SweepInterrupted(RuntimeError):
@@ -161,14 +161,16 @@ class RaceRounds:
         if st.launched:
             # Every segment of the round just run ended without an error, so none of them
             # can still be pending; if one is, its rows never arrived (Tune stopped early).
-            if {*res.pending, *confirm} & {w for w in st.launched if w.aux not in st.failed}:
+            due = {p for w in (*res.pending, *confirm) for p in segments(group, w)}
+            if due & {w for w in st.launched if w.aux not in st.failed}:
                 raise SweepInterrupted(interrupted_line(self.sweep_dir))
             store.prune_checkpoints(self._root(group))  # a round completed: older rungs done
         self.monitor.set_race_states(group, res, frozenset(st.failed))
         st.launched = set()
         if not res.finished or confirm:
-            works = [from_checkpoint(self.sweep_dir, group, w, self.stream)
-                     for w in res.pending] or list(confirm)
+            works = [from_checkpoint(self.sweep_dir, group, p, self.stream)
+                     for w in res.pending for p in segments(group, w)] or \
+                [p for w in confirm for p in segments(group, w)]
             st.launched, st.running = set(works), len(works)
             st.rounds += 1
             self._queue([(st.order, i, group, w) for i, w in enumerate(works)])
@@ -321,6 +323,16 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
     return rounds.answers
 
 
+def segments(group: Group, work: Any) -> list[Any]:
+    """The Tune segments that train ``work``: itself, or one per seed for a per-seed learner
+    (:func:`adrl.sweep.trainable.per_seed_segments`), in the block's seed order."""
+    from adrl.sweep.trainable import per_seed_segments
+
+    if not per_seed_segments(group.algo):
+        return [work]
+    return [dataclasses.replace(work, seeds=(s,)) for s in work.seeds]
+
+
 def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) -> Any:
     """The work itself, or, when the rung checkpoint it starts from is gone, the segment
     that re-creates it.
@@ -331,7 +343,7 @@ def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) ->
     the first time, so the re-trained rows and the checkpoint are the same as before. The
     next round then runs the original segment.
     """
-    prev = checkpoint_gap(sweep_dir, group.key, work)
+    prev = checkpoint_gap(sweep_dir, group, work)
     if prev is None:
         return work
     print(f"[sweep] {group.key}: Δτ={work.aux} seeds {list(work.seeds)}: the checkpoint at "
@@ -340,18 +352,20 @@ def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) ->
     return dataclasses.replace(work, start=prev, stop=work.start)
 
 
-def checkpoint_gap(sweep_dir: Path, group_key: str, work: Any) -> int | None:
-    """None if ``work`` can start (from 0, or its rung checkpoint is there); else the step
-    of the latest earlier checkpoint of its block (0: none) to re-train from."""
-    from adrl.sweep.trainable import segment_checkpoint
+def checkpoint_gap(sweep_dir: Path, group: Group, work: Any) -> int | None:
+    """None if ``work`` (a segment: :func:`segments`) can start (from 0, or its rung
+    checkpoint is there); else the step of the latest earlier checkpoint of its block or seed
+    (0: none) to re-train from."""
+    from adrl.sweep.trainable import segment_checkpoint, segment_seed
 
     if work.start == 0:
         return None
-    root = store.race_root(sweep_dir) / group_key
-    if (segment_checkpoint(root, work.aux, work.block, work.start) / "trial.pt").exists():
+    root = store.race_root(sweep_dir) / group.key
+    seed = segment_seed(group.algo, work.seeds)
+    if (segment_checkpoint(root, work.aux, work.block, work.start, seed) / "trial.pt").exists():
         return None
-    earlier = [int(p.parent.name[4:]) for p in
-               segment_checkpoint(root, work.aux, work.block, 0).parent.glob("step*/trial.pt")
+    chain = segment_checkpoint(root, work.aux, work.block, 0, seed).parent
+    earlier = [int(p.parent.name[4:]) for p in chain.glob("step*/trial.pt")
                if p.parent.name[4:].isdigit() and int(p.parent.name[4:]) < work.start]
     return max(earlier, default=0)
 

@@ -208,7 +208,8 @@ def prune_checkpoints(group_root: Path) -> None:
     """
     import shutil
 
-    for seed_dir in group_root.glob("dt*/block*"):
+    # A seed block's chain, or one seed's of a per-seed segment (dt*/block*/seed*).
+    for seed_dir in [*group_root.glob("dt*/block*"), *group_root.glob("dt*/block*/seed*")]:
         steps = sorted((int(p.name[4:]), p) for p in seed_dir.glob("step*")
                        if p.name[4:].isdigit())
         for _, path in steps[:-1]:

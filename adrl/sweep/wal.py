@@ -3,8 +3,9 @@
     <sweep_dir>/log/<group key>/<name>.jsonl     one JSON object per line, one line per report
 
 A race segment appends its record (every seed of its block at one evaluation step) to
-``dt<Δτ>-b<block>-<start>.jsonl`` *before* it reports to Tune (so a report the driver never
-received, because it was killed, is still on disk); a trial of an Optuna-pruned group is
+``dt<Δτ>-b<block>-<start>.jsonl`` (``-b<block>s<seed>-`` for a per-seed segment) *before*
+it reports to Tune (so a report the driver never received, because it was killed, is still
+on disk); a trial of an Optuna-pruned group is
 logged by the driver, to ``<tune trial id>.jsonl``, before the table is written. The results
 table is compacted from these records (:class:`adrl.sweep.monitor.SweepMonitor` applies them
 in log order, by :func:`stale_keys`), so a lost or damaged ``results.parquet`` is rebuilt from
@@ -50,9 +51,11 @@ def log_root(sweep_dir: str | Path) -> Path:
 
 
 def segment_log(sweep_dir: str | Path, group: str, candidate: str, block: int,
-                start: int) -> Path:
-    """The log file of one race segment (a seed block of a candidate from ``start``)."""
-    return log_root(sweep_dir) / group / f"{candidate}-b{int(block)}-{int(start)}.jsonl"
+                start: int, seed: int | None = None) -> Path:
+    """The log file of one race segment (a seed block of a candidate from ``start``;
+    ``<candidate>-b<block>s<seed>-<start>`` for one seed of it trained on its own)."""
+    part = f"{int(block)}" if seed is None else f"{int(block)}s{int(seed)}"
+    return log_root(sweep_dir) / group / f"{candidate}-b{part}-{int(start)}.jsonl"
 
 
 def trial_log(sweep_dir: str | Path, group: str, trial_id: str) -> Path:

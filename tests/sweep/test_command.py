@@ -144,7 +144,7 @@ def test_pruner_arg_sets_one_argument_and_another_type_starts_from_its_defaults(
     spec, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke",
                                  "--pruner-arg", "epsilon=3", "--pruner-arg", "rungs=[0.5,1.0]"))
     assert spec.pruner == "race" and spec.race.epsilon == 3.0
-    assert spec.race.confidence == 0.95 and spec.pruner_args["seeds_step"] == 2  # kept
+    assert spec.race.confidence == 0.95 and spec.pruner_args["seeds_step"] == 1  # kept
     assert spec.pruner_args["rungs"] == [0.5, 1.0]
     median, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "median",
                                    "--pruner-arg", "warmup=0.25"))

@@ -19,7 +19,7 @@ from adrl.sweep.race import Work
 from adrl.sweep.rounds import RaceRounds
 from adrl.sweep.schedule import segment_cost
 from adrl.sweep.spec import parse_spec
-from adrl.sweep.trainable import segment_checkpoint
+from adrl.sweep.trainable import segment_checkpoint, segment_seed
 
 pytestmark = pytest.mark.unit
 
@@ -84,8 +84,9 @@ def _end(rr: RaceRounds, fake: FakeMonitor, tmp: Path, tid: str,
     if not error:
         fake.add(work["group"], work, rr.spec.budget.eval_interval)
         if work["stop"] < rr.spec.budget.total_steps:
+            seed = segment_seed(rr.spec.group(work["group"]).algo, work["seeds"])
             ckpt = segment_checkpoint(tmp / "race" / work["group"], work["aux_delay"],
-                                      work["block"], work["stop"])
+                                      work["block"], work["stop"], seed)
             ckpt.mkdir(parents=True, exist_ok=True)
             (ckpt / "trial.pt").write_bytes(b"")
     rr.segment_ended(tid, error)
@@ -120,22 +121,25 @@ def test_a_group_starts_its_next_round_while_another_groups_segment_runs(tmp_pat
     fake = FakeMonitor()
     rr = RaceRounds(spec, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
     live: dict[str, dict[str, Any]] = {}
-    # Round 1 of both groups is queued: 2 + 4 segments of block 0 (seeds 0, 1) to the rung.
-    for i in range(6):
+    # Round 1 of both groups is queued: block 0 (seeds 0, 1) of 2 + 4 candidates to the rung,
+    # one segment per seed (AD-QL is a per-seed learner).
+    for i in range(12):
         live[f"t{i}"] = rr.next_segment(f"t{i}")  # type: ignore[assignment]
-    assert rr.next_segment("t6") is None and rr.ready == []
+    assert rr.next_segment("t12") is None and rr.ready == []
     by_group: dict[str, list[str]] = {}
     for tid, cfg in live.items():
         by_group.setdefault(cfg["work"]["group"], []).append(tid)
-    assert {k: len(v) for k, v in by_group.items()} == {short.key: 2, long_.key: 4}
-    # The short group's two segments end; the long group's four are still running.
+    assert {k: len(v) for k, v in by_group.items()} == {short.key: 4, long_.key: 8}
+    assert sorted((live[t]["work"]["aux_delay"], live[t]["work"]["seeds"][0])
+                  for t in by_group[short.key]) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    # The short group's four segments end; the long group's eight are still running.
     for tid in by_group[short.key]:
         _end(rr, fake, tmp_path, tid, live)
-    nxt = rr.next_segment("t7")
+    nxt = rr.next_segment("t13")
     # ... and the short group's next round is handed out at once (a barrier would wait).
     assert nxt is not None and nxt["work"]["group"] == short.key
     assert nxt["work"]["start"] == 200 and nxt["work"]["stop"] == 400
-    assert len([t for t in live if live[t]["work"]["group"] == long_.key]) == 4
+    assert len([t for t in live if live[t]["work"]["group"] == long_.key]) == 8
     assert f"{short.key}: round 2" in fake.stream.getvalue()
     assert f"{long_.key}: round 2" not in fake.stream.getvalue()
 
@@ -164,13 +168,15 @@ def test_ready_segments_go_longest_first_ties_in_spec_order(tmp_path, no_study):
     order = []
     while (cfg := rr.next_segment(f"t{len(order)}")) is not None:
         order.append((cfg["work"]["group"], cfg["work"]["aux_delay"], cfg["work"]["stop"]))
-    costs = [cost((spec.group(g), Work(a, 0, (0, 1), 0, s))) for g, a, s in order]
+    costs = [cost((spec.group(g), Work(a, 0, (0,), 0, s))) for g, a, s in order]
     assert costs == sorted(costs, reverse=True)
     # a lone a-ql candidate trains straight to the end, 10x slower: it goes first
     assert order[0][1] is None and order[0][2] == 400
-    # equal costs keep spec order (group, then candidate)
+    # equal costs keep spec order (group, then candidate, then the block's seeds: one segment
+    # per seed for these per-seed learners)
     ad = [(g, a) for g, a, _ in order if a is not None]
-    spec_order = [(g.key, a) for g in spec.groups if g.algo == "ad-ql" for a in g.aux_delays]
+    spec_order = [(g.key, a) for g in spec.groups if g.algo == "ad-ql" for a in g.aux_delays
+                  for _ in (0, 1)]
     assert ad == spec_order
 
 
@@ -179,11 +185,12 @@ def test_a_failed_segment_holds_only_its_group_until_it_is_recorded(tmp_path, no
     short, long_ = spec.groups
     fake = FakeMonitor()
     rr = RaceRounds(spec, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
-    live = {f"t{i}": rr.next_segment(f"t{i}") for i in range(6)}
+    live = {f"t{i}": rr.next_segment(f"t{i}") for i in range(12)}
     tids = {k: [t for t in live if live[t]["work"]["group"] == k]  # type: ignore[index]
             for k in (short.key, long_.key)}
     _end(rr, fake, tmp_path, tids[short.key][0], live, error=True)  # type: ignore[arg-type]
-    _end(rr, fake, tmp_path, tids[short.key][1], live)  # type: ignore[arg-type]
+    for tid in tids[short.key][1:]:
+        _end(rr, fake, tmp_path, tid, live)  # type: ignore[arg-type]
     for tid in tids[long_.key]:
         _end(rr, fake, tmp_path, tid, live)  # type: ignore[arg-type]
     nxt = rr.next_segment("t9")
@@ -216,14 +223,15 @@ def test_confirmation_runs_after_the_race_on_fresh_seeds_and_joins_the_answer(tm
     fresh = [w for w in handed if set(w["seeds"]) & {4, 5}]
     # per group: the answer and Δτ=0 on seeds 4, 5, one whole-budget block each, after the race
     key = spec.groups[1].key
-    assert sorted((w["aux_delay"], w["start"], w["stop"]) for w in fresh
-                  if w["group"] == key) == [(0, 0, 400), (1, 0, 400)]
-    assert all(w["seeds"] == [4, 5] and w["block"] >= 1000 for w in fresh)
+    assert sorted((w["aux_delay"], w["seeds"], w["start"], w["stop"]) for w in fresh
+                  if w["group"] == key) == [(0, [4], 0, 400), (0, [5], 0, 400),
+                                            (1, [4], 0, 400), (1, [5], 0, 400)]
+    assert all(w["block"] >= 1000 for w in fresh)
     conf = rr.answers[key]["confirm"]
     assert conf["best"] == 1 and conf["reference"] == 0 and conf["seeds"] == [4, 5]
     # _return: Δτ=1 − Δτ=0 = 20 plus the seed pattern (the same for both): gain exactly 20
     assert conf["gain"] == pytest.approx(20.0)
-    assert "confirmation on fresh seeds — 2 segment(s)" in fake.stream.getvalue()
+    assert "confirmation on fresh seeds — 4 segment(s)" in fake.stream.getvalue()
     # the race itself is the one without confirmation
     plain, _, _ = _drive(tmp_path / "plain", 1, no_study)
     assert {k: v for k, v in rr.answers[key].items() if k != "confirm"} == plain.answers[key]
@@ -238,3 +246,22 @@ def test_confirm_seeds_needs_the_race():
         parse_spec({**RAW, "confirm_seeds": -1})
     assert "confirm_seeds" not in parse_spec(RAW).identity()  # old sweeps keep their identity
     assert parse_spec({**RAW, "confirm_seeds": 2}).identity()["confirm_seeds"] == 2
+
+
+def test_a_batched_learner_trains_its_seed_block_as_one_segment(tmp_path, no_study):
+    # AD-DQN steps its block's seeds together (a 3-seed block trains 1.70× a lone seed's env
+    # steps per CPU second): one segment per (candidate, block); AD-QL gets one per seed.
+    smoke = {**RAW["profiles"]["smoke"], "hparams": {"learning_starts": 100}}  # type: ignore
+    spec = parse_spec({**RAW, "algo": "ad-dqn", "delays": [2], "profiles": {"smoke": smoke}})
+    rr = RaceRounds(spec, list(spec.groups), tmp_path, FakeMonitor())  # type: ignore[arg-type]
+    handed = []
+    while (cfg := rr.next_segment(f"t{len(handed)}")) is not None:
+        handed.append(cfg["work"])
+    assert [(w["aux_delay"], w["seeds"]) for w in handed] == [(0, [0, 1]), (1, [0, 1])]
+    tab = parse_spec({**RAW, "delays": [2]})
+    rr = RaceRounds(tab, list(tab.groups), tmp_path / "t", FakeMonitor())  # type: ignore
+    handed = []
+    while (cfg := rr.next_segment(f"t{len(handed)}")) is not None:
+        handed.append(cfg["work"])
+    assert [(w["aux_delay"], w["seeds"]) for w in handed] == [(0, [0]), (0, [1]), (1, [0]),
+                                                              (1, [1])]

@@ -177,3 +177,39 @@ def test_a_full_disk_fails_the_segment_before_it_reports(tmp_path, monkeypatch):
         train_segment({"work": work}, spec=spec, sweep_dir=str(tmp_path))
     assert err.value.errno == errno.ENOSPC and storage_problem(err.value) is not None
     assert cap.reports == []
+
+
+def test_a_per_seed_segment_keeps_its_own_checkpoint_and_log_and_trains_as_in_its_block(
+        tmp_path, monkeypatch):
+    """A tabular block's seeds run as one segment each (adrl.sweep.rounds.segments): the
+    rung checkpoint and the log are the seed's own, and the rows equal the block's."""
+    from adrl.sweep import wal
+    from adrl.sweep.trainable import per_seed_segments, segment_checkpoint, train_segment
+
+    spec = _race_spec()
+    group = spec.groups[0]
+    assert per_seed_segments(group.algo) and not per_seed_segments("ad-dqn")
+    monkeypatch.setattr(ray.tune, "report", lambda metrics, checkpoint=None: None)
+
+    def rows(sweep: Path) -> dict:
+        recs = wal.read_log(sweep).records
+        return {(r["candidate"], s["seed"], r["step"]): s["return_mean"]
+                for r in recs for s in r["seeds"]}
+
+    block = {"group": group.key, "aux_delay": 1, "block": 0, "seeds": [4, 9]}
+    for stop, start in ((200, 0), (250, 200)):  # the rung, then the end of the budget
+        train_segment({"work": {**block, "start": start, "stop": stop}}, spec=spec,
+                      sweep_dir=str(tmp_path / "block"))
+        for seed in (4, 9):
+            train_segment({"work": {**block, "seeds": [seed], "start": start, "stop": stop}},
+                          spec=spec, sweep_dir=str(tmp_path / "alone"))
+    root = tmp_path / "alone" / "race" / group.key
+    assert (segment_checkpoint(root, 1, 0, 200, 9) / "trial.pt").exists()
+    assert segment_checkpoint(root, 1, 0, 200, 9) == root / "dt1/block0/seed9/step200"
+    assert not segment_checkpoint(root, 1, 0, 200).exists()  # no block checkpoint
+    assert wal.segment_log(tmp_path / "alone", group.key, "dt1", 0, 200, 9).name == \
+        "dt1-b0s9-200.jsonl"
+    assert sorted(p.name for p in wal.log_files(tmp_path / "alone")) == [
+        "dt1-b0s4-0.jsonl", "dt1-b0s4-200.jsonl", "dt1-b0s9-0.jsonl", "dt1-b0s9-200.jsonl"]
+    alone, together = rows(tmp_path / "alone"), rows(tmp_path / "block")
+    assert len(alone) == 2 * 3 and alone == together  # every seed, every evaluation
