@@ -38,6 +38,7 @@ from adrl.errors import ConfigError, DivergenceError
 from adrl.provenance import provenance
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
+from adrl.work import is_eval_step
 
 EVAL_COLUMNS = (
     "step", "return_mean", "return_std", "return_count", "wall_s", "env_steps_per_s",
@@ -151,6 +152,7 @@ class Trial:
                                        n_seeds=k)
         self.step = 0
         self.episodes = [0] * k
+        self.eval_acts = 0  # the last evaluation's act calls (the plan's probe reads it)
         self.records: list[list[EvalRecord]] = [[] for _ in range(k)]
         self._wall_before = 0.0  # wall seconds of earlier runs (resume)
 
@@ -180,7 +182,7 @@ class Trial:
         while self.step < end:
             train_step(self.step + 1)
             self.step += 1
-            if self.step % cfg.eval_interval == 0 or self.step == cfg.total_steps:
+            if is_eval_step(self.step, cfg.eval_interval, cfg.total_steps):
                 now = time.perf_counter()
                 rate = (self.step - last_eval_step) / max(now - last_eval_time, 1e-9)
                 block = self._evaluate(self._wall_before + now - t0, rate)
@@ -276,30 +278,42 @@ class Trial:
 
         return step
 
-    def _episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
-        """(K, eval_episodes) undiscounted returns of π; seed s's episode j is seeded by
+    def _episodes(self, envs: list[ObservationDelay], episodes: int | None = None
+                  ) -> np.ndarray:
+        """(K, eval_episodes) undiscounted returns of π (``episodes`` of them when given; the
+        block's ``act`` calls are counted in ``eval_acts``); seed s's episode j is seeded by
         (s, "eval", j). The seeds' episodes run side by side; a seed whose episode ended
         waits, marked inactive in ``act``'s ``active`` mask (its last observation is still
         passed, its action unused). An agent may draw at evaluation (the random agent, AD-QL's
         ties, SAC's ``eval_sample``); an inactive seed draws nothing (the agent protocol,
         :mod:`adrl.agents`), so every seed draws exactly what it would draw alone."""
-        cfg = self.config
         k = len(self.seeds)
-        returns = np.zeros((k, cfg.eval_episodes))
-        for j in range(cfg.eval_episodes):
+        n = self.config.eval_episodes if episodes is None else episodes
+        returns = np.zeros((k, n))
+        self.eval_acts = 0
+        for j in range(n):
             xs = [env.reset(seed=derived_seed(s, _EVAL_SEED_TAG, j))[0]
                   for s, env in zip(self.seeds, envs, strict=True)]
             running = np.ones(k, bool)
             while running.any():
                 actions = self.agent.act(np.stack(xs), None, explore=False,
                                          active=running.copy())
+                self.eval_acts += 1
                 for i in np.flatnonzero(running):
                     xs[i], reward, terminated, truncated, _ = envs[i].step(actions[i])
                     returns[i, j] += float(reward)
                     running[i] = not (terminated or truncated)
         return returns
 
-    def _side_episodes(self, envs: list[ObservationDelay]) -> np.ndarray:
+    def time_evaluation(self, episodes: int) -> tuple[float, int]:
+        """Wall seconds and ``act`` calls of ``episodes`` evaluation episodes of the block as
+        it is now, its random streams put back (the plan's probe, :mod:`adrl.sweep.plan`)."""
+        t0 = time.perf_counter()
+        self._side_episodes(self.eval_envs, episodes)
+        return time.perf_counter() - t0, self.eval_acts
+
+    def _side_episodes(self, envs: list[ObservationDelay], episodes: int | None = None
+                       ) -> np.ndarray:
         """:meth:`_episodes` that leaves the agent's random streams as they were.
 
         An agent may draw at evaluation (AD-QL breaks ties with its own generator; SAC with
@@ -311,7 +325,7 @@ class Trial:
         streams = list(_random_streams(self.agent))
         saved = _stream_states(streams)
         try:
-            return self._episodes(envs)
+            return self._episodes(envs, episodes)
         finally:
             _set_stream_states(streams, saved)
 

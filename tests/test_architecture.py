@@ -28,7 +28,7 @@ FLOORS: tuple[tuple[str, ...], ...] = (
     ("results",),
     ("trial",),
     ("agents", "tabular"),
-    ("config",),
+    ("config", "work"),
     ("envs", "replay"),
     ("algos", "compare", "spaces", "errors", "provenance", "tb", ""),
 )

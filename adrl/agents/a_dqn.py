@@ -45,6 +45,7 @@ from adrl.agents.dqn_parts import (
     should_train,
     to_batch,
 )
+from adrl.agents.dqn_parts import work_schedule as work_schedule  # the plan's counts
 from adrl.agents.nets import init_generators, per_seed, seed_rngs
 from adrl.config import TrialConfig
 from adrl.errors import ConfigError

@@ -40,6 +40,7 @@ from adrl.agents.sac_parts import (
     critic_loss,
     detached,
     frozen,
+    learns_at,
     load_agent_state,
     metrics_arrays,
     n_step_target,
@@ -48,6 +49,7 @@ from adrl.agents.sac_parts import (
     soft_value,
     temperature_loss,
 )
+from adrl.agents.sac_parts import work_schedule as work_schedule  # the plan's counts
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
@@ -114,7 +116,7 @@ class ASAC:
         """One critic step every env step after the warm-up; actor steps every ``actor_every``."""
         self.step = step
         hp = self.hp
-        if step < hp.learning_starts:
+        if not learns_at(step, hp):
             return
         batch = replay.sample(hp.batch_size, delay=self.delay, n_step=hp.n_step,
                               gamma=hp.gamma, rngs=self.rngs)

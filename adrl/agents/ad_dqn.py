@@ -48,6 +48,7 @@ from adrl.agents.dqn_parts import (
     should_train,
     to_batch,
 )
+from adrl.agents.dqn_parts import work_schedule as work_schedule  # the plan's counts
 from adrl.agents.nets import init_generators, net_seed, per_seed, seed_rngs
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay

@@ -59,6 +59,7 @@ from adrl.agents.sac_parts import (
     critic_loss,
     detached,
     frozen,
+    learns_at,
     load_agent_state,
     metrics_arrays,
     n_step_target,
@@ -68,6 +69,7 @@ from adrl.agents.sac_parts import (
     to_env_actions,
     uniform_actions,
 )
+from adrl.agents.sac_parts import work_schedule as work_schedule  # the plan's counts
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
@@ -173,7 +175,7 @@ class ADSAC:
         """One critic step every env step after the warm-up; actor steps every ``actor_every``."""
         self.step = step
         hp = self.hp
-        if step < hp.learning_starts:
+        if not learns_at(step, hp):
             return
         batch = replay.sample(hp.batch_size, delay=self.delay, aux_delay=self.aux_delay,
                               n_step=hp.n_step, gamma=hp.gamma, rngs=self.rngs)

@@ -37,6 +37,7 @@ from adrl.agents.sac_parts import (
     critic_loss,
     detached,
     frozen,
+    learns_at,
     load_agent_state,
     metrics_arrays,
     n_step_target,
@@ -45,6 +46,7 @@ from adrl.agents.sac_parts import (
     soft_value,
     temperature_loss,
 )
+from adrl.agents.sac_parts import work_schedule as work_schedule  # the plan's counts
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
@@ -120,7 +122,7 @@ class BPQL:
         """One critic step every env step after the warm-up; actor steps every ``actor_every``."""
         self.step = step
         hp = self.hp
-        if step < hp.learning_starts:
+        if not learns_at(step, hp):
             return
         # aux_delay=0: the undelayed states s_t, s_{t+m} alongside x_t, x_{t+m}.
         batch = replay.sample(hp.batch_size, delay=self.delay, aux_delay=0, n_step=hp.n_step,

@@ -68,11 +68,13 @@ from adrl.agents.sac_parts import (
     critic_loss,
     detached,
     frozen,
+    learns_at,
     load_agent_state,
     metrics_arrays,
     noise_generators,
     temperature_loss,
 )
+from adrl.agents.sac_parts import work_schedule as work_schedule  # the plan's counts
 from adrl.config import TrialConfig
 from adrl.errors import ConfigError
 from adrl.replay import TrajectoryReplay
@@ -260,7 +262,7 @@ class DCAC:
         """One actor step and one critic step every env step after the warm-up."""
         self.step = step
         hp = self.hp
-        if step < hp.learning_starts:
+        if not learns_at(step, hp):
             return
         rows, _ = replay.sample_rows(hp.batch_size, 1, self.rngs)  # (K, B) rows t
         seg = stretch(replay, rows, self.delay, self.device)

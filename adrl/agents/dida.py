@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,10 +59,12 @@ from adrl.agents.sac_parts import (
     sac_fields,
     to_env_actions,
 )
+from adrl.agents.sac_parts import work_schedule as sac_work_schedule
 from adrl.config import TrialConfig
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
+from adrl.work import IMITATION, ROLLOUT, Work
 
 BATCHED = True  # build() takes the block's seeds
 
@@ -153,6 +155,49 @@ class Hyperparams(SacHyperparams):
 
 
 
+# ------------------------------------------------------------------ the schedule
+def expert_steps(hp: Hyperparams, total_steps: int) -> int:
+    """T_E, the env steps of phase 1 (the expert learns): ⌊``expert_fraction`` · T⌋."""
+    return int(hp.expert_fraction * total_steps)
+
+
+def fits_at(hp: Hyperparams, total_steps: int, step: int) -> bool:
+    """Whether env step ``step`` (1-based) ends a DAgger iteration, and so fits π_D: every
+    ``dagger_steps`` steps after T_E, and at the budget's end (a cut last iteration)."""
+    t_e = expert_steps(hp, total_steps)
+    return step > t_e and ((step - t_e) % hp.dagger_steps == 0 or step == total_steps)
+
+
+def fit_steps(hp: Hyperparams, step: int) -> int:
+    """Imitation steps of the fit after env step ``step``: ``imitation_epochs`` passes of
+    ⌈|D| / B⌉ over the aggregated data set, |D| = every env step so far (at most
+    ``buffer_size``). It grows with the step count, so the fits' total is quadratic in T."""
+    n_rows = min(step, hp.buffer_size)
+    return -(-hp.imitation_epochs * n_rows // hp.imitation_batch_size)
+
+
+def work_schedule(hp: Hyperparams, total_steps: int, steps: int) -> Work:
+    """The plan's unit counts (:mod:`adrl.work`) over env steps 1 … ``steps``: the expert's
+    warm-up and SAC steps up to T_E, then DAgger roll-out steps (π_D or π_E acts, nothing is
+    updated) and, at each iteration's end (:func:`fits_at`), :func:`fit_steps` imitation steps.
+    """
+    t_e = expert_steps(hp, total_steps)
+    work = sac_work_schedule(hp, t_e, min(steps, t_e))  # the expert is --algo sac's
+    work[ROLLOUT] = max(0, steps - t_e)
+    n = hp.dagger_steps
+    ends = [*range(t_e + n, min(steps, total_steps) + 1, n)]
+    if steps >= total_steps and (total_steps - t_e) % n:
+        ends.append(total_steps)  # the cut last iteration
+    work[IMITATION] = sum(fit_steps(hp, end) for end in ends)
+    return work
+
+
+def work_probes(agent: DIDA, replay: TrajectoryReplay) -> dict[str, Callable[[], object]]:
+    """One unit of each kind the plan's probe cannot see in a short run of phase 1: an
+    imitation step on the replay as it is (the probe's trial is thrown away afterwards)."""
+    return {IMITATION: lambda: agent.imitation_step(replay)}
+
+
 def beta_schedule(kind: str, n_iterations: int) -> np.ndarray:
     """β_i for the iterations i = 0 … n − 1 (see :class:`Hyperparams`), (n,) float64."""
     if kind == "first":
@@ -224,7 +269,7 @@ class DIDA:
         self.delay = config.effective_delay
         self.low, self.high = spaces.action_low, spaces.action_high
         self.total_steps = config.total_steps
-        self.expert_steps = int(hp.expert_fraction * config.total_steps)
+        self.expert_steps = expert_steps(hp, config.total_steps)
         if self.expert_steps <= hp.learning_starts:
             raise ConfigError(
                 f"expert_fraction={hp.expert_fraction} gives the expert "
@@ -306,14 +351,13 @@ class DIDA:
         if step <= self.expert_steps:
             self.expert.update(replay, step)
             return
-        if (step - self.expert_steps) % self.hp.dagger_steps == 0 or step == self.total_steps:
+        if fits_at(self.hp, self.total_steps, step):
             self._fit(replay, step)
 
     def _fit(self, replay: TrajectoryReplay, step: int) -> None:
         """One fit of π_D on the aggregated data set (the replay) at the end of an iteration."""
         hp = self.hp
-        n_rows = min(step, hp.buffer_size)  # |D|: every env step so far, per seed
-        n_steps = -(-hp.imitation_epochs * n_rows // hp.imitation_batch_size)
+        n_steps = fit_steps(hp, step)
         total = torch.zeros(len(self.seeds), device=self.device)
         for _ in range(n_steps):
             total += self.imitation_step(replay)

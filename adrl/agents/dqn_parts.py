@@ -23,6 +23,7 @@ from torch import nn
 from adrl.agents.nets import StackedLinear, as_tensor, mlp
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TransitionBatch
+from adrl.work import Work, split_warmup
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,13 @@ def lr_at(step: int, total_steps: int, hp: Hyperparams) -> float:
 def should_train(step: int, hp: Hyperparams) -> bool:
     """Whether env step ``step`` (1-based count of steps done) gets a gradient step."""
     return step >= hp.learning_starts and step % hp.train_freq == 0
+
+
+def work_schedule(hp: Hyperparams, total_steps: int, steps: int) -> Work:
+    """The plan's unit counts (:mod:`adrl.work`) over env steps 1 … ``steps``: the
+    ``learning_starts − 1`` steps before :func:`should_train` first holds, then learning
+    steps (a gradient step every ``train_freq`` of them: the probe's window averages them)."""
+    return split_warmup(hp.learning_starts - 1, steps)
 
 
 def should_copy_target(step: int, hp: Hyperparams) -> bool:

@@ -41,8 +41,22 @@ from torch import nn
 
 from adrl.agents.nets import StackedLinear, as_tensor, init_generators, mlp, net_seed
 from adrl.errors import ConfigError, int_at_least
+from adrl.work import Work, split_warmup
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+def learns_at(step: int, hp: SacHyperparams) -> bool:
+    """Whether env step ``step`` (1-based) gets the SAC family's update: from
+    ``learning_starts`` on (before it the agent acts uniformly and learns nothing)."""
+    return step >= hp.learning_starts
+
+
+def work_schedule(hp: SacHyperparams, total_steps: int, steps: int) -> Work:
+    """The plan's unit counts (:mod:`adrl.work`) over env steps 1 … ``steps``: the
+    ``learning_starts − 1`` warm-up steps :func:`learns_at` skips, then one update per step
+    (critic every step, actor every ``actor_every``: the probe's window averages them)."""
+    return split_warmup(hp.learning_starts - 1, steps)
 
 
 @dataclass(frozen=True)

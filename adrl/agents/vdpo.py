@@ -69,7 +69,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,15 +88,18 @@ from adrl.agents.sac_parts import (
     adam_step,
     gaussian_noise,
     is_real,
+    learns_at,
     metrics_arrays,
     noise_generators,
     sac_fields,
     to_env_actions,
 )
+from adrl.agents.sac_parts import work_schedule as sac_work_schedule
 from adrl.config import TrialConfig
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
+from adrl.work import KL, Work
 
 BATCHED = True  # build() takes the block's seeds
 
@@ -152,6 +155,30 @@ class Hyperparams(SacHyperparams):
         """The reference's hyper-parameters: the SAC fields (``--algo sac`` at these values)."""
         return a_sac.Hyperparams(**sac_fields(self))
 
+
+
+# ------------------------------------------------------------------------------- schedule
+def kl_phase_at(step: int, hp: Hyperparams) -> bool:
+    """Whether env step ``step`` (1-based) ends with a KL phase (``kl_freq`` KL steps):
+    every ``kl_freq`` steps once the warm-up is over."""
+    return learns_at(step, hp) and step % hp.kl_freq == 0
+
+
+def work_schedule(hp: Hyperparams, total_steps: int, steps: int) -> Work:
+    """The plan's unit counts (:mod:`adrl.work`) over env steps 1 … ``steps``: the warm-up,
+    learning steps (the reference's SAC step and one belief step each) and ``kl_freq`` KL
+    steps per :func:`kl_phase_at` step (the multiples of ``kl_freq`` in [learning_starts,
+    steps]). A phase is a burst a short probe rarely meets: 1000 steps at once by default."""
+    work = sac_work_schedule(hp, total_steps, steps)
+    f = hp.kl_freq
+    work[KL] = max(0, steps // f - (hp.learning_starts - 1) // f) * f
+    return work
+
+
+def work_probes(agent: VDPO, replay: TrajectoryReplay) -> dict[str, Callable[[], object]]:
+    """One unit of each burst kind for the plan's probe: a KL step on the replay as it is (the
+    probe's trial is thrown away afterwards)."""
+    return {KL: lambda: agent.kl_step(replay)}
 
 
 # --------------------------------------------------------------------------------- inputs
@@ -464,10 +491,10 @@ class VDPO:
         self.step = step
         hp = self.hp
         self.reference.update(replay, step)
-        if step < hp.learning_starts:
+        if not learns_at(step, hp):
             return
         self._metrics.update(belief_loss=self.belief_step(replay))
-        if step % hp.kl_freq == 0:
+        if kl_phase_at(step, hp):
             total = torch.zeros(len(self.seeds), device=self.device)
             for _ in range(hp.kl_freq):
                 total += self.kl_step(replay)

@@ -1,12 +1,25 @@
-"""The plan printed before a sweep starts: trials, env steps, and an ETA from a probe."""
+"""The plan printed before a sweep starts: trials, env steps, and an ETA from a probe of each
+algorithm's unit costs times the units of work of its whole runs (:mod:`adrl.work`)."""
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from adrl.sweep.spec import SweepSpec
+from adrl.work import (
+    EVAL,
+    LEARN,
+    ROLLOUT,
+    WARMUP,
+    Work,
+    algo_work,
+    minus,
+    trial_work,
+    work_seconds,
+)
 
 
 @dataclass(frozen=True)
@@ -19,12 +32,13 @@ class Plan:
         seed_runs: trials × seeds (each seed a full run, trained within its trial's block).
         env_steps: seed_runs × total_steps (training steps; evaluation excluded).
         workers: concurrent trials.
-        steps_per_s: measured training env steps per second of one trial, summed over its
-            seeds (they share one CPU), or None.
+        steps_per_s: one trial's env steps per second, summed over its seeds (they share one
+            CPU), averaged over its whole run (the first algorithm's), or None.
         rates: per algorithm, that rate (a several-algorithm spec probes each: a DC/AC trial
-            and a random one differ by orders of magnitude; a one-algorithm spec's is
-            ``steps_per_s``); empty without a probe.
-        work_s: one worker's seconds for every trial's full budget at those rates, or None.
+            and a random one differ by orders of magnitude); empty without a probe.
+        work_s: one worker's seconds for every trial's full budget, or None.
+        phases: per algorithm, ``work_s``'s share per unit kind of work (:mod:`adrl.work`:
+            warm-up, learning, imitation, KL steps, evaluation …); empty without a probe.
     """
 
     groups: int
@@ -35,6 +49,7 @@ class Plan:
     steps_per_s: float | None = None
     rates: dict[str, float] = field(default_factory=dict)
     work_s: float | None = None
+    phases: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @property
     def eta_s(self) -> float | None:
@@ -59,10 +74,14 @@ class Plan:
             f"[sweep]   search {spec.sampler} (seed {spec.sampler_seed}), pruner {spec.pruner}, "
             f"{self.workers} worker(s)",
         ]
-        if self.eta_s is not None and len(self.rates) > 1:
-            rates = ", ".join(f"{a} {r:,.0f}" for a, r in self.rates.items())
-            lines.append(f"[sweep]   probe steps/s per trial: {rates} → ETA ≈ "
-                         f"{_hms(self.eta_s)} without pruning")
+        if self.eta_s is not None and self.phases:
+            lines.append(f"[sweep]   ETA ≈ {_hms(self.eta_s)} without pruning (probed unit "
+                         f"costs × each run's units of work; one worker's share below)")
+            for algo, seconds in self.phases.items():
+                parts = ", ".join(f"{kind} {_hms(s)}" for kind, s in
+                                  sorted(seconds.items(), key=lambda kv: -kv[1]))
+                lines.append(f"[sweep]     {algo}: {_hms(sum(seconds.values()))} "
+                             f"({self.rates[algo]:,.0f} steps/s per trial) = {parts}")
         elif self.eta_s is not None:
             lines.append(f"[sweep]   probe {self.steps_per_s:,.0f} steps/s per trial → ETA ≈ "
                          f"{_hms(self.eta_s)} without pruning")
@@ -71,62 +90,142 @@ class Plan:
 
 def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
               probe_steps: int = 300) -> Plan:
-    """Count the sweep and (optionally) time a short run of its first candidate."""
+    """Count the sweep and (optionally) probe each algorithm's unit costs for its ETA.
+
+    The ETA is each algorithm's whole run, phase by phase (:mod:`adrl.work`): its trials'
+    unit counts (pure, from the spec) times the seconds per unit that :func:`probe_costs`
+    measured on its first candidate (the only impure step).
+    """
     trials = sum(spec.samples(g) for g in spec.groups)
     seed_runs = trials * len(spec.seeds)
     env_steps = seed_runs * spec.budget.total_steps
     # A trial runs its seed block as one batched agent on one worker: the probe times such a
-    # block and reports env steps per second summed over its seeds, the unit of `env_steps`.
+    # block, and a trial of all the spec's seeds costs len(seeds) / len(block) of its runs.
     if not probe:
         return Plan(len(spec.groups), trials, seed_runs, env_steps, workers)
-    if len(spec.algos) == 1:
-        rate = probe_throughput(spec, probe_steps)
-        return Plan(len(spec.groups), trials, seed_runs, env_steps, workers, rate,
-                    {spec.algos[0]: rate})
-    rates = {algo: probe_throughput(spec, probe_steps, algo=algo) for algo in spec.algos}
-    work = sum(spec.samples(g) * len(spec.seeds) * spec.budget.total_steps / rates[g.algo]
-               for g in spec.groups)
+    phases = {algo: sweep_seconds(spec, algo, probe_costs(spec, probe_steps, algo=algo))
+              for algo in spec.algos}
+    rates = {}
+    for algo, seconds in phases.items():
+        steps = sum(spec.samples(g) for g in spec.groups if g.algo == algo) * len(spec.seeds) \
+            * spec.budget.total_steps
+        total = sum(seconds.values())
+        rates[algo] = steps / total if total > 0 else math.nan
+    work = sum(sum(seconds.values()) for seconds in phases.values())
     return Plan(len(spec.groups), trials, seed_runs, env_steps, workers,
-                rates[spec.algos[0]], rates, work)
+                rates[spec.algos[0]], rates, work, phases)
 
 
-def probe_throughput(spec: SweepSpec, steps: int = 300, algo: str | None = None) -> float:
-    """Training env steps per second (summed over the block's seeds) of the first
-    candidate's first seed block (of ``algo``'s first group, when given), learning included.
+def probe_block(spec: SweepSpec) -> tuple[int, ...]:
+    """The seeds of the block the probe runs: the race's first block (``seeds_min`` seeds)
+    or, without the race, all the spec's seeds."""
+    return tuple(spec.seeds[:spec.race.seeds_min] if spec.race is not None else spec.seeds)
 
-    Runs ``learning_starts`` warm-up steps, then ``steps`` timed steps, of a trial with the
-    spec's own budget (an algorithm may schedule by it: DIDA's expert phase is a fraction of
-    it), stopped there; no evaluation. The block is the race's first one (``seeds_min``
-    seeds) or, without the race, all the spec's seeds.
+
+def sweep_seconds(spec: SweepSpec, algo: str, costs: Mapping[str, float]
+                  ) -> dict[str, float]:
+    """One worker's seconds per unit kind for every trial of ``algo`` at its full budget
+    (pure): each group's samples × its seed blocks × its trial's work (:func:`trial_work`,
+    evaluation included) × the probe's ``costs`` (seconds per unit of one block)."""
+    blocks = len(spec.seeds) / len(probe_block(spec))
+    out: dict[str, float] = {}
+    for g in spec.groups:
+        if g.algo != algo:
+            continue
+        config = spec.trial_config(g, g.aux_delays[-1], spec.seeds[0])
+        for kind, s in work_seconds(trial_work(config), costs).items():
+            out[kind] = out.get(kind, 0.0) + spec.samples(g) * blocks * s
+    return out
+
+
+def probe_costs(spec: SweepSpec, steps: int = 300, algo: str | None = None
+                ) -> dict[str, float]:
+    """Wall seconds per unit of each kind of work (:mod:`adrl.work`) of one seed block of the
+    first candidate (of ``algo``'s first group, when given).
+
+    Runs the warm-up, then ``steps`` learning steps, of a trial with the spec's own budget (an
+    algorithm may schedule by it: DIDA's expert phase is a fraction of it), stopped there,
+    timing the two windows; then times a few units of each burst kind the agent's module
+    offers (``work_probes``: DIDA's imitation steps, VDPO's KL steps) and evaluation episodes
+    (``min(eval_episodes, 3)`` of them), whose act calls also cost the roll-out steps that
+    update nothing. A window's learning cost is its time less the known cost of any other
+    unit its schedule holds (a KL phase inside it). Costs are of the untrained agent: a
+    policy that later ends episodes sooner (Acrobot) makes evaluation cheaper than this.
     """
+    from adrl.algos import ALGOS
     from adrl.trial import Trial
 
     group = next(g for g in spec.groups if algo is None or g.algo == algo)
     base = spec.trial_config(group, group.aux_delays[-1], spec.seeds[0])
-    starts = int(getattr(base.hparams, "learning_starts", 0))
     total = spec.budget.total_steps
-    stop = min(total, starts + steps)
+
+    def agent_work(n: int) -> Work:
+        return algo_work(base.algo, base.hparams, total, n)
+
+    warm = agent_work(total).get(WARMUP, 0)
+    stop = min(total, warm + steps)
+    lo = min(max(warm, 1), stop)
     config = base.replace(eval_interval=total, eval_episodes=1)
-    block = spec.seeds[:spec.race.seeds_min] if spec.race is not None else spec.seeds
+    block = probe_block(spec)
     trial = Trial(config, block, spec.device)
-    marks: list[tuple[int, float]] = []
+    marks: dict[int, float] = {}
 
     class _Clock:
         def update(self, step: int, last: object) -> None:
-            if step in (starts, stop - 1) or (starts == 0 and step == 1):
-                marks.append((step, time.perf_counter()))
+            if step in (1, lo, stop):
+                marks[step] = time.perf_counter()
 
         def close(self) -> None:
             pass
 
+    costs: dict[str, float] = {}
     try:
         trial.run(None, _Clock(), stop_at=stop)  # type: ignore[arg-type]
+        probes = getattr(ALGOS[base.algo].load(), "work_probes", None)
+        for kind, unit in (probes(trial.agent, trial.replay) if probes else {}).items():
+            costs[kind] = _time_calls(unit)
+        episodes = min(spec.budget.eval_episodes, 3)
+        seconds, acts = trial.time_evaluation(episodes)
+        costs[EVAL] = seconds / episodes
+        costs[ROLLOUT] = seconds / max(acts, 1)
     finally:
         trial.close()
-    if len(marks) < 2 or marks[-1][0] <= marks[0][0]:
-        return float("nan")
-    (s0, t0), (s1, t1) = marks[0], marks[-1]
-    return len(block) * (s1 - s0) / max(t1 - t0, 1e-9)
+    for a, b, kind in ((1, lo, WARMUP), (lo, stop, LEARN)):
+        units = minus(agent_work(b), agent_work(a))
+        n = units.pop(kind, 0)
+        if n <= 0 or a not in marks or b not in marks:
+            continue
+        known = sum(work_seconds(units, costs).values())
+        costs[kind] = max(marks[b] - marks[a] - known, 0.0) / n
+    costs.setdefault(LEARN, math.nan)
+    # A warm-up too short to time (0 or 1 step) costs at most a learning step.
+    costs.setdefault(WARMUP, costs[LEARN])
+    return costs
+
+
+def probe_throughput(spec: SweepSpec, steps: int = 300, algo: str | None = None) -> float:
+    """Env steps per second (summed over the probe block's seeds) of one block's whole run
+    of the first candidate (of ``algo``'s first group), as :func:`probe_costs` predicts it:
+    warm-up, learning, bursts and evaluation included."""
+    costs = probe_costs(spec, steps, algo)
+    group = next(g for g in spec.groups if algo is None or g.algo == algo)
+    config = spec.trial_config(group, group.aux_delays[-1], spec.seeds[0])
+    seconds = sum(work_seconds(trial_work(config), costs).values())
+    return len(probe_block(spec)) * config.total_steps / seconds if seconds > 0 else math.nan
+
+
+def _time_calls(unit: Callable[[], object], warm: int = 3, calls: int = 20,
+                budget_s: float = 2.0) -> float:
+    """Mean wall seconds of ``unit()``, after ``warm`` untimed calls (allocator, optimiser
+    state), over ``calls`` calls or as many as ``budget_s`` allows (at least one)."""
+    for _ in range(warm):
+        unit()
+    t0 = time.perf_counter()
+    n = 0
+    while n < calls and (n == 0 or time.perf_counter() - t0 < budget_s):
+        unit()
+        n += 1
+    return (time.perf_counter() - t0) / n
 
 
 def _hms(seconds: float) -> str:

@@ -25,8 +25,10 @@ from adrl.tabular.qtable import (
     Transition,
     argmax_random,
     epsilon_greedy,
+    learns_at,
     resolve,
 )
+from adrl.tabular.qtable import work_schedule as work_schedule  # the plan's counts
 
 __all__ = ["AQLAgent", "Hyperparams", "build"]
 
@@ -70,7 +72,7 @@ class AQLAgent:
 
     def update(self, replay: TrajectoryReplay, step: int) -> None:
         for tr in self.tracker.collect(replay):
-            if step > self.hp.learning_starts:
+            if learns_at(step, self.hp):
                 self.learn(tr)
 
     def learn(self, tr: Transition) -> None:

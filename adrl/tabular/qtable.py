@@ -15,6 +15,7 @@ import numpy as np
 
 from adrl.errors import ConfigError, int_at_least
 from adrl.replay import TrajectoryReplay
+from adrl.work import Work, split_warmup
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,18 @@ def resolve(hp: Hyperparams, env_id: str) -> tuple[float, float]:
     gamma = toy.gamma if hp.gamma is None else float(hp.gamma)
     q_init = toy.max_return(gamma) if hp.q_init is None else float(hp.q_init)
     return gamma, q_init
+
+
+def learns_at(step: int, hp: Hyperparams) -> bool:
+    """Whether env step ``step`` (1-based) learns from the transitions it completes: after
+    the first ``learning_starts`` steps."""
+    return step > hp.learning_starts
+
+
+def work_schedule(hp: Hyperparams, total_steps: int, steps: int) -> Work:
+    """The plan's unit counts (:mod:`adrl.work`) over env steps 1 … ``steps``: the
+    ``learning_starts`` steps :func:`learns_at` skips, then learning steps."""
+    return split_warmup(hp.learning_starts, steps)
 
 
 class QTable:

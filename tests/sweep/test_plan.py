@@ -9,6 +9,7 @@ import pytest
 from adrl.sweep import plan as plan_mod
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.spec import parse_spec
+from adrl.work import EVAL, IMITATION, LEARN, ROLLOUT, WARMUP
 
 SPEC = {"name": "p", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5], "profile": "smoke",
         "profiles": {"smoke": {"total_steps": 1000, "eval_interval": 500, "eval_episodes": 1,
@@ -25,16 +26,42 @@ def test_eta_divides_seed_summed_steps_by_trial_rate_times_workers():
     assert Plan(1, 1, 3, 300_000, 2, None).eta_s is None
 
 
-def test_make_plan_counts_and_keeps_the_probe_rate_per_trial(monkeypatch):
-    monkeypatch.setattr(plan_mod, "probe_throughput", lambda spec, steps: 1500.0)
+def test_make_plan_counts_and_sums_each_runs_units_at_the_probed_costs(monkeypatch):
+    # One block (the race's first, 3 seeds = all of them) costs 1/500 s per learning step and
+    # 0.5 s per evaluation episode: a trial is 1000 steps (2 s) + 2 evaluations of 1 episode
+    # (1 s) = 3 s; 5 trials = 15 s of work, 2 workers → 7.5 s.
+    costs = {LEARN: 1 / 500, WARMUP: 1 / 500, EVAL: 0.5}
+    monkeypatch.setattr(plan_mod, "probe_costs", lambda spec, steps, algo=None: costs)
     p = make_plan(parse_spec(SPEC), workers=2)
     assert (p.groups, p.trials, p.seed_runs, p.env_steps) == (1, 5, 15, 15_000)
-    # Seeds share the trial's CPU: the rate is not divided by the seed count (it was, which
-    # overstated the ETA 3×).
-    assert p.steps_per_s == 1500.0 and p.eta_s == pytest.approx(15_000 / (1500.0 * 2))
+    assert p.phases == {"ad-ql": {LEARN: pytest.approx(10.0), EVAL: pytest.approx(5.0)}}
+    assert p.work_s == pytest.approx(15.0) and p.eta_s == pytest.approx(7.5)
+    # Seeds share the trial's CPU: the rate is the block's (15,000 seed-steps in 15 s), not
+    # divided by the seed count (it was, which overstated the ETA 3×).
+    assert p.steps_per_s == pytest.approx(1000.0)
     text = p.describe(parse_spec(SPEC))
     assert "5 trial(s) × 3 seed(s) = 15 runs" in text and "15,000 env steps" in text
-    assert "ETA ≈ 0:00:05" in text
+    assert "ETA ≈ 0:00:07" in text
+    assert "ad-ql: 0:00:15 (1,000 steps/s per trial) = learning steps 0:00:10, " \
+           "eval episodes 0:00:05" in text
+
+
+def test_the_eta_counts_dida_fits_the_probe_never_runs(monkeypatch):
+    # T = 4000: T_E = 2000 (learning_starts 1000 → 999 warm-up, 1001 expert steps), then 2000
+    # roll-out steps and fits at 3000 and 4000: ⌈3000/32⌉ + ⌈4000/32⌉ = 94 + 125 = 219
+    # imitation steps; 2 evaluations of 1 episode. One trial (its 2 seeds one block), one worker.
+    raw = {"name": "d", "algo": "dida", "envs": ["Pendulum-v1"], "delays": [2],
+           "profile": "smoke", "profiles": {"smoke": {
+               "total_steps": 4000, "eval_interval": 2000, "eval_episodes": 1, "seeds": 2,
+               "hparams": {"learning_starts": 1000, "expert_fraction": 0.5}}}}
+    costs = {WARMUP: 1e-4, LEARN: 1e-2, ROLLOUT: 1e-3, IMITATION: 0.1, EVAL: 1.0}
+    monkeypatch.setattr(plan_mod, "probe_costs", lambda spec, steps, algo=None: costs)
+    spec = parse_spec(raw)
+    p = make_plan(spec, workers=1)
+    assert p.phases["dida"] == pytest.approx(
+        {WARMUP: 0.0999, LEARN: 10.01, ROLLOUT: 2.0, IMITATION: 21.9, EVAL: 2.0})
+    assert p.eta_s == pytest.approx(0.0999 + 10.01 + 2.0 + 21.9 + 2.0)
+    assert "imitation steps 0:00:21" in p.describe(spec)
 
 
 def test_probe_measures_a_real_toy_run():
@@ -45,18 +72,27 @@ def test_probe_measures_a_real_toy_run():
 def test_a_several_algorithm_plan_probes_each_algorithm(monkeypatch):
     # 2 groups × (2 + 1 candidates) ... ad-ql has Δτ 0, 1 (2 trials), a-ql one: 3 seeds ×
     # 1000 steps each → ad-ql 6000 steps at 1000/s = 6 s, a-ql 3000 at 100/s = 30 s; 2
-    # workers → 18 s.
-    rates = {"ad-ql": 1000.0, "a-ql": 100.0}
-    monkeypatch.setattr(plan_mod, "probe_throughput",
-                        lambda spec, steps, algo=None: rates[algo])
+    # workers → 18 s. (A block of 3 seeds at 1000 seed-steps/s: 3/1000 s a step.)
+    costs = {"ad-ql": {LEARN: 3 / 1000, EVAL: 0.0}, "a-ql": {LEARN: 3 / 100, EVAL: 0.0}}
+    monkeypatch.setattr(plan_mod, "probe_costs", lambda spec, steps, algo=None: costs[algo])
     raw = {**SPEC, "aux_delays": [0, 1]}
     raw.pop("algo")
     spec = parse_spec({**raw, "algos": ["ad-ql", "a-ql"]})
     p = make_plan(spec, workers=2)
     assert (p.groups, p.trials, p.env_steps) == (2, 3, 9000)
-    assert p.rates == rates and p.work_s == pytest.approx(36.0)
+    assert p.rates == pytest.approx({"ad-ql": 1000.0, "a-ql": 100.0})
+    assert p.work_s == pytest.approx(36.0)
     assert p.eta_s == pytest.approx(18.0)
-    assert "ad-ql 1,000, a-ql 100 → ETA ≈ 0:00:18" in p.describe(spec)
+    text = p.describe(spec)
+    assert "ETA ≈ 0:00:18" in text
+    assert "ad-ql: 0:00:06 (1,000 steps/s per trial)" in text
+    assert "a-ql: 0:00:30 (100 steps/s per trial)" in text
+
+
+def test_the_probe_costs_every_kind_a_toy_run_does():
+    costs = plan_mod.probe_costs(parse_spec(SPEC), steps=300)
+    assert {LEARN, WARMUP, EVAL, ROLLOUT} <= set(costs)
+    assert all(math.isfinite(c) and c > 0 for c in costs.values())
 
 
 def test_the_probe_times_the_asked_algorithms_group(monkeypatch):

@@ -278,7 +278,9 @@ def test_plan_only_prints_the_simulation(tmp_path, monkeypatch, capsys):
     from tests.sweep.test_command import sweep_args
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(plan_mod, "probe_throughput", lambda spec, steps: 1500.0)
+    monkeypatch.setattr(plan_mod, "probe_costs",
+                        lambda spec, steps, algo=None: {"learning steps": 1 / 1500,
+                                                        "eval episodes": 0.01})
     code, _ = command.run(sweep_args("--spec", "toy", "--profile", "smoke", "--plan-only",
                                      "--workers", "3"))
     out = capsys.readouterr().out
