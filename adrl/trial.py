@@ -306,11 +306,12 @@ class Trial:
         return returns
 
     def time_evaluation(self, episodes: int) -> tuple[float, int]:
-        """Wall seconds and ``act`` calls of ``episodes`` evaluation episodes of the block as
-        it is now, its random streams put back (the plan's probe, :mod:`adrl.sweep.plan`)."""
-        t0 = time.perf_counter()
+        """Process CPU seconds and ``act`` calls of ``episodes`` evaluation episodes of the
+        block as it is now, its random streams put back (the plan's probe,
+        :mod:`adrl.sweep.plan`, which counts CPU time: see there)."""
+        t0 = time.process_time()
         self._side_episodes(self.eval_envs, episodes)
-        return time.perf_counter() - t0, self.eval_acts
+        return time.process_time() - t0, self.eval_acts
 
     def _side_episodes(self, envs: list[ObservationDelay], episodes: int | None = None
                        ) -> np.ndarray:

@@ -88,6 +88,10 @@ class Plan:
         return "\n".join(lines)
 
 
+PROBE_MIN_S = 3.0
+"""The least CPU seconds of the probe's learning window (a cheap learner runs more steps)."""
+
+
 def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
               probe_steps: int = 300) -> Plan:
     """Count the sweep and (optionally) probe each algorithm's unit costs for its ETA.
@@ -140,16 +144,23 @@ def sweep_seconds(spec: SweepSpec, algo: str, costs: Mapping[str, float]
 
 def probe_costs(spec: SweepSpec, steps: int = 300, algo: str | None = None
                 ) -> dict[str, float]:
-    """Wall seconds per unit of each kind of work (:mod:`adrl.work`) of one seed block of the
+    """CPU seconds per unit of each kind of work (:mod:`adrl.work`) of one seed block of the
     first candidate (of ``algo``'s first group, when given).
 
-    Runs the warm-up, then ``steps`` learning steps, of a trial with the spec's own budget (an
-    algorithm may schedule by it: DIDA's expert phase is a fraction of it), stopped there,
-    timing the two windows; then times a few units of each burst kind the agent's module
-    offers (``work_probes``: DIDA's imitation steps, VDPO's KL steps) and evaluation episodes
-    (``min(eval_episodes, 3)`` of them), whose act calls also cost the roll-out steps that
-    update nothing. A window's learning cost is its time less the known cost of any other
-    unit its schedule holds (a KL phase inside it). Costs are of the untrained agent: a
+    Process CPU time, not wall time: a trial has a core to itself (one torch thread; as many
+    workers as cores), and the driver that probes may share its core with anything, so CPU
+    seconds are the wall seconds the trial will take, without the probe's neighbours' load.
+
+    Runs the warm-up, then learning steps (``steps`` of them and at least
+    :data:`PROBE_MIN_S` seconds: a cheap learner's first hundreds are unrepresentative) of a
+    trial with the spec's own budget (an algorithm may schedule by it: DIDA's expert phase is
+    a fraction of it), stopped there, timing both; then times a few units of each burst kind
+    the agent's module offers (``work_probes``: DIDA's imitation steps, VDPO's KL steps) and
+    evaluation episodes (``min(eval_episodes, 3)`` of them), whose act calls also cost the
+    roll-out steps that update nothing. The learning cost is the mean over the later half of
+    the window of the steps that the schedule says are one learning step and nothing else (a
+    step ending a KL phase is left out; a DQN step without a gradient step is in: the mean is
+    over both). Costs are of the untrained agent: a
     policy that later ends episodes sooner (Acrobot) makes evaluation cheaper than this.
     """
     from adrl.algos import ALGOS
@@ -163,24 +174,32 @@ def probe_costs(spec: SweepSpec, steps: int = 300, algo: str | None = None
         return algo_work(base.algo, base.hparams, total, n)
 
     warm = agent_work(total).get(WARMUP, 0)
-    stop = min(total, warm + steps)
+    stop = min(total, warm + steps * 100)  # the time box below ends it sooner
     lo = min(max(warm, 1), stop)
     config = base.replace(eval_interval=total, eval_episodes=1)
     block = probe_block(spec)
     trial = Trial(config, block, spec.device)
-    marks: dict[int, float] = {}
+    marks: dict[int, float] = {}  # env step → when it ended (1, lo, and every step after lo)
+
+    class _Enough(Exception):
+        pass
 
     class _Clock:
         def update(self, step: int, last: object) -> None:
-            if step in (1, lo, stop):
-                marks[step] = time.perf_counter()
+            if step == 1 or step >= lo:
+                marks[step] = now = time.process_time()
+                if step >= lo + steps and now - marks[lo] >= PROBE_MIN_S:
+                    raise _Enough
 
         def close(self) -> None:
             pass
 
     costs: dict[str, float] = {}
     try:
-        trial.run(None, _Clock(), stop_at=stop)  # type: ignore[arg-type]
+        try:
+            trial.run(None, _Clock(), stop_at=stop)  # type: ignore[arg-type]
+        except _Enough:
+            pass
         probes = getattr(ALGOS[base.algo].load(), "work_probes", None)
         for kind, unit in (probes(trial.agent, trial.replay) if probes else {}).items():
             costs[kind] = _time_calls(unit)
@@ -190,14 +209,24 @@ def probe_costs(spec: SweepSpec, steps: int = 300, algo: str | None = None
         costs[ROLLOUT] = seconds / max(acts, 1)
     finally:
         trial.close()
-    for a, b, kind in ((1, lo, WARMUP), (lo, stop, LEARN)):
-        units = minus(agent_work(b), agent_work(a))
-        n = units.pop(kind, 0)
-        if n <= 0 or a not in marks or b not in marks:
-            continue
-        known = sum(work_seconds(units, costs).values())
-        costs[kind] = max(marks[b] - marks[a] - known, 0.0) / n
-    costs.setdefault(LEARN, math.nan)
+    # The warm-up window (1, lo] holds only warm-up steps (no burst precedes learning).
+    if lo > 1 and 1 in marks and lo in marks:
+        costs[WARMUP] = (marks[lo] - marks[1]) / minus(agent_work(lo), agent_work(1))[WARMUP]
+    # The learning window's later half (mid, last]: its steps that are one learning step and
+    # nothing else. The first half settles (allocator, optimiser state; a tabular learner's
+    # ties, dearer while its table is blank); a step that ends with a burst (VDPO's first KL
+    # phase falls in it by default) is left out: its burst is costed on its own, above.
+    last = max(marks)
+    mid = lo + (last - lo) // 2
+    pure, seconds = 0, 0.0
+    before = agent_work(mid)
+    for step in range(mid + 1, last + 1):
+        now = agent_work(step)
+        if step in marks and step - 1 in marks and _only_learning(minus(now, before)):
+            pure += 1
+            seconds += marks[step] - marks[step - 1]
+        before = now
+    costs[LEARN] = seconds / pure if pure else math.nan
     # A warm-up too short to time (0 or 1 step) costs at most a learning step.
     costs.setdefault(WARMUP, costs[LEARN])
     return costs
@@ -214,18 +243,23 @@ def probe_throughput(spec: SweepSpec, steps: int = 300, algo: str | None = None)
     return len(probe_block(spec)) * config.total_steps / seconds if seconds > 0 else math.nan
 
 
+def _only_learning(units: Mapping[str, int]) -> bool:
+    """Whether one env step's units are one learning step and nothing else."""
+    return units.get(LEARN) == 1 and all(n == 0 for k, n in units.items() if k != LEARN)
+
+
 def _time_calls(unit: Callable[[], object], warm: int = 3, calls: int = 20,
                 budget_s: float = 2.0) -> float:
-    """Mean wall seconds of ``unit()``, after ``warm`` untimed calls (allocator, optimiser
+    """Mean CPU seconds of ``unit()``, after ``warm`` untimed calls (allocator, optimiser
     state), over ``calls`` calls or as many as ``budget_s`` allows (at least one)."""
     for _ in range(warm):
         unit()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     n = 0
-    while n < calls and (n == 0 or time.perf_counter() - t0 < budget_s):
+    while n < calls and (n == 0 or time.process_time() - t0 < budget_s):
         unit()
         n += 1
-    return (time.perf_counter() - t0) / n
+    return (time.process_time() - t0) / n
 
 
 def _hms(seconds: float) -> str:
