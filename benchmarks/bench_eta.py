@@ -23,15 +23,17 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 LOW, HIGH = 0.75, 1.25
 
 
-@dataclass(frozen=True)
-class Case:
-    """One family's check: a spec (its first candidate is probed and run) and S."""
+class Case(NamedTuple):
+    """One family's check: a spec (its first candidate is probed and run) and S.
+
+    (A NamedTuple, not a dataclass: benchmarks/run.py loads this file without registering it
+    in ``sys.modules``, which a dataclass's string annotations need.)
+    """
 
     name: str
     spec: dict[str, Any]
