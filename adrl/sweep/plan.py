@@ -173,8 +173,11 @@ def probe_costs(spec: SweepSpec, steps: int = 300, algo: str | None = None
     def agent_work(n: int) -> Work:
         return algo_work(base.algo, base.hparams, total, n)
 
-    warm = agent_work(total).get(WARMUP, 0)
-    stop = min(total, warm + steps * 100)  # the time box below ends it sooner
+    whole = agent_work(total)
+    warm = whole.get(WARMUP, 0)
+    # Learning steps follow the warm-up without a gap (DIDA's end at T_E, where its roll-outs
+    # start): the window stays within them. The time box below ends it sooner.
+    stop = min(total, warm + whole.get(LEARN, 0), warm + steps * 100)
     lo = min(max(warm, 1), stop)
     config = base.replace(eval_interval=total, eval_episodes=1)
     block = probe_block(spec)

@@ -9,7 +9,7 @@ import pytest
 from adrl.sweep import plan as plan_mod
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.spec import parse_spec
-from adrl.work import EVAL, IMITATION, LEARN, ROLLOUT, WARMUP
+from adrl.work import EVAL, IMITATION, KL, LEARN, ROLLOUT, WARMUP
 
 SPEC = {"name": "p", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5], "profile": "smoke",
         "profiles": {"smoke": {"total_steps": 1000, "eval_interval": 500, "eval_episodes": 1,
@@ -114,3 +114,20 @@ def test_the_probe_times_the_asked_algorithms_group(monkeypatch):
         assert math.isfinite(rate) and rate > 0
     assert built == ["random", "ad-ql"]
     assert plan_mod.probe_throughput(spec, steps=200) > 0 and built[-1] == "ad-ql"
+
+
+@pytest.mark.parametrize(("algo", "burst", "extra"), [
+    ("dida", IMITATION, {"imitation_hidden": [8]}),
+    ("vdpo", KL, {"embedding_dim": 8, "kl_freq": 1000}),
+])
+def test_the_probe_prices_the_bursts_a_short_run_never_reaches(algo, burst, extra):
+    # A 400-step budget: DIDA's first fit (after step 300) and VDPO's first KL phase (step
+    # 1000) are beyond the probe's window, yet both come out priced.
+    raw = {"name": "b", "algo": algo, "envs": ["Pendulum-v1"], "delays": [2],
+           "profile": "smoke", "profiles": {"smoke": {
+               "total_steps": 400, "eval_interval": 200, "eval_episodes": 1, "seeds": 2,
+               "hparams": {"hidden": [8, 8], "batch_size": 4, "learning_starts": 50,
+                           **extra}}}}
+    costs = plan_mod.probe_costs(parse_spec(raw), steps=100)
+    assert burst in costs and math.isfinite(costs[burst]) and costs[burst] > 0
+    assert all(math.isfinite(c) and c > 0 for c in costs.values())
