@@ -109,12 +109,11 @@ def make_plan(spec: SweepSpec, workers: int, probe: bool = True,
         return Plan(len(spec.groups), trials, seed_runs, env_steps, workers)
     phases = {algo: sweep_seconds(spec, algo, probe_costs(spec, probe_steps, algo=algo))
               for algo in spec.algos}
-    rates = {}
+    rates = {}  # per algorithm, its whole runs' env steps per second of one trial
     for algo, seconds in phases.items():
-        steps = sum(spec.samples(g) for g in spec.groups if g.algo == algo) * len(spec.seeds) \
-            * spec.budget.total_steps
+        runs = sum(spec.samples(g) for g in spec.groups if g.algo == algo) * len(spec.seeds)
         total = sum(seconds.values())
-        rates[algo] = steps / total if total > 0 else math.nan
+        rates[algo] = runs * spec.budget.total_steps / total if total > 0 else math.nan
     work = sum(sum(seconds.values()) for seconds in phases.values())
     return Plan(len(spec.groups), trials, seed_runs, env_steps, workers,
                 rates[spec.algos[0]], rates, work, phases)
