@@ -252,6 +252,7 @@ def gather(sweep_dir: Path) -> Facts:
     from adrl.sweep import rounds
     from adrl.sweep.monitor import SweepMonitor
     from adrl.sweep.race import run_race
+    from adrl.sweep.schedule import segments
 
     facts.journal_torn = race_files.journal_torn(sweep_dir)
     try:
@@ -280,7 +281,7 @@ def gather(sweep_dir: Path) -> Facts:
             if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
                 g.study = "stale"
         elif not done:
-            for w in (p for pending in res.pending for p in rounds.segments(group, pending)):
+            for w in (p for pending in res.pending for p in segments(group, pending)):
                 frm = rounds.checkpoint_gap(sweep_dir, group, w)
                 if frm is not None:
                     g.missing_checkpoints.append((w.aux, list(w.seeds), w.start, frm))

@@ -28,10 +28,11 @@ from typing import Any, TextIO
 from adrl.results import eval_steps
 from adrl.sweep import answers, store
 from adrl.sweep.monitor import MonitorProxy, SweepMonitor
+from adrl.sweep.schedule import segments
 from adrl.sweep.spec import Group, SweepSpec
 
 __all__ = ["RaceFeeder", "RaceRounds", "SweepInterrupted", "SweepStorageError",
-           "checkpoint_gap", "done_mark", "run_races", "segments", "storage_line"]
+           "checkpoint_gap", "done_mark", "run_races", "storage_line"]
 
 
 class SweepInterrupted(RuntimeError):
@@ -323,16 +324,6 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
     return rounds.answers
 
 
-def segments(group: Group, work: Any) -> list[Any]:
-    """The Tune segments that train ``work``: itself, or one per seed for a per-seed learner
-    (:func:`adrl.sweep.trainable.per_seed_segments`), in the block's seed order."""
-    from adrl.sweep.trainable import per_seed_segments
-
-    if not per_seed_segments(group.algo):
-        return [work]
-    return [dataclasses.replace(work, seeds=(s,)) for s in work.seeds]
-
-
 def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) -> Any:
     """The work itself, or, when the rung checkpoint it starts from is gone, the segment
     that re-creates it.
@@ -353,9 +344,9 @@ def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) ->
 
 
 def checkpoint_gap(sweep_dir: Path, group: Group, work: Any) -> int | None:
-    """None if ``work`` (a segment: :func:`segments`) can start (from 0, or its rung
-    checkpoint is there); else the step of the latest earlier checkpoint of its block or seed
-    (0: none) to re-train from."""
+    """None if ``work`` (a segment: :func:`adrl.sweep.schedule.segments`) can start (from
+    0, or its rung checkpoint is there); else the step of the latest earlier checkpoint of its
+    block or seed (0: none) to re-train from."""
     from adrl.sweep.trainable import segment_checkpoint, segment_seed
 
     if work.start == 0:

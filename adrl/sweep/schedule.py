@@ -104,6 +104,32 @@ def segment_seconds(work: Segment, algo: str, env: str, rates: Rates,
     return (work.stop - work.start) * len(work.seeds) / rate_for(rates, algo, env, delay)
 
 
+def per_seed_segments(algo: str) -> bool:
+    """Whether a race trains each seed of a block as its own segment.
+
+    The per-seed learners (the tabular family: ``Trial._per_seed_stepper``) gain nothing from
+    a block, so a block of k seeds costs k lone seeds; as k segments they pack onto free
+    workers (5 candidates × 3 seeds on 2 workers: 8 seed-lengths a round instead of 9) and a
+    round spreads over k times the workers. A seed trains exactly as in its block, so every
+    value is the same; batched agents keep their blocks (a 3-seed AD-DQN block trains 1.70× a
+    lone seed's env steps per CPU second).
+    """
+    from adrl.algos import ALGOS
+
+    return ALGOS[algo].family == "tabular"
+
+
+W = TypeVar("W")
+
+
+def segments(group: Group, work: W) -> list[W]:
+    """The segments that train ``work`` (a race's :class:`adrl.sweep.race.Work`): itself, or
+    one per seed for a per-seed learner (:func:`per_seed_segments`), in the block's order."""
+    if not per_seed_segments(group.algo):
+        return [work]
+    return [dataclasses.replace(work, seeds=(s,)) for s in work.seeds]  # type: ignore
+
+
 # ---------------------------------------------------------------------------- reference rates
 # Where no probe ran (or to spread one probe over a spec's envs), rates come from a documented
 # model: block rates measured on this project's 2-core machine (one torch thread, 3-seed
@@ -386,7 +412,8 @@ class _GroupState:
         else:
             res = run_race(self.settings, self.group.aux_delays, self.spec.seeds,
                            self.steps, self.seen)
-            works = [(w.aux, w.block, w.seeds, w.start, w.stop) for w in res.pending]
+            works = [(w.aux, w.block, w.seeds, w.start, w.stop)
+                     for p in res.pending for w in segments(self.group, p)]
             for aux, _, seeds, _, stop in works:
                 missing = [s for s in seeds if not all(
                     t in self.source.get(aux, {}).get(s, {}) for t in self.steps if t <= stop)]

@@ -32,8 +32,8 @@ from adrl.sweep import store, wal
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.spec import Group, SweepSpec
 
-__all__ = ["candidate_id", "candidate_params", "eval_steps", "per_seed_segments",
-           "segment_checkpoint", "segment_seed", "train_candidate", "train_segment"]
+__all__ = ["candidate_id", "candidate_params", "eval_steps", "segment_checkpoint",
+           "segment_seed", "train_candidate", "train_segment"]
 
 
 def candidate_params(config: Mapping[str, Any]) -> tuple[int | None, dict[str, Any]]:
@@ -134,24 +134,12 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
 
 
 # ---------------------------------------------------------------------------- race segments
-def per_seed_segments(algo: str) -> bool:
-    """Whether a race trains each seed of a block as its own segment.
-
-    The per-seed learners (the tabular family: ``Trial._per_seed_stepper``) gain nothing from
-    a block, so a block of k seeds costs k lone seeds; as k segments they pack onto free
-    workers (5 candidates × 3 seeds on 2 workers: 8 seed-lengths a round instead of 9) and a
-    round spreads over k times the workers. A seed trains exactly as in its block, so every
-    value is the same; batched agents keep their blocks (a 3-seed AD-DQN block trains 1.70× a
-    lone seed's env steps per CPU second).
-    """
-    from adrl.algos import ALGOS
-
-    return ALGOS[algo].family == "tabular"
-
-
 def segment_seed(algo: str, seeds: tuple[int, ...] | list[int]) -> int | None:
     """The seed of a one-seed segment of a per-seed learner (its checkpoint and log are its
-    own, apart from its block mates'); None for a block's segment."""
+    own, apart from its block mates': :func:`adrl.sweep.schedule.per_seed_segments`); None
+    for a block's segment."""
+    from adrl.sweep.schedule import per_seed_segments
+
     return int(seeds[0]) if len(seeds) == 1 and per_seed_segments(algo) else None
 
 
@@ -159,7 +147,7 @@ def segment_checkpoint(root: Path, aux: int | None, block: int, step: int,
                        seed: int | None = None) -> Path:
     """Where a race segment leaves its trial state at a rung (``root``: the group's):
     ``dt<Δτ>/block<b>/step<n>`` for a seed block, ``dt<Δτ>/block<b>/seed<s>/step<n>`` for one
-    seed of it trained on its own (:func:`per_seed_segments`)."""
+    seed of it trained on its own (:func:`adrl.sweep.schedule.per_seed_segments`)."""
     part = Path(root) / candidate_id(aux) / f"block{block}"
     return (part if seed is None else part / f"seed{seed}") / f"step{step}"
 

@@ -55,6 +55,13 @@ def two_group_curves(spec, group):
 TWO_RATES = {"ad-ql": 1500.0, "a-ql": 2000.0}
 
 
+@pytest.fixture
+def blocks(monkeypatch):
+    """The hand computations below are of seed-block segments; a tabular block is split into
+    one segment per seed (:func:`adrl.sweep.schedule.per_seed_segments`), tested apart."""
+    monkeypatch.setattr(S, "per_seed_segments", lambda algo: False)
+
+
 # ---------------------------------------------------------------------------- cost model
 def test_segment_seconds_is_seed_steps_over_the_block_rate():
     w = Work(aux=0, block=1, seeds=(3, 4), start=500, stop=2000)
@@ -128,7 +135,7 @@ def test_list_scheduling_by_hand_spec_order_against_longest_first():
     assert max(j.ended for j in lpt) == 4.0
 
 
-def test_simulated_lone_groups_spec_order_barrier_against_longest_first():
+def test_simulated_lone_groups_spec_order_barrier_against_longest_first(blocks):
     spec = lone_groups_spec()
     bar = S.simulate(spec, LONE_RATES, 2, "barrier")
     new = S.simulate(spec, LONE_RATES, 2, "per-group")
@@ -142,7 +149,7 @@ def test_simulated_lone_groups_spec_order_barrier_against_longest_first():
     assert new.lower_bound == max(3.0, 8.0 / 2) == 4.0
 
 
-def test_without_the_race_groups_run_one_after_the_other_today():
+def test_without_the_race_groups_run_one_after_the_other_today(blocks):
     # pruner none: one Tune experiment per group, in turn (runner._run_group) → 1+2+2+3 s;
     # per-group: every trial ready at once, longest first → 4 s.
     spec = lone_groups_spec(race=False)
@@ -153,7 +160,7 @@ def test_without_the_race_groups_run_one_after_the_other_today():
     assert bar.full_grid == pytest.approx(8.0) and len(new.jobs) == 4
 
 
-def test_a_short_group_does_not_wait_for_a_long_ones_rounds():
+def test_a_short_group_does_not_wait_for_a_long_ones_rounds(blocks):
     # 3 workers. Barrier: round 0 = AD-QL's two 1-s segments + A-QL's 1.5-s block → 1.5 s;
     # round 1 = AD-QL's two 1-s segments → 2.5 s. Per-group: AD-QL's round 1 starts at 1 s,
     # ends at 2 s; A-QL ends at 1.5 s → 2 s.
@@ -176,7 +183,7 @@ def test_a_short_group_does_not_wait_for_a_long_ones_rounds():
                       ("toy-tradeoff_d5_p0_ad-ql", 1, 500, 1000, 1.0)]
 
 
-def test_per_group_feeds_the_longest_ready_segment_to_a_free_worker():
+def test_per_group_feeds_the_longest_ready_segment_to_a_free_worker(blocks):
     # 1 worker: A-QL's 1.5-s block goes first (longest), then AD-QL's round 0, then round 1.
     spec = two_group_spec()
     new = S.simulate(spec, TWO_RATES, 1, "per-group", two_group_curves)
@@ -184,6 +191,20 @@ def test_per_group_feeds_the_longest_ready_segment_to_a_free_worker():
         ("_a-ql", 0.0), ("ad-ql", 1.5), ("ad-ql", 2.5), ("ad-ql", 3.5),
         ("ad-ql", 4.5)]
     assert new.makespan == pytest.approx(5.5) and new.utilization == pytest.approx(1.0)
+
+
+def test_a_tabular_block_is_simulated_as_one_segment_per_seed():
+    # As the runner does: AD-QL's rounds are 2 candidates × 3 seeds of 500 steps at 1500/s
+    # (1/3 s each), A-QL's lone block 3 seeds × 1000 / 2000 (0.5 s each). On 3 workers A-QL's
+    # three go first (longest), then each AD-QL round in two waves: 0.5 + 4 × 1/3 = 11/6 s,
+    # the 5.5 s of work with no worker idle (blocks: 2 s, 92 % busy).
+    spec = two_group_spec()
+    new = S.simulate(spec, TWO_RATES, 3, "per-group", two_group_curves)
+    assert len(new.jobs) == 3 + 2 * 6 and all(len(j.seeds) == 1 for j in new.jobs)
+    assert new.work == pytest.approx(5.5)
+    assert new.makespan == pytest.approx(11 / 6) and new.utilization == pytest.approx(1.0)
+    ad = sorted((j.round, j.aux, j.seeds) for j in new.jobs if j.group.endswith("ad-ql"))
+    assert ad == [(r, a, (s,)) for r in (0, 1) for a in (0, 1) for s in (0, 1, 2)]
 
 
 # ---------------------------------------------------------------------------- invariants

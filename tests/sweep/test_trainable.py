@@ -184,7 +184,8 @@ def test_a_per_seed_segment_keeps_its_own_checkpoint_and_log_and_trains_as_in_it
     """A tabular block's seeds run as one segment each (adrl.sweep.rounds.segments): the
     rung checkpoint and the log are the seed's own, and the rows equal the block's."""
     from adrl.sweep import wal
-    from adrl.sweep.trainable import per_seed_segments, segment_checkpoint, train_segment
+    from adrl.sweep.schedule import per_seed_segments
+    from adrl.sweep.trainable import segment_checkpoint, train_segment
 
     spec = _race_spec()
     group = spec.groups[0]
