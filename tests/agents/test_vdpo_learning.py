@@ -1,12 +1,15 @@
 """Slow tier: VDPO learns Pendulum-v1 with Δ = 5 (``make test-slow``), next to DIDA's check.
 
-One block of 3 seeds, ``ADRL_VDPO_STEPS`` env steps (default 20k, as DIDA's check), every one
-counted once: the reference SAC on s_t and π_D share them (the trial's budget). To fit a shared
-2-core machine the reference's networks are (128, 128) with batch 128 and a 1k-step warm-up,
-and the belief is narrower than the authors' (E = 64, ``kl_freq`` = 500; their 256 costs about
-ten times more per step, docs/sac.md "VDPO"); the rest are VDPO's defaults. Checks: π_D's
-final return on x_t (the delayed task) clearly beats ``random``'s. Figures are printed (run
-with ``-s``) and written to ``$ADRL_LEARNING_OUT`` if set.
+One block of 3 seeds, ``ADRL_VDPO_STEPS`` env steps (default 10k), every one counted once: the
+reference SAC on s_t and π_D share them (the trial's budget). The configuration is the parity
+run's against the authors' code (docs/sac.md, "Parity with the authors' code"): VDPO's defaults
+but a narrower belief (E = 64; the authors' 256 costs about ten times more per step) and a
+1k-step warm-up. That run, ``adrl train --algo vdpo --env Pendulum-v1 --delay 5 --steps 10000
+--seeds 0,1,2 --set embedding_dim=64 --set learning_starts=1000 --eval-interval 2500
+--eval-episodes 10``, gave π_D −127.5, −158.8, −171.2 (mean −152.5) at 10k against
+``random``'s −1227.0 (1916 s wall for the block, under load). Checks: π_D's final return on x_t
+(the delayed task) clearly beats ``random``'s. Figures are printed (run with ``-s``) and written
+to ``$ADRL_LEARNING_OUT`` if set.
 """
 
 from __future__ import annotations
@@ -19,9 +22,8 @@ import numpy as np
 import pytest
 
 ENV, DELAY, SEEDS, EPISODES = "Pendulum-v1", 5, (0, 1, 2), 10
-STEPS = int(os.environ.get("ADRL_VDPO_STEPS", "20000"))
-HPARAMS = {"hidden": (128, 128), "batch_size": 128, "learning_starts": 1000,
-           "embedding_dim": 64, "kl_freq": 500}
+STEPS = int(os.environ.get("ADRL_VDPO_STEPS", "10000"))
+HPARAMS = {"learning_starts": 1000, "embedding_dim": 64}
 MARGIN = 500.0  # "clearly beats" random (about -1200 on Pendulum; solved: -150 to -300)
 
 
