@@ -17,6 +17,9 @@ Also printed: the per-step cost breakdown of a single AD-SAC seed (env, act, sam
 actor), so the next bottleneck is visible.
 
 Run: ``python benchmarks/run.py batched`` (``BENCH_QUICK=1``: fewer steps, same targets).
+On a GPU box: ``python benchmarks/bench_batched.py --device cuda [--seeds 10]`` (issue 23
+item 6: a 10-seed AD-SAC Ant-v4 Δ=50 block's env steps/s per seed against one CPU core, and
+the peak GPU memory).
 """
 
 from __future__ import annotations
@@ -59,7 +62,8 @@ class Timer:
 
 
 def block_rate(algo: str, env: str, delay: int, seeds: tuple[int, ...], warm: int,
-               steps: int, hparams: dict[str, object]) -> tuple[float, float]:
+               steps: int, hparams: dict[str, object], device: str = "cpu"
+               ) -> tuple[float, float]:
     """(aggregate env steps per CPU second, per wall second) of a block in steady state."""
     from adrl.algos import ALGOS
 
@@ -69,7 +73,7 @@ def block_rate(algo: str, env: str, delay: int, seeds: tuple[int, ...], warm: in
                       total_steps=total, eval_interval=total, eval_episodes=1,
                       behavior="paper",  # the rule the recorded figures ran (issue 24)
                       hparams={"learning_starts": warm, **hparams})
-    trial = Trial(cfg, seeds)
+    trial = Trial(cfg, seeds, device)
     timer = Timer(warm, warm + steps)
     try:
         trial.run(progress=timer)  # type: ignore[arg-type]
@@ -272,10 +276,42 @@ def main() -> bool:
     ratio = versus_baseline(warm=300, steps=150 if QUICK else 400)
     ok &= ratio is None or ratio >= 1.25
     ok &= peak_rss() < 5.0
-    print("-- GPU: not measured here (no CUDA device on this machine); run this benchmark on a "
-          "GPU box with --device to measure it.")
+    print("-- GPU: not measured here; on a GPU box run `python benchmarks/bench_batched.py "
+          "--device cuda`.")
     return bool(ok)
 
 
+def on_device(device: str, seeds: int = 10, warm: int = 300, steps: int = 300) -> bool:
+    """Issue 23 item 6: a ``seeds``-seed AD-SAC Ant-v4 Δ=50 block on ``device`` against one
+    seed on one CPU core, in env steps per wall second per seed, and the device's peak memory.
+    Refuses (False, one line) where the device is not there."""
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        print(f"-- {device}: no CUDA device here (torch {torch.__version__}); nothing measured")
+        return False
+    torch.set_num_threads(1)
+    args = ("ad-sac", "Ant-v4", 50)
+    _, cpu_wall = block_rate(*args, (0,), warm, steps, {})
+    if device.startswith("cuda"):
+        torch.cuda.reset_peak_memory_stats()
+    _, dev_wall = block_rate(*args, tuple(range(seeds)), warm, steps, {}, device)
+    peak = (torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda")
+            else float("nan"))
+    print(f"-- AD-SAC Ant-v4 Δ=50, {steps} steps after a {warm}-step warm-up: one seed on one "
+          f"CPU core {cpu_wall:.1f} env steps/s; a {seeds}-seed block on {device} "
+          f"{dev_wall / seeds:.1f} per seed ({dev_wall / seeds / cpu_wall:.2f}× the core), "
+          f"{dev_wall:.1f} in all; peak device memory {peak:.2f} GiB")
+    return True
+
+
 if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default=None,
+                        help="measure a 10-seed AD-SAC Ant-v4 Δ=50 block on this device "
+                        "(e.g. cuda) against one CPU core, instead of the CPU targets")
+    parser.add_argument("--seeds", type=int, default=10)
+    cli = parser.parse_args()
+    if cli.device is not None:
+        sys.exit(0 if on_device(cli.device, cli.seeds) else 1)
     sys.exit(0 if main() else 1)
