@@ -10,6 +10,14 @@ Not a benchmark (``benchmarks/run.py`` does not pick it up): it only reads outpu
   state), ``adrl_protocol_mean`` (the same policy scored on adrl's evaluation start states),
   ``cpu_s`` / ``wall_s`` since the trainer's start, ``cpu_at_learn_start``.
 
+``--adrl`` and ``--ref`` may be repeated: runs of several blocks of seeds are read together
+(each seed from the first folder / pattern that has it).
+
+The gap column's interval is the two-sided 95 % Student-t interval of the mean per-seed
+difference adrl − authors on adrl's start states (:func:`adrl.compare.paired_bounds` at
+0.025 a side): a seed's two sides share its 10 start states, nothing else (the two codes draw
+different random numbers), so the pairing removes the start states' share of the spread.
+
 Usage::
 
     python benchmarks/parity_vdpo.py --adrl OUT --ref 'DIR/ref_seed{seed}.csv' \
@@ -38,18 +46,23 @@ def _fmt(values: list[float]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--adrl", type=Path, required=True, help="adrl train --out folder")
-    p.add_argument("--ref", required=True, help="authors' CSV path with {seed}")
+    p.add_argument("--adrl", type=Path, action="append", required=True,
+                   help="adrl train --out folder (repeat for several blocks)")
+    p.add_argument("--ref", action="append", required=True,
+                   help="authors' CSV path with {seed} (repeat for several folders)")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--steps", default="5000,10000", help="the budgets to read")
     args = p.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     steps = [int(s) for s in args.steps.split(",")]
-    ours = {s: _rows(args.adrl / f"seed{s}" / "evals.csv") for s in seeds}
-    ref = {s: _rows(Path(args.ref.format(seed=s))) for s in seeds}
+    folder = {s: _first([d / f"seed{s}" for d in args.adrl], f"adrl seed {s}") for s in seeds}
+    ours = {s: _rows(folder[s] / "evals.csv") for s in seeds}
+    ref = {s: _rows(_first([Path(r.format(seed=s)) for r in args.ref], f"authors' seed {s}"))
+           for s in seeds}
 
     print("| step | adrl (mean ± sd over seeds; per seed) | authors, own evaluation "
-          "| authors, adrl's start states | gap adrl − authors (adrl's start states) |")
+          "| authors, adrl's start states | gap adrl − authors (adrl's start states) "
+          "[95 % interval] |")
     print("|---|---|---|---|---|")
     for step in steps:
         have = [s for s in seeds if step in ours[s] and step in ref[s]]
@@ -60,10 +73,11 @@ def main(argv: list[str] | None = None) -> None:
         r_own = [float(ref[s][step]["authors_mean"]) for s in have]
         r_alt = [float(ref[s][step]["adrl_protocol_mean"]) for s in have]
         gap = statistics.fmean(a) - statistics.fmean(r_alt)
-        print(f"| {step} | {_fmt(a)} | {_fmt(r_own)} | {_fmt(r_alt)} | {gap:+.1f} |")
+        print(f"| {step} | {_fmt(a)} | {_fmt(r_own)} | {_fmt(r_alt)} | {gap:+.1f} "
+              f"{_interval([x - y for x, y in zip(a, r_alt, strict=True)])} |")
 
     print()
-    warm_up = _learn_start(args.adrl, seeds[0])
+    warm_up = _learn_start(folder[seeds[0]])
     for s in seeds:
         if ref[s]:
             last = ref[s][max(ref[s])]
@@ -72,16 +86,35 @@ def main(argv: list[str] | None = None) -> None:
             print(f"authors seed {s}: {max(ref[s])} steps, {float(last['wall_s']):.0f} s wall, "
                   f"{cpu:.0f} s CPU after the warm-up = {1e3 * cpu / learn:.1f} ms CPU per "
                   f"learning env step (evaluations included)")
-    first = ours[seeds[0]]
-    if first:
-        last_step = max(first)
-        print(f"adrl block of {len(seeds)}: {last_step} steps, "
-              f"{float(first[last_step]['wall_s']):.0f} s wall (trial's own clock)")
+    for block in args.adrl:
+        mine = [s for s in seeds if folder[s].parent == block and ours[s]]
+        if mine:
+            last_step = max(ours[mine[0]])
+            print(f"adrl block {block} (seeds {', '.join(map(str, mine))}): {last_step} steps, "
+                  f"{float(ours[mine[0]][last_step]['wall_s']):.0f} s wall (trial's own clock)")
 
 
-def _learn_start(out: Path, seed: int) -> int:
+def _first(paths: list[Path], what: str) -> Path:
+    """The first of ``paths`` that exists (several runs of blocks are read together)."""
+    for path in paths:
+        if path.exists():
+            return path
+    raise SystemExit(f"{what}: none of {', '.join(map(str, paths))} exists")
+
+
+def _interval(diffs: list[float]) -> str:
+    """Two-sided 95 % interval of the mean difference (Student's t; "" below 2 seeds)."""
+    from adrl.compare import paired_bounds
+
+    if len(diffs) < 2:
+        return ""
+    lo, hi = paired_bounds(diffs, 0.025)
+    return f"[{lo:+.1f}, {hi:+.1f}]"
+
+
+def _learn_start(seed_dir: Path) -> int:
     """The warm-up length from adrl's config.json (both sides ran the same)."""
-    config = json.loads((out / f"seed{seed}" / "config.json").read_text())
+    config = json.loads((seed_dir / "config.json").read_text())
     return int(config["config"]["hparams"]["learning_starts"])
 
 
