@@ -51,6 +51,11 @@ class AlgoSpec:
             stochastic tasks the paper's rule biases what π learns, most at Δτ = 0 (docs/sac.md,
             "The behaviour rule in stochastic tasks"); AD-DQN and AD-QL keep "paper" (their rule
             departs from "delayed" only on exact ties).
+        batched: its module's ``build(config, spaces, seeds, device)`` serves a whole block of
+            seeds with seed-stacked networks (the torch agents, the random agent). False: the
+            module builds one learner per seed (``build(config, spaces)``; the tabular family),
+            which the trial runs side by side (:class:`adrl.agents.per_seed.PerSeed`) and a
+            race trains as one segment per seed (:func:`adrl.sweep.schedule.per_seed_segments`).
         options: what makes this entry a variant of its module: values of the module's
             ``Options`` fields (checked when a config is built, naming the field); the
             module's defaults where empty. Not hyper-parameters: ``--set`` cannot reach them.
@@ -65,6 +70,7 @@ class AlgoSpec:
     delay_free: bool = False
     true_state: bool = False
     behavior: str = "paper"
+    batched: bool = True
     options: Mapping[str, Any] = field(default_factory=dict, hash=False)
     summary: str = ""
 
@@ -127,8 +133,9 @@ ALGOS: dict[str, AlgoSpec] = {
                  summary="delay-free DQN on s_t: the normaliser's upper reference"),
         # Tabular ground truth on the toy MDPs.
         AlgoSpec("ad-ql", "adrl.tabular.ad_ql", _DISC, "tabular", uses_aux_delay=True,
+                 batched=False,
                  summary="tabular auxiliary-delayed Q-learning on the toy MDPs"),
-        AlgoSpec("a-ql", "adrl.tabular.a_ql", _DISC, "tabular",
+        AlgoSpec("a-ql", "adrl.tabular.a_ql", _DISC, "tabular", batched=False,
                  summary="tabular Q-learning on the augmented state of the toy MDPs"),
     )
 }

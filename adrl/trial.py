@@ -95,12 +95,12 @@ def build_agent(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int],
                 device: Any = None) -> Agent:
     """The block agent of an algorithm for ``seeds``.
 
-    Modules that batch (``BATCHED = True``: the torch agents and the random agent) build one
-    agent for the whole block; the others (the tabular learners) get one agent per seed,
+    A batched algorithm (``AlgoSpec.batched``: the torch agents and the random agent) builds
+    one agent for the whole block; the others (the tabular learners) get one agent per seed,
     side by side (:class:`~adrl.agents.per_seed.PerSeed`).
     """
     module = ALGOS[config.algo].load()
-    if getattr(module, "BATCHED", False):
+    if ALGOS[config.algo].batched:
         return cast(Agent, module.build(config, spaces, seeds, device))
     return PerSeed([module.build(replace(config, seed=s), spaces) for s in seeds])
 

@@ -33,6 +33,22 @@ def test_flags_are_consistent():
                    for s in ALGOS.values())
 
 
+def test_batched_says_how_the_module_builds_and_how_a_race_segments_it():
+    # One fact, read by the trial (one block agent or PerSeed) and by the race's scheduler (a
+    # block, or one segment per seed): a batched module's build takes the block's seeds and
+    # device, a per-seed one's only (config, spaces).
+    import inspect
+
+    from adrl.sweep.schedule import per_seed_segments
+
+    assert {n for n, s in ALGOS.items() if not s.batched} == {"ad-ql", "a-ql"}
+    for name, spec in ALGOS.items():
+        params = list(inspect.signature(spec.load().build).parameters)
+        assert params[:2] == ["config", "spaces"], name
+        assert ("seeds" in params and "device" in params) == spec.batched, name
+        assert per_seed_segments(name) is (not spec.batched), name
+
+
 def test_the_registry_is_facts_only_no_agent_imported_at_import():
     import subprocess
 

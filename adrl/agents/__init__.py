@@ -9,10 +9,11 @@ axis on every tensor. Each agent module exposes:
     Hyperparams                 frozen dataclass of the algorithm's hyper-parameters, with
                                 defaults and validation in ``__post_init__`` (ConfigError naming
                                 the field); may define ``learning_starts``.
-    BATCHED = True              build() takes the block (modules without it — the tabular
-                                learners — are built once per seed and run side by side by
-                                :class:`adrl.agents.per_seed.PerSeed`)
     build(config, spaces, seeds=None, device=None) -> Agent
+                                for a ``batched`` algorithm (``adrl.algos.AlgoSpec``): one
+                                agent for the block; the others (the tabular learners) have
+                                ``build(config, spaces)``, built once per seed and run side by
+                                side by :class:`adrl.agents.per_seed.PerSeed`
 
 and the returned agent object provides (duck-typed, see :class:`Agent`):
 

@@ -52,8 +52,6 @@ from adrl.errors import ConfigError
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-BATCHED = True  # build() takes the block's seeds
-
 __all__ = ["ADQNAgent", "Hyperparams", "Options", "build"]
 
 TARGETS = ("max", "double")

@@ -54,8 +54,6 @@ from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-BATCHED = True  # build() takes the block's seeds
-
 
 @dataclass(frozen=True)
 class Hyperparams(SacHyperparams):

@@ -54,8 +54,6 @@ from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-BATCHED = True  # build() takes the block's seeds
-
 __all__ = ["ADDQNAgent", "Hyperparams", "build"]
 
 AUX_UPDATE_PROB = 0.5  # the paper's coin: P(train Q^τ) per batch

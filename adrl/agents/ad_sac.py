@@ -74,8 +74,6 @@ from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-BATCHED = True  # build() takes the block's seeds
-
 # The SAC family shares one validated set of hyper-parameters (Appendix A defaults).
 Hyperparams = SacHyperparams
 

@@ -80,8 +80,6 @@ from adrl.errors import ConfigError
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 
-BATCHED = True  # build() takes the block's seeds
-
 
 @dataclass(frozen=True)
 class Hyperparams(SacHyperparams):

@@ -66,8 +66,6 @@ from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 from adrl.work import IMITATION, ROLLOUT, Work
 
-BATCHED = True  # build() takes the block's seeds
-
 BETA_SCHEDULES = ("first", "linear", "bc")
 IMITATION_LOSSES = ("l1", "mse")
 RMSPROP_ALPHA, RMSPROP_EPS = 0.9, 1e-10  # the authors' RMSprop (train_dida.py)
@@ -152,7 +150,6 @@ class Hyperparams(SacHyperparams):
     def expert(self) -> a_sac.Hyperparams:
         """The expert's hyper-parameters: the SAC fields, as ``--algo sac``'s."""
         return a_sac.Hyperparams(**sac_fields(self))
-
 
 
 # ------------------------------------------------------------------ the schedule

@@ -20,9 +20,6 @@ class Hyperparams:
     learning_starts: int = 0
 
 
-BATCHED = True  # build() takes the block's seeds
-
-
 class RandomAgent:
     """Acts uniformly at random, each seed from its own generator seeded by its seed."""
 

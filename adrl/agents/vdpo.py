@@ -101,8 +101,6 @@ from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
 from adrl.work import KL, Work
 
-BATCHED = True  # build() takes the block's seeds
-
 INIT_STD = 0.02  # the authors' TransBelief._init_weights: N(0, 0.02) weights, zero biases
 
 
@@ -154,7 +152,6 @@ class Hyperparams(SacHyperparams):
     def reference(self) -> a_sac.Hyperparams:
         """The reference's hyper-parameters: the SAC fields (``--algo sac`` at these values)."""
         return a_sac.Hyperparams(**sac_fields(self))
-
 
 
 # ------------------------------------------------------------------------------- schedule

@@ -107,7 +107,8 @@ def segment_seconds(work: Segment, algo: str, env: str, rates: Rates,
 def per_seed_segments(algo: str) -> bool:
     """Whether a race trains each seed of a block as its own segment.
 
-    The per-seed learners (the tabular family: ``Trial._per_seed_stepper``) gain nothing from
+    The per-seed learners (``AlgoSpec.batched`` False, the tabular family:
+    ``Trial._per_seed_stepper``) gain nothing from
     a block, so a block of k seeds costs k lone seeds; as k segments they pack onto free
     workers (5 candidates × 3 seeds on 2 workers: 8 seed-lengths a round instead of 9) and a
     round spreads over k times the workers. A seed trains exactly as in its block, so every
@@ -116,7 +117,7 @@ def per_seed_segments(algo: str) -> bool:
     """
     from adrl.algos import ALGOS
 
-    return ALGOS[algo].family == "tabular"
+    return not ALGOS[algo].batched
 
 
 W = TypeVar("W")

@@ -47,7 +47,7 @@ def _stacked_params(agent: object) -> list[torch.Tensor]:
 def _build(algo: str, env: str, seeds: tuple[int, ...]) -> object:
     module = ALGOS[algo].load()
     # Every torch agent serves a block (a skip here would hide a registered one from the check).
-    assert getattr(module, "BATCHED", False), f"{algo} builds torch networks but is not batched"
+    assert ALGOS[algo].batched, f"{algo} builds torch networks but is not batched"
     aux = 1 if ALGOS[algo].uses_aux_delay else None
     config = TrialConfig(algo=algo, env=env, delay=3, aux_delay=aux, seed=seeds[0],
                          total_steps=100_000, hparams={"hidden": (64, 64)})

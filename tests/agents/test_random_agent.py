@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from adrl.agents import random_agent
+from adrl.algos import ALGOS
 from adrl.config import TrialConfig
 from adrl.envs import env_spaces
 
@@ -80,5 +81,5 @@ def test_it_never_learns_and_needs_no_warm_up():
     agent = _agent("toy-tradeoff", seed=0)
     assert agent.update(None, 10) is None  # type: ignore[arg-type]
     assert agent.metrics() == [{}]  # one (empty) dict per seed
-    assert random_agent.BATCHED is True
+    assert ALGOS["random"].batched  # one agent serves the block
     assert random_agent.Hyperparams().learning_starts == 0
