@@ -7,7 +7,8 @@ but a narrower belief (E = 64; the authors' 256 costs about ten times more per s
 1k-step warm-up. That run, ``adrl train --algo vdpo --env Pendulum-v1 --delay 5 --steps 10000
 --seeds 0,1,2 --set embedding_dim=64 --set learning_starts=1000 --eval-interval 2500
 --eval-episodes 10``, gave π_D −127.5, −158.8, −171.2 (mean −152.5) at 10k against
-``random``'s −1227.0 (1916 s wall for the block, under load). Checks: π_D's final return on x_t
+``random``'s −1227.0 (1916 s wall for the block, under load); this test gave the same figures
+(1920 s, 2026-12-17). Checks: π_D's final return on x_t
 (the delayed task) clearly beats ``random``'s. Figures are printed (run with ``-s``) and written
 to ``$ADRL_LEARNING_OUT`` if set.
 """
