@@ -3,25 +3,17 @@ family, S ≥ 10 % of the budget, and in S a few evaluations, a DAgger fit, KL p
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 from adrl.algos import ALGOS
 from adrl.sweep.spec import parse_spec
 from adrl.work import EVAL, IMITATION, KL, LEARN, trial_work
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_eta.py"
+from tests.benchmarks import load
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_eta", BENCH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load("bench_eta")
 
 
 def test_every_family_is_measured_on_a_tenth_of_its_budget_or_more(bench):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -11,18 +10,14 @@ import pytest
 
 from adrl.results import eval_steps
 from adrl.sweep.race import RaceSettings, run_race
+from tests.benchmarks import load
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_race.py"
 STEPS = eval_steps(100, 10)
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_race", BENCH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load("bench_race")
 
 
 def _fixture(path: Path, means: dict[int, float], n_seeds: int, noise: float,

@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 from adrl.sweep.schedule import CriticalPath, Simulation
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_schedule.py"
+from tests.benchmarks import load
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_schedule", BENCH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load("bench_schedule")
 
 
 def sim(makespan: float, work: float, path: float, workers: int = 64) -> Simulation:

@@ -3,23 +3,18 @@ gap on the same start states and its 95 % interval, seeds read from several bloc
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 from scipy.stats import t as student_t
 
-PARITY = Path(__file__).resolve().parents[2] / "benchmarks" / "parity_vdpo.py"
+from tests.benchmarks import load
 
 
 @pytest.fixture(scope="module")
 def parity():
-    spec = importlib.util.spec_from_file_location("parity_vdpo", PARITY)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load("parity_vdpo")
 
 
 def _adrl_seed(block: Path, seed: int, returns: dict[int, float]) -> None:
