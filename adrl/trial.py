@@ -99,8 +99,9 @@ def build_agent(config: TrialConfig, spaces: EnvSpaces, seeds: Sequence[int],
     one agent for the whole block; the others (the tabular learners) get one agent per seed,
     side by side (:class:`~adrl.agents.per_seed.PerSeed`).
     """
-    module = ALGOS[config.algo].load()
-    if ALGOS[config.algo].batched:
+    spec = ALGOS[config.algo]
+    module = spec.load()
+    if spec.batched:
         return cast(Agent, module.build(config, spaces, seeds, device))
     return PerSeed([module.build(replace(config, seed=s), spaces) for s in seeds])
 

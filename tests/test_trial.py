@@ -231,7 +231,6 @@ def test_random_delay_training_acts_without_an_unarrived_aux_view() -> None:
 def test_ad_sac_acts_with_pi_alone_when_the_aux_view_has_not_arrived() -> None:
     import torch
 
-
     cfg = TrialConfig(algo="ad-sac", env="Pendulum-v1", delay=3, aux_delay=1, seed=0,
                       total_steps=200, eval_interval=200, eval_episodes=1,
                       hparams={"learning_starts": 10})

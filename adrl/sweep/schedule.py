@@ -108,12 +108,11 @@ def per_seed_segments(algo: str) -> bool:
     """Whether a race trains each seed of a block as its own segment.
 
     The per-seed learners (``AlgoSpec.batched`` False, the tabular family:
-    ``Trial._per_seed_stepper``) gain nothing from
-    a block, so a block of k seeds costs k lone seeds; as k segments they pack onto free
-    workers (5 candidates × 3 seeds on 2 workers: 8 seed-lengths a round instead of 9) and a
-    round spreads over k times the workers. A seed trains exactly as in its block, so every
-    value is the same; batched agents keep their blocks (a 3-seed AD-DQN block trains 1.70× a
-    lone seed's env steps per CPU second).
+    ``Trial._per_seed_stepper``) gain nothing from a block, so a block of k seeds costs k lone
+    seeds; as k segments they pack onto free workers (5 candidates × 3 seeds on 2 workers: 8
+    seed-lengths a round instead of 9) and a round spreads over k times the workers. A seed
+    trains exactly as in its block, so every value is the same; batched agents keep their blocks
+    (a 3-seed AD-DQN block trains 1.70× a lone seed's env steps per CPU second).
     """
     from adrl.algos import ALGOS
 
