@@ -39,12 +39,26 @@ def _train(args: argparse.Namespace) -> int:
         eval_delay=args.eval_delay,
         action_encoding=args.action_encoding,
     )
+    from adrl.envs import check_env
+
+    for line in check_env(config.env, config.env_kwargs).warnings:  # checked, once, above
+        print(f"[env] {config.env}: {line}", file=sys.stderr)
     # Imported late: the trial runner pulls in torch, which --help and bad flags don't need.
+    from adrl.sweep import stop
     from adrl.trial import Progress, train_in_dir
 
     out = Path(args.out)
-    records = train_in_dir(config, out, progress=None if args.quiet else Progress(args.steps),
-                           seeds=seeds, device=device)
+    try:
+        with stop.sigterm_as_stop():  # SIGTERM (SLURM, Kubernetes): one line, exit 143
+            records = train_in_dir(config, out, seeds=seeds, device=device,
+                                   progress=None if args.quiet else Progress(args.steps))
+    except KeyboardInterrupt:
+        if not stop.received():
+            raise
+        line = stop.stopped_line(f"the run in {out} is incomplete",
+                                 "re-run the same command to train it again")
+        print(("\n" if sys.stderr.isatty() else "") + f"adrl train: {line}", file=sys.stderr)
+        return stop.EXIT_SIGTERM
     for seed, mine in zip(seeds or (config.seed,), records, strict=True):
         last = mine[-1]
         where = out if seeds is None else out / f"seed{seed}"
@@ -90,7 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
                            "evals.csv and a final checkpoint to --out.")
     algos = ", ".join(f"{n} ({s.summary})" if s.summary else n for n, s in ALGOS.items())
     train.add_argument("--algo", required=True, help=f"algorithm: {algos}")
-    train.add_argument("--env", required=True, help="gymnasium id (e.g. Hopper-v4) or adrl toy id")
+    train.add_argument("--env", required=True,
+                       help="gymnasium id (e.g. Hopper-v4), adrl toy id, or module:EnvId "
+                            "(a module of yours that registers EnvId, e.g. myrobot:MyPoint-v0)")
     train.add_argument("--delay", type=int, required=True, help="observation delay Δ >= 0")
     train.add_argument("--aux-delay", type=int, default=None,
                        help="auxiliary delay Δτ < Δ (AD algorithms; default 0 for them)")
@@ -154,7 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "each (env, Δ, p, algo) group; YAML spec values can be overridden.")
     sw.add_argument("--spec", default=None,
                     help="YAML under sweeps/ (default: chosen by --env: toy/acrobot/mujoco)")
-    sw.add_argument("--env", default=None, help="env id(s), comma-separated")
+    sw.add_argument("--env", default=None,
+                    help="env id(s), comma-separated: gymnasium ids, toys, or module:EnvId")
     sw.add_argument("--delay", default=None, help="delay(s) Δ, comma-separated")
     sw.add_argument("--noise", default=None, help="action-noise probability p (list ok)")
     sw.add_argument("--algo", default=None, help="algorithm (default: the spec's)")
@@ -186,6 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="concurrent trials (default: all local cores / the cluster's CPUs)")
     sw.add_argument("--address", default=None,
                     help="existing Ray cluster (default: $RAY_ADDRESS, else local Ray)")
+    sw.add_argument("--py-modules", default=None, metavar="PATH[,PATH]",
+                    help="the user's code (.py files, package dirs, wheels) shipped to every "
+                    "Ray worker, locally or on a cluster (spec key py_modules)")
     sw.add_argument("--out", default=None, help="sweep directory (default runs/sweeps/NAME)")
     sw.add_argument("--name", default=None, help="sweep name (default: the spec's)")
     sw.add_argument("--plan-only", action="store_true", help="print the plan and exit")

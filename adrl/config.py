@@ -116,7 +116,8 @@ class TrialConfig:
 
     Attributes:
         algo: an ``--algo`` name from :data:`adrl.algos.ALGOS`.
-        env: gymnasium id or adrl toy id.
+        env: an adrl toy id, a gymnasium id, or ``module:EnvId`` (gymnasium's syntax: the
+            module is imported first and registers the id).
         delay: observation delay Δ ≥ 0 the task is defined with. Delay-free algorithms run
             with Δ forced to 0 (see :attr:`effective_delay`) but keep the task's Δ here.
         aux_delay: Δτ, required by AD algorithms (0 ≤ Δτ < Δ), None for the others.
@@ -167,7 +168,7 @@ class TrialConfig:
     options: Any = field(default=None, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        from adrl.envs import env_spaces
+        from adrl.envs import check_env
 
         spec = ALGOS.get(self.algo)
         if spec is None:
@@ -210,11 +211,15 @@ class TrialConfig:
         if self.action_encoding not in ACTION_ENCODINGS:
             raise ConfigError(f"action_encoding={self.action_encoding!r} must be one of "
                               f"{list(ACTION_ENCODINGS)}")
-        spaces = env_spaces(self.env)  # raises ConfigError for unknown / unavailable ids
+        # The arguments first: an env's spaces may depend on them, and a constructor that
+        # requires one cannot even be probed without it.
+        object.__setattr__(self, "env_kwargs", check_env_kwargs(self.env, self.env_kwargs))
+        # Spaces, episode end and seeding, once per (env, arguments) and process: a bad env is
+        # refused here, before any compute (adrl.envs.check).
+        spaces = check_env(self.env, self.env_kwargs).spaces
         if self.action_encoding == "index" and not spaces.discrete:
             raise ConfigError(f"action_encoding=index needs Discrete actions; env={self.env} "
                               "has continuous actions (use onehot, which flattens them)")
-        object.__setattr__(self, "env_kwargs", check_env_kwargs(self.env, self.env_kwargs))
         kind = "discrete" if spaces.discrete else "continuous"
         if kind not in spec.actions:
             raise ConfigError(
@@ -291,7 +296,8 @@ class TrialConfig:
 
 
 def check_env_kwargs(env: str, kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
-    """Validate env constructor arguments by building the env once (before any compute).
+    """Validate env constructor arguments: their types here, their values by building the env
+    once (before any compute; :func:`adrl.envs.env_spaces`, cached per arguments).
 
     Returns:
         A plain dict sorted by key (so equal arguments compare and serialise equally).
@@ -309,14 +315,9 @@ def check_env_kwargs(env: str, kwargs: Mapping[str, Any] | None) -> dict[str, An
         raise ConfigError(f"env_kwargs.{bad[0]}={kwargs[bad[0]]!r} must be a number, string, "
                           "bool or null")
     out = {k: kwargs[k] for k in sorted(kwargs)}
-    from adrl.envs import make_env
+    from adrl.envs import env_spaces
 
-    try:
-        make_env(env, delay=0, **out).close()
-    except ConfigError:
-        raise
-    except Exception as err:  # the constructor's own TypeError / ValueError / assertion
-        raise ConfigError(f"env_kwargs {out} rejected by env={env}: {err}") from err
+    env_spaces(env, "onehot", out)  # the constructor's complaint, as a ConfigError
     return out
 
 

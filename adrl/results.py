@@ -51,6 +51,7 @@ final returns (the report's Δτ_best; the sweep's "best Δτ" lines).
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -214,8 +215,10 @@ def seed_score(returns: list[float] | np.ndarray, window: int) -> float:
 
 
 def group_key(env: str, delay: int, noise: float, algo: str) -> str:
-    """The name of a (env, Δ, p, algo) group, e.g. ``Acrobot-v1_d10_p0.1_ad-dqn``."""
-    return f"{env}_d{int(delay)}_p{float(noise):g}_{algo}"
+    """The name of a (env, Δ, p, algo) group, e.g. ``Acrobot-v1_d10_p0.1_ad-dqn``; it names a
+    directory, so an env's ``:`` and ``/`` (``myrobot:MyPoint-v0``, ``ALE/Pong-v5``) and any
+    other character outside ``[A-Za-z0-9_.+-]`` become ``_`` (the env column keeps the name)."""
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", f"{env}_d{int(delay)}_p{float(noise):g}_{algo}")
 
 
 # The race's answers per group (Δτ_best, plausible set, confidence, spend), written by the

@@ -33,7 +33,7 @@ from adrl.agents import Agent
 from adrl.agents.per_seed import PerSeed
 from adrl.algos import ALGOS
 from adrl.config import TrialConfig
-from adrl.envs import ObservationDelay, env_spaces, make_env
+from adrl.envs import EPISODE_CAP, ObservationDelay, env_spaces, make_env
 from adrl.errors import ConfigError, DivergenceError
 from adrl.provenance import provenance
 from adrl.replay import TrajectoryReplay
@@ -130,7 +130,8 @@ class Trial:
         self.config = self.configs[0]
         if not ALGOS[config.algo].tabular:  # the tabular learners never touch torch: its
             _set_torch_threads(config.torch_threads)  # import alone is ~1/4 of a toy seed
-        self.spaces: EnvSpaces = env_spaces(config.env, config.action_encoding)
+        self.spaces: EnvSpaces = env_spaces(config.env, config.action_encoding,
+                                              config.env_kwargs)
         self.delay = config.effective_delay
         self.aux_delay = config.aux_delay
         k = len(self.seeds)
@@ -287,7 +288,9 @@ class Trial:
         waits, marked inactive in ``act``'s ``active`` mask (its last observation is still
         passed, its action unused). An agent may draw at evaluation (the random agent, AD-QL's
         ties, SAC's ``eval_sample``); an inactive seed draws nothing (the agent protocol,
-        :mod:`adrl.agents`), so every seed draws exactly what it would draw alone."""
+        :mod:`adrl.agents`), so every seed draws exactly what it would draw alone. An episode
+        ends at :data:`adrl.envs.EPISODE_CAP` steps at the latest (an env with no time limit
+        whose random episodes end is let through by the checks, a learnt policy may not end)."""
         k = len(self.seeds)
         n = self.config.eval_episodes if episodes is None else episodes
         returns = np.zeros((k, n))
@@ -296,14 +299,16 @@ class Trial:
             xs = [env.reset(seed=derived_seed(s, _EVAL_SEED_TAG, j))[0]
                   for s, env in zip(self.seeds, envs, strict=True)]
             running = np.ones(k, bool)
-            while running.any():
+            for t in range(EPISODE_CAP):  # an episode of an env that never ends is cut there
                 actions = self.agent.act(np.stack(xs), None, explore=False,
                                          active=running.copy())
                 self.eval_acts += 1
                 for i in np.flatnonzero(running):
                     xs[i], reward, terminated, truncated, _ = envs[i].step(actions[i])
                     returns[i, j] += float(reward)
-                    running[i] = not (terminated or truncated)
+                    running[i] = not (terminated or truncated or t + 1 == EPISODE_CAP)
+                if not running.any():
+                    break
         return returns
 
     def time_evaluation(self, episodes: int) -> tuple[float, int]:
