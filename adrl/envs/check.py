@@ -108,6 +108,11 @@ def _check(env: str, items: tuple[tuple[str, Any], ...]) -> EnvCheck:
         try:
             digest = _same_trajectories(env, first, second)
             _ends(env, first)
+        except ConfigError:
+            raise
+        except Exception as err:  # the env's own error in reset or step: one line, not a trace
+            raise ConfigError(f"env={env!r} raised {type(err).__name__} while adrl checked it "
+                              f"(seeded resets and {CHECK_STEPS} random steps): {err}") from None
         finally:
             first.close()
             second.close()

@@ -89,7 +89,9 @@ NOTES = {
     "constant delay Δ and under random delays (Δ with probability 0.9, else uniform in [1, Δ], "
     "the paper's stochastic-delay setting). Mean ± std over seeds of the final score; `change` "
     "is random − constant.",
-    "references": "`measured@T`: this sweep's random and delay-free runs at budget T. "
+    "references": "`spec@T`: the sweep spec's `references:` (the end it left out shipped, or "
+    "the random policy's return measured by the sweep), the numbers the race's ε came from. "
+    "`measured@T`: this sweep's random and delay-free runs at budget T. "
     "`solver@T`: a toy's exact references, the uniform-random and the optimal Δ-delayed "
     "expected evaluation returns (in the Ret_df column), so 1.0 means the best any delayed "
     "agent can do. "
@@ -202,11 +204,12 @@ def analyze_sweep(
     trials, trial_problems = trial_summary(data.table, data.window)
     paper = paper_references()
     a = analyze(trials, paper, selection=selection, seed=seed, n_boot=n_boot,
-                confidence=confidence, answers=data.answers)
+                confidence=confidence, answers=data.answers, stored=data.references)
     a.problems[:0] = [*data.problems, *trial_problems]
     a = dataclasses.replace(a, answers=dict(data.answers or {}), window=data.window)
     keys = [group_key(k) for k in trials.groupby(list(GROUP)).groups]
-    refs = {k: find_reference(trials, paper, k[0], k[2], k[4], delay=k[1]) for k in keys}
+    refs = {k: find_reference(trials, paper, k[0], k[2], k[4], delay=k[1],
+                              stored=data.references) for k in keys}
     return data.table, a, refs
 
 

@@ -15,6 +15,8 @@ Scoring rules, stated once:
 from __future__ import annotations
 
 import csv
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -41,6 +43,9 @@ SELECTIONS = ("final", "auc")
 #: (env, delay, noise, algo, total_steps), typed.
 GroupKey = tuple[str, int, float, str, int]
 RANDOM_ALGO = "random"
+#: What the sweep's one score-scale rule gave each group (adrl.sweep.scale writes it; the
+#: report reads the file, not the sweep's code: the two wings never import each other).
+REFERENCES_FILE = "references.json"
 
 
 def group_key(raw: Any) -> GroupKey:
@@ -62,6 +67,9 @@ class SweepData:
         problems: messages about rows that were dropped or look odd.
         window: evaluations averaged into a seed's score (None: the default per budget).
         answers: the race's answer per group key (``race.json``; empty without a race).
+        references: the score-scale references the sweep resolved per group
+            (``references.json``: env, delay, noise, random, delay_free and their sources;
+            empty for a sweep made before it), see :func:`sweep_reference`.
     """
 
     sweep_dir: Path
@@ -69,6 +77,7 @@ class SweepData:
     problems: tuple[str, ...] = ()
     window: int | None = None
     answers: dict[str, Any] | None = None
+    references: dict[str, Any] | None = None
 
 
 def load_sweep(sweep_dir: str | Path) -> SweepData:
@@ -111,7 +120,13 @@ def load_sweep(sweep_dir: str | Path) -> SweepData:
         import json
 
         answers = json.loads(race_path(path).read_text())
-    return SweepData(path, table.reset_index(drop=True), tuple(problems), window, answers)
+    references: dict[str, Any] = {}
+    if (path / REFERENCES_FILE).exists():
+        import json
+
+        references = json.loads((path / REFERENCES_FILE).read_text())
+    return SweepData(path, table.reset_index(drop=True), tuple(problems), window, answers,
+                     references)
 
 
 def trial_summary(table: pd.DataFrame, window: int | None = None
@@ -222,20 +237,48 @@ def reference_algos() -> frozenset[str]:
     return delay_free_algos() | {RANDOM_ALGO}
 
 
+def sweep_reference(stored: Mapping[str, Any] | None, env: str, delay: int | None,
+                    noise: float, total_steps: int) -> Reference | None:
+    """The references the sweep's rule gave the task (env, Δ, p) in ``references.json``
+    (:attr:`SweepData.references`), where the spec's ``references:`` supplied an end of them
+    (the other one shipped, or the random policy's return measured by the sweep) and both
+    are known; otherwise None (shipped and trial-measured references are looked up by
+    :func:`find_reference` itself). Labelled ``spec@<the trials' budget>``."""
+    for entry in (stored or {}).values():
+        if (entry.get("env") != env or (delay is not None and entry.get("delay") != delay)
+                or not np.isclose(float(entry.get("noise", math.nan)), noise)):
+            continue
+        rand, free = entry.get("random"), entry.get("delay_free")
+        if rand is None or free is None or "spec" not in (entry.get("random_source"),
+                                                          entry.get("delay_free_source")):
+            return None
+        how = {"measured": "measured by the sweep: the random policy's evaluation return"}
+        r_src, d_src = entry.get("random_source"), entry.get("delay_free_source")
+        return Reference(float(rand), float(free), "spec", int(total_steps),
+                         f"the sweep spec's references: delay-free {float(free):g} ({d_src}), "
+                         f"random {float(rand):g} ({how.get(str(r_src), r_src)})")
+    return None
+
+
 def find_reference(
     trials: pd.DataFrame, paper: pd.DataFrame, env: str, noise: float, total_steps: int,
-    delay: int | None = None,
+    delay: int | None = None, stored: Mapping[str, Any] | None = None,
 ) -> Reference | None:
     """The references for one (env, noise, budget), never mixing budgets or sources.
 
-    Measured references win: COMPLETE random and delay-free trials of the same env, noise and
-    budget (pooled over the Δ they were filed under, which they ignore), final returns averaged
-    over seeds. Both must be measured to use them. Otherwise, for adrl's toys given the task's
-    ``delay``, the exact ones (``adrl.tabular.references``: the optimal Δ-delayed and the
-    uniform-random expected evaluation return, with the sweep's env_kwargs and action noise),
-    labelled ``solver``. Otherwise the paper's row for the env at the same noise, if any (its
-    budget, 1M steps, is carried in the label). Otherwise None.
+    The spec's own win (``stored``: the sweep's ``references.json``, :func:`sweep_reference`:
+    what the race's ε was resolved from). Then measured references: COMPLETE random and
+    delay-free trials of the same env, noise and budget (pooled over the Δ they were filed
+    under, which they ignore), final returns averaged over seeds. Both must be measured to
+    use them. Otherwise, for adrl's toys given the task's ``delay``, the exact ones
+    (``adrl.tabular.references``: the optimal Δ-delayed and the uniform-random expected
+    evaluation return, with the sweep's env_kwargs and action noise), labelled ``solver``.
+    Otherwise the paper's row for the env at the same noise, if any (its budget, 1M steps,
+    is carried in the label). Otherwise None.
     """
+    given = sweep_reference(stored, env, delay, noise, total_steps)
+    if given is not None:
+        return given
     same = trials[(trials["env"] == env) & np.isclose(trials["noise"], noise)
                   & (trials["total_steps"] == total_steps) & (trials["trial_state"] == "COMPLETE")]
     rand = same[same["algo"] == RANDOM_ALGO]

@@ -98,6 +98,7 @@ def analyze(
     n_boot: int = 2000,
     confidence: float = 0.95,
     answers: Mapping[str, Any] | None = None,
+    stored: Mapping[str, Any] | None = None,
 ) -> Analysis:
     """Compute all tables from the per-trial summary (``load.trial_summary``).
 
@@ -112,6 +113,9 @@ def analyze(
             takes Δτ_best and ``tied with`` from its race, so the table and the answer card
             never disagree; other groups get the same rule as one look at the budget
             (:func:`adrl.compare.plausible_set`).
+        stored: the sweep's ``references.json`` (``SweepData.references``): a task
+            whose spec gave references is normalized by what the race's ε came from
+            (``load.find_reference``).
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection={selection!r} must be one of {SELECTIONS}")
@@ -119,10 +123,14 @@ def analyze(
     refs: dict[tuple[object, ...], Reference | None] = {}
 
     def ref_for(env: str, noise: float, total: int, delay: int) -> Reference | None:
-        # A toy's exact references depend on Δ; measured and paper ones do not.
-        k = (env, float(noise), int(total), int(delay) if env in LOCAL_ENVS else None)
+        # A toy's exact references depend on Δ, and so may a sweep's (its measured random
+        # end); trial-measured and paper ones do not.
+        by_delay = env in LOCAL_ENVS or any(e.get("env") == env
+                                            for e in (stored or {}).values())
+        k = (env, float(noise), int(total), int(delay) if by_delay else None)
         if k not in refs:
-            refs[k] = find_reference(trials, paper, env, noise, total, delay=int(delay))
+            refs[k] = find_reference(trials, paper, env, noise, total, delay=int(delay),
+                                     stored=stored)
         return refs[k]
 
     def scaled(rows: pd.DataFrame, ref: Reference | None) -> np.ndarray:

@@ -78,6 +78,9 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
         "eval_delay": getattr(args, "eval_delay", None),
         "action_encoding": getattr(args, "action_encoding", None),
         "confirm_seeds": getattr(args, "confirm_seeds", None),
+        # relative to the current directory (a spec file's own are read from its directory)
+        "py_modules": [str(Path(p).resolve()) for p in _split(
+            getattr(args, "py_modules", None)) or []] or None,
     }
     pruner_args = parse_pruner_args(getattr(args, "pruner_arg", None) or [])
     if args.pruner or pruner_args:  # merged over the spec's pruner (spec.merge_pruner)
@@ -130,8 +133,14 @@ def default_sweep_dir(spec: SweepSpec, args: argparse.Namespace) -> Path:
 
 def resolve(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     """Spec (with overrides and ``--set`` hyper-parameters) and sweep directory."""
+    if getattr(args, "py_modules", None):  # the env named below may live there
+        from adrl.sweep.cluster import driver_sys_path
+
+        driver_sys_path([str(Path(p).resolve()) for p in _split(args.py_modules) or []])
     path = find_spec_file(args.spec, args.env)
     overrides = overrides_from(args)
+    if not args.spec:
+        overrides = borrowed_epsilon(path, overrides)
     spec = load_spec(path, overrides)
     if args.set:  # command-line hyper-parameters win over the YAML's and the profile's
         import dataclasses
@@ -146,6 +155,42 @@ def resolve(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
             spec = dataclasses.replace(spec, algo_hparams=_set_per_algo(spec, args.set))
         check_trials(spec)
     return spec, default_sweep_dir(spec, args)
+
+
+def borrowed_epsilon(path: Path, overrides: dict[str, Any], stream: Any = None
+                     ) -> dict[str, Any]:
+    """``overrides`` that unset a shipped spec's ε in return units for an env it was not
+    written for.
+
+    Without ``--spec``, an env outside adrl's toys borrows a shipped spec by its action space
+    (:func:`find_spec_file`) for its algorithm and budgets; that spec's ``pruner.epsilon: 5.0``
+    is in its own env's return units (Acrobot's), meaningless on another task. It is
+    replaced by the default, a share of the task's own score scale (its ``references``;
+    ε = 0 without them, which the plan says). ``--pruner-arg epsilon=…`` still wins, and so
+    does an env the spec lists.
+    """
+    import yaml
+
+    from adrl.envs import LOCAL_ENVS
+
+    envs = overrides.get("envs") or []
+    raw = yaml.safe_load(path.read_text()) or {}
+    pruner = raw.get("pruner")
+    own = set(raw.get("envs") or [])
+    foreign = [e for e in envs if e not in own and e not in LOCAL_ENVS]
+    given = overrides.get("pruner") or {}
+    if not isinstance(pruner, dict):
+        return overrides
+    epsilon = pruner.get("epsilon")
+    if (not foreign or "epsilon" in given or isinstance(epsilon, bool)
+            or not isinstance(epsilon, (int, float))):
+        return overrides
+    if given.get("type", pruner.get("type")) == pruner.get("type"):
+        print(f"[sweep] {foreign[0]} borrows {path.name}'s design, whose pruner.epsilon: "
+              f"{epsilon:g} is in {' / '.join(sorted(own)) or 'its env'}'s return units: ε is the "
+              "default share of this task's own score scale instead (--pruner-arg "
+              "epsilon=X sets it in its return units)", file=stream or sys.stderr)
+    return {**overrides, "pruner": {**given, "epsilon": None}}
 
 
 def _set_per_algo(spec: SweepSpec, items: list[str]) -> dict[str, dict[str, Any]]:
@@ -176,6 +221,7 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
         print("\n".join(lines))
         return code, None
     spec, sweep_dir = resolve(args)
+    print_env_warnings(spec)
     if args.plan_only:
         plan = make_plan(spec, args.workers or _cpus(), probe=not args.no_probe)
         print(plan.describe(spec))
@@ -187,21 +233,47 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     from adrl.sweep.lock import check_free
 
     check_free(sweep_dir)  # a second sweep is refused before Ray & co. are even imported
-    from adrl.sweep.runner import SweepInterrupted, SweepStorageError, run_sweep
+    from adrl.sweep import stop
+    from adrl.sweep.runner import (
+        SweepFailed,
+        SweepInterrupted,
+        SweepPreflightError,
+        SweepStorageError,
+        run_sweep,
+    )
 
     try:
-        run_sweep(spec, sweep_dir, workers=args.workers, address=args.address,
-                  probe=not args.no_probe, verbose=args.verbose)
-    except SweepInterrupted as err:
-        print(f"[sweep] {err}", file=sys.stderr)
+        with stop.sigterm_as_stop():  # SIGTERM (SLURM, Kubernetes) stops it as Ctrl-C does
+            run_sweep(spec, sweep_dir, workers=args.workers, address=args.address,
+                      probe=not args.no_probe, verbose=args.verbose)
+    except (SweepInterrupted, KeyboardInterrupt) as err:
+        if stop.received():
+            print(f"[sweep] {stop.stopped_line(f'state saved in {sweep_dir}')}",
+                  file=sys.stderr)
+            return stop.EXIT_SIGTERM, None
+        print(f"[sweep] {err}" if isinstance(err, SweepInterrupted) else
+              "[sweep] interrupted; re-run the same command to resume", file=sys.stderr)
         return 130, None
     except SweepStorageError as err:
         print(f"[sweep] {err}", file=sys.stderr)
         return 1, None
-    except KeyboardInterrupt:
-        print("[sweep] interrupted; re-run the same command to resume", file=sys.stderr)
-        return 130, None
+    except SweepPreflightError as err:  # a node cannot build the envs: nothing failed
+        print(f"adrl: error: {err}", file=sys.stderr)
+        return 2, None
+    except SweepFailed as err:
+        print(f"[sweep] {err}", file=sys.stderr)
+        return 1, None
     return 0, sweep_dir
+
+
+def print_env_warnings(spec: SweepSpec, stream: Any = None) -> None:
+    """Gymnasium's env-checker warnings of the spec's envs, each once (adrl.envs.check_env
+    collected them when the spec was read; trials build their envs without the checker)."""
+    from adrl.envs import check_env
+
+    for env in dict.fromkeys(g.env for g in spec.groups):
+        for line in check_env(env, spec.env_kwargs).warnings:
+            print(f"[env] {env}: {line}", file=stream or sys.stderr)
 
 
 def _cpus() -> int:

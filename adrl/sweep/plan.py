@@ -73,6 +73,7 @@ class Plan:
             f"[sweep]   {cands}",
             f"[sweep]   search {spec.sampler} (seed {spec.sampler_seed}), pruner {spec.pruner}, "
             f"{self.workers} worker(s)",
+            *epsilon_lines(spec),
         ]
         if self.eta_s is not None and self.phases:
             lines.append(f"[sweep]   ETA ≈ {_hms(self.eta_s)} without pruning (probed unit "
@@ -86,6 +87,24 @@ class Plan:
             lines.append(f"[sweep]   probe {self.steps_per_s:,.0f} steps/s per trial → ETA ≈ "
                          f"{_hms(self.eta_s)} without pruning")
         return "\n".join(lines)
+
+
+def epsilon_lines(spec: SweepSpec) -> list[str]:
+    """The race's ε of every task (env, Δ, p; the algorithms of a task share it) and where
+    it comes from (:func:`adrl.sweep.scale.epsilon_text`); none without the race."""
+    if spec.race is None:
+        return []
+    from adrl.sweep.scale import epsilon_text
+
+    tasks = {(g.env, g.delay, g.noise): g for g in spec.groups}
+    out = []
+    for (env, delay, noise), group in tasks.items():
+        settings = spec.race_for(group)
+        fraction = settings.epsilon_fraction
+        refs = spec.references_for(group) if fraction is not None else None
+        out.append(f"[sweep]   ε {env} Δ={delay} p={noise:g}: "
+                   f"{epsilon_text(settings.epsilon, fraction, refs)}")
+    return out
 
 
 PROBE_MIN_S = 3.0

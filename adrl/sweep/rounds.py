@@ -31,12 +31,16 @@ from adrl.sweep.monitor import MonitorProxy, SweepMonitor
 from adrl.sweep.schedule import segments
 from adrl.sweep.spec import Group, SweepSpec
 
-__all__ = ["RaceFeeder", "RaceRounds", "SweepInterrupted", "SweepStorageError",
+__all__ = ["RaceFeeder", "RaceRounds", "SweepFailed", "SweepInterrupted", "SweepStorageError",
            "checkpoint_gap", "done_mark", "run_races", "storage_line"]
 
 
 class SweepInterrupted(RuntimeError):
     """The sweep stopped before finishing (Ctrl-C); re-running the same command resumes."""
+
+
+class SweepFailed(RuntimeError):
+    """Every candidate of every group failed for good: the sweep has no answer (exit 1)."""
 
 
 class SweepStorageError(RuntimeError):
@@ -278,6 +282,7 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
     """
     from ray import tune
 
+    from adrl.sweep import cluster
     from adrl.sweep.schedule import model_rates, segment_cost
     from adrl.sweep.trainable import train_segment
 
@@ -292,6 +297,10 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
         if not rounds.open_groups():
             break
         feeder = RaceFeeder(rounds)
+        # A trial that cannot build its env (import / setup error) stops the experiment at
+        # once; it is the cluster's problem, never the candidate's failure.
+        watch, stopper = cluster.SetupErrorWatch(str(sweep_dir))
+        cluster.clear_setup_error(str(sweep_dir))
         exp_root.mkdir(parents=True, exist_ok=True)
         name = f"run{sum(1 for _ in exp_root.glob('run*')):03d}"
         tuner = tune.Tuner(
@@ -300,10 +309,15 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
                                         max_concurrent_trials=workers, reuse_actors=True),
             run_config=tune.RunConfig(
                 name=name, storage_path=str(exp_root),
-                failure_config=tune.FailureConfig(max_failures=spec.retries),
-                callbacks=[MonitorProxy(str(sweep_dir))], verbose=1 if verbose else 0))
+                failure_config=tune.FailureConfig(max_failures=spec.retries), stop=stopper,
+                callbacks=[MonitorProxy(str(sweep_dir)), watch], verbose=1 if verbose else 0))
         grid = tuner.fit()
         monitor.flush()
+        setup = cluster.seen_setup_error(str(sweep_dir)) or next(
+            (line for line in (cluster.is_setup_error(grid[i].error) for i in range(len(grid)))
+             if line is not None), None)
+        if setup is not None:  # before the feeder's error: the stop left segments unended
+            raise cluster.SweepPreflightError(setup)
         if feeder.error is not None:
             raise feeder.error
         failures: list[tuple[str, Any, str]] = []

@@ -36,10 +36,12 @@ import pandas as pd
 from adrl.results import eval_steps, race_path, results_path
 from adrl.sweep import answers as race_files
 from adrl.sweep import store
+from adrl.sweep.cluster import SweepPreflightError
 from adrl.sweep.monitor import MonitorProxy, SweepMonitor, best_aux_delays
 from adrl.sweep.plan import Plan, make_plan
 from adrl.sweep.pruning import METRIC, STEP
 from adrl.sweep.rounds import (
+    SweepFailed,
     SweepInterrupted,
     SweepStorageError,
     done_mark,
@@ -49,8 +51,8 @@ from adrl.sweep.rounds import (
 )
 from adrl.sweep.spec import Group, SweepSpec
 
-__all__ = ["SweepInterrupted", "SweepOutcome", "SweepStorageError", "ray_session",
-           "repair_finished", "run_sweep"]
+__all__ = ["SweepFailed", "SweepInterrupted", "SweepOutcome", "SweepPreflightError",
+           "SweepStorageError", "all_failed", "ray_session", "repair_finished", "run_sweep"]
 
 
 @dataclass(frozen=True)
@@ -97,6 +99,9 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
     Raises:
         ConfigError: the directory holds a different sweep.
         SweepInterrupted: stopped by Ctrl-C (state saved; re-run to resume).
+        SweepPreflightError: a node (or a trial's worker) cannot build the envs as the driver
+            does (one line naming it and the cure; nothing recorded as failed).
+        SweepFailed: every candidate of every group failed (no answer).
     """
     from adrl.sweep.lock import SweepLock
 
@@ -117,7 +122,14 @@ def run_sweep(spec: SweepSpec, sweep_dir: str | Path, *, workers: int | None = N
 def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: str | None,
                 probe: bool, stream: TextIO, verbose: bool,
                 progress_every_s: float) -> SweepOutcome:
-    store.check_or_write_spec(sweep_dir, spec)
+    from adrl.sweep import cluster
+
+    cluster.driver_sys_path(spec.py_modules)
+    checks = cluster.env_checks(spec)  # the driver's: spaces, fingerprints (ConfigError)
+    store.check_or_write_spec(sweep_dir, spec, checks)
+    from adrl.sweep.scale import write_references
+
+    write_references(sweep_dir, spec)  # the race's ε and the report's normalization read it
     address = address or os.environ.get("RAY_ADDRESS") or None
     local_workers = workers or os.cpu_count() or 1
     plan = make_plan(spec, local_workers, probe=probe)
@@ -128,8 +140,12 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
         print(f"[sweep] {line}", file=stream, flush=True)
     answers: dict[str, dict[str, Any]] = {}
     try:
-        with ray_session(sweep_dir, workers, address, verbose) as n_cpus:
+        with ray_session(sweep_dir, workers, address, verbose, spec.py_modules) as n_cpus:
             n_workers = workers or n_cpus
+            t_pre = time.perf_counter()
+            nodes = cluster.preflight(spec, checks)  # SweepPreflightError: one line
+            print(f"[sweep] pre-flight: {len(nodes)} node(s) build every env as the driver "
+                  f"does ({time.perf_counter() - t_pre:.1f} s)", file=stream, flush=True)
             todo = []
             for group in spec.groups:
                 if done_mark(sweep_dir, group).exists():
@@ -156,6 +172,10 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
         monitor.close()  # TensorBoard writers
     monitor.flush()
     table = monitor.table()
+    if all_failed(spec, sweep_dir, table):
+        raise SweepFailed(f"every candidate of every group failed (see "
+                          f"{store.race_root(sweep_dir)}/*/failed.json and the trials' errors "
+                          f"under {store.tune_root(sweep_dir)}); no answer")
     best = best_aux_delays(table, window=spec.window)
     if spec.race is not None:
         answers = race_files.read_answers(sweep_dir)
@@ -172,20 +192,47 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
                         dict(monitor.trial_stats), answers)
 
 
+def all_failed(spec: SweepSpec, sweep_dir: Path, table: pd.DataFrame) -> bool:
+    """Whether every candidate of every group failed for good (no answer anywhere): a race's
+    ``failed.json`` holds all of its candidates; otherwise the group has no row of a trial
+    that did not fail."""
+    for group in spec.groups:
+        if spec.race is not None:
+            failed = store.read_failed(store.race_root(sweep_dir) / group.key)
+            if not failed >= set(group.aux_delays):
+                return False
+            continue
+        if table.empty:
+            continue
+        rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
+                     & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
+        if (rows["trial_state"] != "FAILED").any():
+            return False
+    return True
+
+
 @contextlib.contextmanager
 def ray_session(sweep_dir: Path, workers: int | None, address: str | None,
-                verbose: bool = False) -> Iterator[int]:
+                verbose: bool = False, py_modules: tuple[str, ...] = ()) -> Iterator[int]:
     """Start local Ray (temp dir under the sweep) or connect to ``address``; yield the CPUs.
 
+    ``py_modules`` (the user's code) reach every worker through Ray's runtime env, locally and
+    on a cluster (by address or ``ray://``). Local workers also inherit the driver's
+    environment, ``PYTHONPATH`` included (made absolute: a worker starts elsewhere).
     A session that is already initialised (e.g. by a test fixture) is reused and left running.
     """
     import ray
+
+    from adrl.sweep.cluster import runtime_env
 
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "100")
     if not verbose:
+        # A trial's error is the sweep's one line (a setup error) or "failed after N
+        # retries (…)"; its traceback is in the trial's error file, not on the terminal.
+        os.environ.setdefault("TUNE_PRINT_ALL_TRIAL_ERRORS", "0")
         warnings.filterwarnings("ignore", module="ray")
         logging.getLogger("ray").setLevel(logging.ERROR)
         logging.getLogger("ray.tune").setLevel(logging.ERROR)
@@ -198,13 +245,20 @@ def ray_session(sweep_dir: Path, workers: int | None, address: str | None,
             logging_level=logging.INFO if verbose else logging.ERROR,
             configure_logging=True,
         )
+        env = runtime_env(py_modules)
+        if env is not None:
+            kwargs["runtime_env"] = env
         if address:
             ray.init(address=address, **kwargs)
         else:
             temp = store.ray_temp_dir(sweep_dir)
             store.reap_stale_ray(temp)  # agents left behind by a kill -9'd earlier driver
-            ray.init(num_cpus=workers or os.cpu_count(), _temp_dir=str(temp), **kwargs)
+            with _absolute_pythonpath():
+                ray.init(num_cpus=workers or os.cpu_count(), _temp_dir=str(temp), **kwargs)
         owned = True
+    from adrl.sweep.stop import reinstall
+
+    reinstall()  # ray.init put its SIGTERM handler (and abseil's native one) in place of ours
     try:
         yield max(1, int(ray.cluster_resources().get("CPU", 1)))
     finally:
@@ -212,6 +266,21 @@ def ray_session(sweep_dir: Path, workers: int | None, address: str | None,
             ray.shutdown()
             if not address:
                 store.reap_stale_ray(store.ray_temp_dir(sweep_dir))
+
+
+@contextlib.contextmanager
+def _absolute_pythonpath() -> Iterator[None]:
+    """``PYTHONPATH`` with absolute entries while local Ray starts (its processes inherit it;
+    ``PYTHONPATH=.`` must mean the driver's directory on every worker, wherever it starts)."""
+    old = os.environ.get("PYTHONPATH")
+    if old:
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            os.path.abspath(p) if p else p for p in old.split(os.pathsep))
+    try:
+        yield
+    finally:
+        if old is not None:
+            os.environ["PYTHONPATH"] = old
 
 
 def _search_space(spec: SweepSpec, group: Group) -> dict[str, Any]:
@@ -249,12 +318,17 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
                monitor: SweepMonitor, verbose: bool) -> None:
     from ray import tune
 
+    from adrl.sweep import cluster
     from adrl.sweep.pruners import entry, make_pruner
     from adrl.sweep.pruning import OptunaPruningScheduler, StudySearch
     from adrl.sweep.trainable import train_candidate
 
     root = store.tune_root(sweep_dir)
     exp_dir = root / group.key
+    # A setup error is noted, not stopped at (a stop would end the other trials as if
+    # finished, and Tune's restore would not resume them): it ends the sweep after the fit.
+    watch, _ = cluster.SetupErrorWatch(str(sweep_dir), stop=False)
+    cluster.clear_setup_error(str(sweep_dir))
     trainable = tune.with_resources(
         tune.with_parameters(train_candidate, spec=spec, group=group), dict(spec.resources))
     monitor.start_group(group)
@@ -299,11 +373,16 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
                 name=group.key, storage_path=str(root),
                 failure_config=tune.FailureConfig(max_failures=spec.retries),
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
-                callbacks=[MonitorProxy(str(sweep_dir))],
+                callbacks=[MonitorProxy(str(sweep_dir)), watch],
                 verbose=1 if verbose else 0,
             ),
         )
-    tuner.fit()
+    grid = tuner.fit()
+    line = cluster.seen_setup_error(str(sweep_dir)) or next(
+        (cluster.is_setup_error(grid[i].error) for i in range(len(grid))
+         if cluster.is_setup_error(grid[i].error)), None)
+    if line is not None:
+        raise cluster.SweepPreflightError(line)
 
 
 def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,

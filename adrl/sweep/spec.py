@@ -15,6 +15,9 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
               hparams: {learning_starts: 500}}   # budget-tied overrides win over `hparams`
     hparams: {lr: 0.001}      # fixed overrides of the algo's Hyperparams
     env_kwargs: {q: 0.3}      # env constructor arguments (e.g. a toy's parameters)
+    references: {random: -40, delay_free: -10}   # a task's score scale where adrl ships
+                              # none (or {ENV: {...}} per env; a left-out random end is
+                              # measured): the race's default ε and the report's normalization
     eval_delay: random        # also evaluate under random delays (constant | random)
     train_delay: constant     # act on randomly delayed observations while training
     action_encoding: index    # discrete actions in x_t: onehot (default) | index (1 slot)
@@ -51,7 +54,6 @@ and Δτ candidates are only ever compared inside it.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 import re
@@ -79,6 +81,7 @@ _TOP_KEYS = {
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
     "checkpoint_every", "description", "score", "env_kwargs", "train_delay", "eval_delay",
     "device", "resources", "action_encoding", "algos", "algo_hparams", "confirm_seeds",
+    "py_modules", "references",
 }
 _REQUIRED = ("envs", "delays")
 
@@ -161,6 +164,14 @@ class SweepSpec:
             ``{"cpu": 1, "gpu": 0.25}`` packs four trials on a GPU.
         confirm_seeds: with the race, fresh seeds (:attr:`confirm_seed_ids`) on which each
             group's answer and its reference are re-trained after the race (0: none).
+        py_modules: the user's code shipped to every Ray worker (absolute paths of ``.py``
+            files, package directories or wheels; :mod:`adrl.sweep.cluster`); on the driver
+            their directories are on ``sys.path``. Not part of the identity: the env's code
+            enters it through its fingerprint.
+        references: the spec's score-scale references per env (``{env: {random: R,
+            delay_free: D}}``, either key alone; empty: none given), read by
+            :meth:`references_for` (the one rule of :mod:`adrl.sweep.scale`). In the
+            identity only when set.
     """
 
     name: str
@@ -187,6 +198,8 @@ class SweepSpec:
     device: str = "cpu"
     resources: Mapping[str, float] = field(default_factory=lambda: {"cpu": 1.0})
     confirm_seeds: int = 0
+    py_modules: tuple[str, ...] = ()
+    references: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     @property
     def confirm_seed_ids(self) -> tuple[int, ...]:
@@ -249,20 +262,36 @@ class SweepSpec:
             eval_delay=eval_delay, action_encoding=self.action_encoding,
         )
 
+    def references_for(self, group: Group, measure: bool = True) -> Any:
+        """The group's :class:`~adrl.sweep.scale.References` (random, delay-free, sources):
+        the one rule of :func:`adrl.sweep.scale.group_references`, fed the spec's
+        ``references`` for the env and, where the random end is neither given nor shipped
+        (and ``measure``), the random policy's return measured on the spec's seeds and
+        ``eval_episodes``."""
+        from adrl.sweep.scale import group_references, measured_random
+
+        def random_return() -> float:
+            return measured_random(group.env, group.delay, group.noise, self.env_kwargs,
+                                   self.seeds, self.budget.eval_episodes, self.action_encoding)
+
+        return group_references(group.env, group.delay, group.noise, self.env_kwargs,
+                                self.references.get(group.env),
+                                random_return if measure else None)
+
     def race_for(self, group: Group) -> Any:
         """The race settings of one group: ε resolved from a share of its score scale.
 
         ``pruner.epsilon: 2%`` (and the default, 2 %) means 2 % of the group's score scale,
-        delay-free − random return (:func:`score_scale`); a group whose env has no known
-        scale gets ε = 0 under the default (an explicit share was refused when the spec was
-        read). A number is ε in return units for every group.
+        |delay-free − random| return (:meth:`references_for`); a group without a
+        delay-free reference gets ε = 0 under the default (an explicit share was refused
+        when the spec was read). A number is ε in return units for every group.
         """
         race = self.race
         if race is None or race.epsilon_fraction is None:
             return race
-        scale = score_scale(group.env, group.delay, group.noise, self.env_kwargs)
+        scale = self.references_for(group).scale
         return dataclasses.replace(
-            race, epsilon=0.0 if scale is None else race.epsilon_fraction * scale[0])
+            race, epsilon=0.0 if scale is None else race.epsilon_fraction * scale)
 
     def identity(self) -> dict[str, Any]:
         """Everything that decides the results; a sweep directory refuses a different one."""
@@ -270,6 +299,7 @@ class SweepSpec:
         out.pop("name")
         out.pop("checkpoint_every")  # changes when checkpoints are taken, not the results
         out.pop("resources")  # where trials run, not what they compute
+        out.pop("py_modules")  # how the code reaches the workers (its fingerprint is in)
         out.pop("device")
         if out["action_encoding"] == "onehot":  # absent, as in sweeps made before the key
             out.pop("action_encoding")
@@ -277,6 +307,8 @@ class SweepSpec:
             out.pop("algo_hparams")
         if not out["confirm_seeds"]:  # likewise
             out.pop("confirm_seeds")
+        if not out["references"]:  # likewise
+            out.pop("references")
         if out["behavior"] is None:  # each algorithm's default, resolved (an AD-DQN or AD-QL
             # sweep made while "paper" was every algorithm's default keeps its identity)
             from adrl.algos import ALGOS
@@ -305,7 +337,8 @@ def merge_pruner(data: Mapping[str, Any], override: Any) -> Any:
         base = dict(spec_value) if isinstance(spec_value, Mapping) else {}
     if "type" in override and override["type"] != base.get("type"):
         base = {}
-    return {**base, **override}
+    # An argument given as None (``--pruner-arg epsilon=null``) is unset: its default.
+    return {k: v for k, v in {**base, **override}.items() if v is not None}
 
 
 def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
@@ -326,6 +359,10 @@ def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None) -> S
     if not isinstance(raw, dict):
         raise ConfigError(f"--spec {path}: top level must be a mapping of keys")
     raw.setdefault("name", path.stem)
+    if isinstance(raw.get("py_modules"), (str, list)):  # relative to the spec file
+        items = [raw["py_modules"]] if isinstance(raw["py_modules"], str) else raw["py_modules"]
+        raw["py_modules"] = [str(path.resolve().parent / p) if isinstance(p, str) else p
+                             for p in items]
     return parse_spec(raw, overrides)
 
 
@@ -349,6 +386,11 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     for key in _REQUIRED:
         if key not in data:
             raise ConfigError(f"spec key {key!r} is missing")
+    py_modules = _py_modules(data.get("py_modules"))
+    if py_modules:  # the envs below are checked on the driver: it imports them from there
+        from adrl.sweep.cluster import driver_sys_path
+
+        driver_sys_path(py_modules)
 
     algos = _algos(data)
     envs = _str_list("envs", data["envs"])
@@ -470,6 +512,9 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         device=_device(data.get("device", "cpu")),
         resources=_resources(data.get("resources")),
         confirm_seeds=_int("confirm_seeds", data.get("confirm_seeds", 0), 0),
+        py_modules=py_modules,
+        references=_references(data.get("references"), envs,
+                               narrowed=(overrides or {}).get("envs") is not None),
     )
     if spec.confirm_seeds and race is None:
         raise ConfigError(f"spec key 'confirm_seeds'={spec.confirm_seeds} confirms a race's "
@@ -484,11 +529,13 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         rung_steps(race, eval_steps(budget.total_steps, budget.eval_interval))  # fail here
         if isinstance(pruner_args.get("epsilon"), str):  # an explicit share needs a scale
             for group in spec.groups:
-                if score_scale(group.env, group.delay, group.noise, spec.env_kwargs) is None:
+                # (its random end, if not given or shipped, is measured when the sweep runs)
+                if spec.references_for(group, measure=False).delay_free is None:
                     raise ConfigError(
                         f"spec key 'pruner.epsilon'={pruner_args['epsilon']!r}: {group.env} "
                         "has no known score scale (the paper's references or a toy's solver); "
-                        "give ε in return units, e.g. epsilon: 5")
+                        "give ε in return units, e.g. epsilon: 5, or the task's references: "
+                        "{random: R, delay_free: D}")
     else:
         make_pruner(spec.pruner, spec.pruner_args, spec.budget)  # bad arguments fail here
     return spec
@@ -496,32 +543,74 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
 
 def score_scale(env: str, delay: int, noise: float, env_kwargs: Mapping[str, Any]
                 ) -> tuple[float, str] | None:
-    """|delay-free − random| return of a task, and where it comes from; None if unknown.
+    """|delay-free − random| return that adrl ships for a task, and where it comes from
+    (``solver`` or ``paper``); None if unknown (:func:`adrl.sweep.scale.shipped_references`;
+    a spec's ``references`` go through :meth:`SweepSpec.references_for`)."""
+    from adrl.sweep.scale import shipped_references
 
-    A toy's exact solver (the optimal Δ-delayed and the uniform-random evaluation return,
-    ``adrl.tabular.references``), else the paper's 1M-step references shipped in
-    ``adrl/data/normalization_references.csv`` (the rows the report normalizes by).
+    ref = shipped_references(env, delay, noise, env_kwargs)
+    return None if ref is None else (abs(ref[1] - ref[0]), ref[2])
+
+
+def _references(value: Any, envs: Sequence[str], narrowed: bool = False
+                ) -> dict[str, dict[str, float]]:
+    """``references:`` → {env: {random?, delay_free?}} over the spec's envs.
+
+    ``{random: R, delay_free: D}`` (either key alone) applies to every env; ``{ENV: {...}}``
+    to the envs named, each one of the spec's (with ``envs`` narrowed on the command line,
+    the entries of the envs left out are dropped). Values are finite numbers, the two ends
+    different. ``delay_free: measure`` is refused (no delay-free run is trained for it yet).
     """
-    from adrl.envs import LOCAL_ENVS
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping) or not value:
+        raise ConfigError("spec key 'references' must be a mapping: {random: R, delay_free: D} "
+                          "or {ENV: {random: R, delay_free: D}, ...}")
+    from adrl.sweep.scale import ENDS
 
-    if env in LOCAL_ENVS:
-        from adrl.tabular.references import toy_references
-
-        ret_rand, ret_opt = toy_references(env, delay, noise, dict(env_kwargs))
-        return abs(ret_opt - ret_rand), "solver"
-    row = _paper_rows().get(env)
-    return None if row is None else (abs(row[0] - row[1]), "paper")
-
-
-@functools.lru_cache(maxsize=1)
-def _paper_rows() -> dict[str, tuple[float, float]]:
-    """env → (delay-free, random) return of the shipped paper references."""
-    import csv
-    from importlib import resources
-
-    text = resources.files("adrl").joinpath("data/normalization_references.csv").read_text()
-    return {r["env"]: (float(r["delay_free_return"]), float(r["random_return"]))
-            for r in csv.DictReader(text.splitlines())}
+    sections: dict[str, tuple[str, Any]] = {}
+    if set(value) <= set(ENDS):
+        sections = {env: ("references", value) for env in envs}
+    else:
+        flat = sorted(str(k) for k in set(value) & set(ENDS))
+        if flat:
+            raise ConfigError(f"spec key 'references.{flat[0]}': mixes the one-for-all form "
+                              "{random, delay_free} with per-env entries; use one of the two")
+        for env, section in value.items():
+            if env not in envs:
+                if narrowed:
+                    continue
+                raise ConfigError(f"spec key 'references.{env}': not one of the spec's envs "
+                                  f"{list(envs)} (nor random / delay_free)")
+            sections[str(env)] = (f"references.{env}", section)
+    out: dict[str, dict[str, float]] = {}
+    for env, (where, section) in sections.items():
+        if not isinstance(section, Mapping) or not section:
+            raise ConfigError(f"spec key '{where}' must be a mapping with random and/or "
+                              "delay_free")
+        bad = sorted(str(k) for k in set(section) - set(ENDS))
+        if bad:
+            raise ConfigError(f"spec key '{where}.{bad[0]}' is unknown; allowed {list(ENDS)}")
+        ends: dict[str, float] = {}
+        for end in ENDS:
+            if end not in section:
+                continue
+            v = section[end]
+            if end == "delay_free" and v == "measure":
+                raise ConfigError(
+                    f"spec key '{where}.delay_free'=measure is not supported yet: give the "
+                    "delay-free return as a number (e.g. the final return of adrl train "
+                    "--algo sac / dqn, which run at Δ=0), or list that algorithm under "
+                    "'algos' so the report normalizes by this sweep's own runs")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"spec key '{where}.{end}'={v!r} must be a finite number "
+                                  "(a return)")
+            ends[end] = float(v)
+        if len(ends) == 2 and ends["random"] == ends["delay_free"]:
+            raise ConfigError(f"spec key '{where}': random and delay_free are both "
+                              f"{ends['random']:g}; they span no scale")
+        out[env] = ends
+    return out
 
 
 def parse_aux_delays(text: str) -> list[int] | str:
@@ -807,3 +896,27 @@ def _resources(value: Any) -> dict[str, float]:
         out[key] = float(v)
     out.setdefault("cpu", 1.0)
     return out
+
+
+def _py_modules(value: Any) -> tuple[str, ...]:
+    """``py_modules``: paths of the user's code for every worker (a ``.py`` file, a package
+    directory or a ``.whl``), resolved (a spec file's relative to its directory, others to
+    the current one) and checked to exist."""
+    if value is None:
+        return ()
+    items = [value] if isinstance(value, str) else value
+    if not isinstance(items, list) or not all(isinstance(p, str) and p for p in items):
+        raise ConfigError(f"spec key 'py_modules'={value!r} must be a list of paths, e.g. "
+                          "[./myrobot.py, ./mypkg]")
+    out: list[str] = []
+    for item in items:
+        path = Path(item).expanduser().resolve()
+        if not path.exists():
+            raise ConfigError(f"spec key 'py_modules': {item} does not exist (a spec's paths "
+                              "are read from its directory, --py-modules' from the current one)")
+        if not (path.is_dir() or path.suffix in (".py", ".whl")):
+            raise ConfigError(f"spec key 'py_modules': {item} must be a .py file, a package "
+                              "directory or a .whl")
+        if str(path) not in out:
+            out.append(str(path))
+    return tuple(out)

@@ -18,6 +18,7 @@ import json
 import os
 import signal
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -94,21 +95,61 @@ def ray_temp_dir(sweep_dir: Path) -> Path:
     return short
 
 
-def check_or_write_spec(sweep_dir: Path, spec: SweepSpec) -> bool:
+def user_env_checks(spec: SweepSpec, checks: Mapping[str, Any] | None = None
+                    ) -> dict[str, Any]:
+    """The :class:`adrl.envs.EnvCheck` of the spec's user envs (``module:EnvId`` and the
+    like; not adrl's toys nor gymnasium's own), from ``checks`` or checked here."""
+    if checks is None:
+        from adrl.envs import check_env, is_user_env
+
+        checks = {env: check_env(env, dict(spec.env_kwargs))
+                  for env in dict.fromkeys(g.env for g in spec.groups) if is_user_env(env)}
+    return {env: c for env, c in checks.items() if c.user}
+
+
+def sweep_identity(spec: SweepSpec, checks: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """What a sweep directory holds one of: the spec's identity and, for user envs only, each
+    env's fingerprint under ``env_code`` (shipped envs' code is pinned by the versions, so
+    their sweeps keep the identity they had before the key)."""
+    identity = spec.identity()
+    users = user_env_checks(spec, checks)
+    if users:
+        identity["env_code"] = {env: c.fingerprint for env, c in sorted(users.items())}
+    return identity
+
+
+def check_or_write_spec(sweep_dir: Path, spec: SweepSpec,
+                        checks: Mapping[str, Any] | None = None) -> bool:
     """Record the spec identity in a new sweep dir, or refuse a different one.
+
+    Args:
+        checks: the driver's env checks by env name (:func:`adrl.sweep.cluster.env_checks`);
+            by default the user envs are checked here.
 
     Returns:
         True if the directory already held this sweep (a resume).
 
     Raises:
-        ConfigError: the directory holds a sweep with a different design, naming the keys.
+        ConfigError: the directory holds a sweep with a different design, naming the keys,
+            or a user env's code changed since it began.
     """
     from adrl.provenance import provenance
 
     path = sweep_dir / SPEC_FILE
-    identity = spec.identity()
+    users = user_env_checks(spec, checks)
+    identity = sweep_identity(spec, users)
     if path.exists():
         stored = json.loads(path.read_text()).get("identity", {})
+        changed = [env for env, fp in identity.get("env_code", {}).items()
+                   if env in stored.get("env_code", {}) and stored["env_code"][env] != fp]
+        rest = {k: v for k, v in stored.items() if k != "env_code"}
+        if changed and rest == {k: v for k, v in identity.items() if k != "env_code"}:
+            env = changed[0]
+            raise ConfigError(
+                f"sweep directory {sweep_dir}: the code of env {env!r} changed since this "
+                f"sweep began (fingerprint {stored['env_code'][env]}, now "
+                f"{identity['env_code'][env]}: {users[env].code}); its results would mix two "
+                "envs — use a new --out directory, or restore the env's code")
         if stored != identity:
             keys = sorted(k for k in set(stored) | set(identity)
                           if stored.get(k) != identity.get(k))
@@ -119,7 +160,10 @@ def check_or_write_spec(sweep_dir: Path, spec: SweepSpec) -> bool:
             )
         return True
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    meta = {"name": spec.name, "identity": identity, "provenance": provenance()}
+    prov = provenance()
+    if users:  # what made each user env: its module, version and files' hash
+        prov["env_code"] = {env: c.code for env, c in sorted(users.items())}
+    meta = {"name": spec.name, "identity": identity, "provenance": prov}
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text(json.dumps(meta, indent=2) + "\n")
     os.replace(tmp, path)

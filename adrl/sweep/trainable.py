@@ -58,11 +58,13 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
     """Tune function trainable (see the module docstring)."""
     from ray import tune
 
+    from adrl.sweep.cluster import setup_errors
     from adrl.trial import Trial
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     aux, extra = candidate_params(config)
-    base = spec.trial_config(group, aux, spec.seeds[0], extra)
+    with setup_errors(group.env, spec.py_modules):  # the cluster's problem, not the candidate's
+        base = spec.trial_config(group, aux, spec.seeds[0], extra)
     work = Path(tempfile.mkdtemp(prefix="adrl-trial-"))
     try:
         start = 0
@@ -75,8 +77,9 @@ def train_candidate(config: dict[str, Any], *, spec: SweepSpec, group: Group) ->
                 if s > start]
         if not todo:
             return
-        trial = (Trial.restore(base, work / "resume" / "block", spec.seeds, spec.device)
-                 if start else Trial(base, spec.seeds, spec.device))
+        with setup_errors(group.env, spec.py_modules):
+            trial = (Trial.restore(base, work / "resume" / "block", spec.seeds, spec.device)
+                     if start else Trial(base, spec.seeds, spec.device))
 
         def on_eval(records: list[Any], trial: Trial) -> None:
             step = records[0].step
@@ -166,6 +169,7 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
     """
     from ray import tune
 
+    from adrl.sweep.cluster import setup_errors
     from adrl.trial import Trial
 
     t0, cpu0 = time.perf_counter(), time.process_time()
@@ -175,7 +179,8 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
     aux, extra = candidate_params(config)
     seeds = tuple(int(s) for s in work["seeds"])
     block, start, stop = int(work["block"]), int(work["start"]), int(work["stop"])
-    base = spec.trial_config(group, aux, seeds[0], extra)
+    with setup_errors(group.env, spec.py_modules):  # the cluster's problem, not the candidate's
+        base = spec.trial_config(group, aux, seeds[0], extra)
     root = Path(ckpt_root)
     alone = segment_seed(group.algo, seeds)  # a per-seed segment's files are its own
     resume = segment_checkpoint(root, aux, block, start, alone) if start > 0 else None
@@ -183,8 +188,9 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
         raise FileNotFoundError(f"race checkpoint of Δτ={aux} block {block} (seeds "
                                 f"{list(seeds)}) at step {start} is missing: {resume}")
     final = stop >= spec.budget.total_steps
-    trial = (Trial.restore(base, resume, seeds, spec.device) if resume is not None
-             else Trial(base, seeds, spec.device))
+    with setup_errors(group.env, spec.py_modules):
+        trial = (Trial.restore(base, resume, seeds, spec.device) if resume is not None
+                 else Trial(base, seeds, spec.device))
 
     log = wal.segment_log(sweep_dir, group.key, candidate_id(aux), block, start, alone)
     version, commit = _provenance()

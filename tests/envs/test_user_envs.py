@@ -99,6 +99,7 @@ def test_user_envs_are_told_from_shipped_ones() -> None:
     ("badenvs:NeedsArgument-v0", {"size": "x"}, r"env_kwargs \{'size': 'x'\} rejected by "
      r"its constructor \(ValueError"),
     ("myrobot:MyChain-v0", {"n": 1}, r"\(ValueError: n=1 must be >= 2\)"),
+    ("badenvs:Crashing-v0", {}, r"raised RuntimeError while adrl checked it .*lost its conn"),
 ])
 def test_bad_envs_are_refused_in_one_line_naming_env_and_cure(env: str, kwargs: dict,
                                                                pattern: str) -> None:

@@ -211,7 +211,7 @@ def lone(ray_local, tmp_path_factory):
     return _values(out)
 
 
-@pytest.mark.smoke
+@pytest.mark.slow  # ~40 s idle, ~2 min under load: the issue puts tests past seconds here
 def test_sigterm_stops_a_smoke_sweep_in_one_line_and_the_same_command_resumes(lone, tmp_path):
     from adrl.results import race_path, results_path
 

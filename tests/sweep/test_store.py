@@ -148,3 +148,71 @@ def test_reap_stops_only_the_leftovers_of_a_dead_session(tmp_path):
         for p in (orphan, live_node, other):
             p.kill()
             p.wait()
+
+
+# ---------------------------------------------------------------------------- env code
+def _check(fingerprint: str, user: bool = True, code: str = "myrobot 1.0 sha256:1a2b"):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(fingerprint=fingerprint, user=user, code=code)
+
+
+def test_a_shipped_envs_sweep_keeps_its_identity_bit_for_bit(tmp_path):
+    spec = parse_spec(RAW)
+    check_or_write_spec(tmp_path, spec)  # the toy is checked as not the user's
+    meta = json.loads((tmp_path / SPEC_FILE).read_text())
+    assert meta["identity"] == spec.identity() and "env_code" not in meta["identity"]
+    assert "env_code" not in meta["provenance"]
+    # a shipped env's check (its code is pinned by the versions) adds nothing either
+    other = tmp_path / "other"
+    check_or_write_spec(other, spec, {"toy-tradeoff": _check("f" * 16, user=False)})
+    assert json.loads((other / SPEC_FILE).read_text())["identity"] == spec.identity()
+
+
+USER = {**RAW, "algo": "ad-dqn", "envs": ["myrobot:MyChain-v0"],
+        "hparams": {"learning_starts": 100}}
+
+
+def test_a_user_envs_fingerprint_is_in_the_identity_and_its_code_in_the_provenance(
+        tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    _importable_myrobot(tmp_path)
+    spec = parse_spec(USER)
+    checks = {"myrobot:MyChain-v0": _check("ab" * 8)}
+    assert check_or_write_spec(tmp_path / "s", spec, checks) is False
+    meta = json.loads((tmp_path / "s" / SPEC_FILE).read_text())
+    assert meta["identity"] == {**spec.identity(),
+                                "env_code": {"myrobot:MyChain-v0": "ab" * 8}}
+    assert meta["provenance"]["env_code"] == {"myrobot:MyChain-v0": "myrobot 1.0 sha256:1a2b"}
+    assert check_or_write_spec(tmp_path / "s", spec, checks) is True  # same code: a resume
+    with pytest.raises(ConfigError) as info:
+        check_or_write_spec(tmp_path / "s", spec, {"myrobot:MyChain-v0": _check("cd" * 8)})
+    text = str(info.value)
+    assert "\n" not in text and "the code of env 'myrobot:MyChain-v0' changed" in text
+    assert f"fingerprint {'ab' * 8}, now {'cd' * 8}" in text
+    assert "use a new --out directory, or restore the env's code" in text
+    # another design as well: the usual refusal, naming every key that differs
+    with pytest.raises(ConfigError, match=r"differs in \['env_code', 'groups', 'num_samples'\]"):
+        check_or_write_spec(tmp_path / "s", parse_spec({**USER, "aux_delays": [0]}),
+                            {"myrobot:MyChain-v0": _check("cd" * 8)})
+
+
+def _importable_myrobot(tmp_path: Path) -> None:
+    """tests/userenvs/myrobot.py, importable from a copy (the spec's envs are checked)."""
+    d = tmp_path / "code"
+    d.mkdir()
+    shutil.copy(Path(__file__).resolve().parents[1] / "userenvs" / "myrobot.py", d)
+    sys.path.insert(0, str(d))
+
+
+def test_by_default_the_user_envs_are_checked_for_the_identity(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    _importable_myrobot(tmp_path)
+    from adrl.envs import check_env
+
+    spec = parse_spec({**USER, "env_kwargs": {"n": 6}})
+    check_or_write_spec(tmp_path / "s", spec)
+    meta = json.loads((tmp_path / "s" / SPEC_FILE).read_text())
+    found = check_env("myrobot:MyChain-v0", {"n": 6})
+    assert meta["identity"]["env_code"] == {"myrobot:MyChain-v0": found.fingerprint}
+    assert meta["provenance"]["env_code"]["myrobot:MyChain-v0"] == found.code

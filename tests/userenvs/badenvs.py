@@ -139,3 +139,13 @@ class WrongDtype(_Line):
 
 
 gym.register("WrongDtype-v0", entry_point=WrongDtype, max_episode_steps=50)
+
+
+class Crashing(_Line):
+    """Raises in step: a bug of the user's, shown in one line."""
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        raise RuntimeError("the simulator lost its connection")
+
+
+gym.register("Crashing-v0", entry_point=Crashing, max_episode_steps=50)
