@@ -233,20 +233,30 @@ def test_adrl_train_on_a_user_module_from_an_empty_directory(tmp_path: Path) -> 
     assert "final eval return" in out.stdout and (tmp_path / "run" / "evals.csv").is_file()
 
 
-@pytest.mark.smoke
 @pytest.mark.parametrize(("env", "needle"), [
     ("badenvs:Unseeded-v0", "not reproducible"),
     ("badenvs:InfiniteAction-v0", "non-finite bounds"),
     ("badenvs:NeedsArgument-v0", "cannot be built without arguments"),
     ("MyPoint-v0", "myrobot.py registers it: write --env myrobot:MyPoint-v0"),
 ])
-def test_adrl_train_refuses_a_bad_env_in_one_line_exit_2(tmp_path: Path, env: str,
-                                                         needle: str) -> None:
+def test_adrl_train_refuses_a_bad_env_in_one_line_exit_2(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        env: str, needle: str) -> None:
+    # In process (the console script's main): one subprocess above shows the CLI's own path.
+    from adrl.cli import main
+
     for name in ("myrobot.py", "badenvs.py"):
         shutil.copy(USERENVS / name, tmp_path)
-    out = _adrl(["train", "--algo", "ad-sac", "--env", env, "--delay", "2", "--steps", "100",
-                 "--out", "run"], tmp_path)
-    assert out.returncode == 2
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in out.stderr
+    monkeypatch.chdir(tmp_path)
+    if env == "MyPoint-v0":  # a fresh process has not imported myrobot: nor may this one
+        monkeypatch.delitem(sys.modules, "myrobot", raising=False)
+        monkeypatch.setattr(make_mod.gym, "registry", {
+            k: v for k, v in make_mod.gym.registry.items() if k != "MyPoint-v0"})
+        _clear_caches()
+    code = main(["train", "--algo", "ad-sac", "--env", env, "--delay", "2", "--steps", "100",
+                 "--out", "run"])
+    _clear_caches()
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and needle in lines[0], lines
     assert not (tmp_path / "run").exists()  # refused before any compute

@@ -72,20 +72,23 @@ def test_a_box_user_env_sweeps_from_an_empty_directory(tmp_path: Path) -> None:
     _check_answer_and_report(cwd, out, "myrobot:MyPoint-v0", result)
 
 
-@pytest.mark.smoke
 @pytest.mark.parametrize(("env", "needle"), [
     ("badenvs:Unseeded-v0", "is not reproducible"),
     ("badenvs:Endless-v0", "has no max_episode_steps"),
     ("badenvs:DictObservation-v0", "FlattenObservation"),
-    ("MyPoint-v0", "write --env myrobot:MyPoint-v0"),
 ])
 def test_a_bad_user_env_is_refused_in_one_line_before_anything_is_written(
-        tmp_path: Path, env: str, needle: str) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        env: str, needle: str) -> None:
+    # In process (the console script's main), so it takes a second: the run above shows the
+    # subprocess path; tests/envs/test_user_envs.py the bare-id hint.
+    from adrl.cli import main
+
     cwd = _empty_dir_with(tmp_path, "myrobot.py", "badenvs.py")
-    result = _sweep(cwd, "--env", env, "--delay", "3", "--profile", "smoke", "--out", "runs/x",
-                    timeout=300)
-    assert result.returncode == 2, result.stderr[-2000:]
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], lines
-    assert "Traceback" not in result.stderr
+    monkeypatch.chdir(cwd)
+    monkeypatch.syspath_prepend(str(cwd))
+    code = main(["sweep", "--env", env, "--delay", "3", "--profile", "smoke", "--out",
+                 "runs/x"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and needle in lines[0], lines
     assert not (cwd / "runs").exists()  # nothing written, nothing recorded as failed
