@@ -72,3 +72,6 @@ sweep: install sync-data ## find Δτ_best: make sweep [ENV=Ant-v4 DELAY=50] [NO
 
 clean:
 	rm -rf $(VENV) runs .mypy_cache .ruff_cache
+
+readme-figure: install sync-data ## redraw README's figure (docs/img/toy-curves.png) from a toy quick sweep: make readme-figure [SWEEP=dir]
+	$(BIN)/python benchmarks/readme_figure.py $(SWEEP)

@@ -1,4 +1,4 @@
-"""Every page under docs/ and README.md stays true to the code.
+"""Every page under docs/ and docs/evidence/, and README.md, stays true to the code.
 
 For each page (found by glob, so a new page is checked the day it is written):
 
@@ -8,6 +8,8 @@ For each page (found by glob, so a new page is checked the day it is written):
   spans likewise;
 - every ``adrl.x.y`` name in backticks imports, and so does a short ``module.name`` whose
   module is one of adrl's; every repository path in backticks exists;
+- every Markdown link to a file of the repository leads to one, and a link to a heading
+  (``page.md#anchor``) to a heading the page has;
 - every spec key the page names (``key: value`` spans, the keys list of docs/sweep.md) is one
   the spec accepts, and a ``pruner: {...}`` span is a pruner a spec accepts;
 - what a registry can answer is not written by hand: the regions between
@@ -38,7 +40,9 @@ from adrl.algos import ALGOS, FAMILY_DOCS, in_family, markdown_table
 from adrl.sweep import pruners
 
 REPO = Path(__file__).resolve().parents[1]
-DOCS = [p.relative_to(REPO).as_posix() for p in sorted(REPO.glob("docs/*.md"))] + ["README.md"]
+DOCS = [p.relative_to(REPO).as_posix()
+        for p in sorted(REPO.glob("docs/*.md")) + sorted(REPO.glob("docs/evidence/*.md"))
+        ] + ["README.md"]
 LANGUAGES = ("bash", "python", "yaml", "text")
 # `adrl.algos.ALGOS`, `adrl.agents.nets.seeded_init`: a module, then attributes.
 DOTTED = re.compile(r"adrl(?:\.\w+)+")
@@ -136,6 +140,37 @@ def missing_paths(text: str) -> list[str]:
         if not (any(REPO.glob(s)) if "*" in s else (REPO / s).exists()):
             out.append(s)
     return out
+
+
+# ----------------------------------------------------------------------------- links
+LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
+
+
+def slug(heading: str) -> str:
+    """GitHub's anchor for a heading: lower case, punctuation dropped, spaces to hyphens."""
+    text = heading.replace("`", "").strip().lower()
+    return re.sub(r"[^\w\- ]", "", text).replace(" ", "-")
+
+
+def anchors(text: str) -> set[str]:
+    return {slug(h) for h in re.findall(r"^#{1,6} (.+)$", prose(text), flags=re.M)}
+
+
+def broken_links(doc: str, text: str | None = None) -> list[str]:
+    """Markdown links of a page (outside fenced blocks) to a file of the repository that does
+    not exist, or to a heading (``page.md#anchor``, ``#anchor``) that the page does not have."""
+    text = read(doc) if text is None else text
+    bad = []
+    for target in LINK.findall(prose(text)):
+        if re.match(r"[a-z]+:", target):  # https:, mailto:
+            continue
+        path, _, frag = target.partition("#")
+        file = (REPO / doc).parent / path if path else REPO / doc
+        if not file.resolve().exists():
+            bad.append(target)
+        elif frag and file.suffix == ".md" and frag not in anchors(file.read_text()):
+            bad.append(target)
+    return bad
 
 
 # ----------------------------------------------------------------------------- commands
@@ -317,7 +352,7 @@ GENERATED: dict[str, Callable[[], str]] = {
 }
 REGION = re.compile(r"<!-- generated: ([^>]*?) -->(.*?)<!-- /generated -->", flags=re.S)
 # Pages that must hold a region (read from the registries: each family's page its table).
-REQUIRED = {"README.md": {"algos"}, "docs/pruners.md": {"pruners"},
+REQUIRED = {"docs/train.md": {"algos"}, "docs/pruners.md": {"pruners"},
             **{page: {f"algos {family}"} for family, page in FAMILY_DOCS.items()}}
 
 
@@ -399,6 +434,11 @@ def test_every_named_file_exists(doc: str) -> None:
 
 
 @pytest.mark.parametrize("doc", DOCS)
+def test_every_link_leads_to_a_page_and_heading_that_exist(doc: str) -> None:
+    assert broken_links(doc) == []
+
+
+@pytest.mark.parametrize("doc", DOCS)
 def test_every_command_uses_flags_and_targets_that_exist(doc: str) -> None:
     assert bad_commands(read(doc)) == []
 
@@ -421,6 +461,8 @@ def test_the_checks_see_the_pages() -> None:
     nothing would pass everything)."""
     every = "\n".join(read(d) for d in DOCS)
     assert "docs/pruners.md" in DOCS and "docs/adding-an-algorithm.md" in DOCS
+    assert any(d.startswith("docs/evidence/") for d in DOCS)
+    assert len(LINK.findall(prose(every))) >= 40
     assert len([s for s in spans(every) if DOTTED.fullmatch(s)]) >= 50
     assert len([s for s in spans(every) if PATH.fullmatch(s)]) >= 30
     assert len(_commands(every)) >= 25
@@ -439,6 +481,14 @@ def test_a_page_naming_a_function_that_does_not_exist_fails() -> None:
         resolve("nonexistent_pkg.x")
 
 
+def test_a_link_to_a_missing_page_or_heading_fails() -> None:
+    assert broken_links("README.md") == []
+    broken = ("[a](docs/sweep.md) [b](docs/no-such-page.md) [c](docs/race.md#no-such-heading) "
+              "[d](#what-it-answers) [e](#nope) [f](https://example.org/x)\n")
+    assert broken_links("README.md", broken) == ["docs/no-such-page.md",
+                                                 "docs/race.md#no-such-heading", "#nope"]
+
+
 def test_a_missing_file_a_stale_flag_target_or_spec_key_fails() -> None:
     assert missing_paths("see `adrl/no_such_module.py` and `sweeps/*.nope`") == [
         "adrl/no_such_module.py", "sweeps/*.nope"]
@@ -451,10 +501,10 @@ def test_a_missing_file_a_stale_flag_target_or_spec_key_fails() -> None:
 
 
 def test_removing_an_algorithm_from_a_generated_table_fails(monkeypatch) -> None:
-    readme = read("README.md")
-    assert stale_regions(readme) == []
+    page = read("docs/train.md")
+    assert stale_regions(page) == []
     # A broken copy of the page: the a-ddqn row deleted by hand.
-    broken = "\n".join(line for line in readme.splitlines(keepends=False)
+    broken = "\n".join(line for line in page.splitlines(keepends=False)
                        if not line.startswith("| `a-ddqn` |")) + "\n"
     assert stale_regions(broken) == ["'algos' differs from the registry (missing ['a-ddqn'])"]
     # A broken registry: the page no longer matches it either.
@@ -464,7 +514,7 @@ def test_removing_an_algorithm_from_a_generated_table_fails(monkeypatch) -> None
 
 
 def test_a_pruner_claim_follows_the_registry(monkeypatch) -> None:
-    page = read("docs/sweep.md")
+    page = read("docs/race.md")
     assert stale_regions(page) == []
     monkeypatch.setitem(pruners.REGISTRY, "threshold", dataclasses.replace(
         pruners.REGISTRY["threshold"], timing_independent=False))
