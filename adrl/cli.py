@@ -44,8 +44,8 @@ def _train(args: argparse.Namespace) -> int:
     for line in check_env(config.env, config.env_kwargs).warnings:  # checked, once, above
         print(f"[env] {config.env}: {line}", file=sys.stderr)
     # Imported late: the trial runner pulls in torch, which --help and bad flags don't need.
-    from adrl.sweep import stop
-    from adrl.trial import Progress, train_in_dir
+    from adrl.sweep.run import stop
+    from adrl.trial.run_dir import Progress, train_in_dir
 
     out = Path(args.out)
     try:

@@ -1,8 +1,8 @@
 """Comparing candidates on paired seeds: the one interval rule (pure; numpy and scipy only).
 
 Everything that says whether one Δτ candidate is worse than, equivalent to, or not separable
-from another comes from here: the race's looks (:mod:`adrl.sweep.race`), the report's
-``tied with`` and the method table's tied columns (:mod:`adrl.report.tables`). A comparison
+from another comes from here: the race's looks (:mod:`adrl.sweep.decide.race`), the report's
+``tied with`` and the method table's tied columns (:mod:`adrl.report.analysis`). A comparison
 is always *paired*: ``diffs[i]`` is leader − candidate on seed i (both trained that seed).
 
 The pieces, bottom to top:
@@ -11,15 +11,16 @@ The pieces, bottom to top:
   against the indifference margin ε — "worse by more than ε" (drop) and "within ε" (settle,
   i.e. non-inferiority: the candidate is not more than ε behind).
 - :func:`spent` and :func:`sequential_levels`: how a race's error budget α is spread over its
-  looks. ``obf`` (the default) is the Lan–DeMets O'Brien–Fleming-type spending function
-  α(t) = 2 − 2Φ(z_{1−α/2} / √t) over the information fraction t (seeds seen / seeds at most,
-  times the budget fraction for a mid-budget rung): little at early looks, most at the last.
-  The looks at the full budget see nested seed sets of the same statistic, so their
-  boundaries are computed jointly (:func:`group_sequential_bounds`, the recursive numerical
-  integration of Armitage, McPherson & Rowe) and the last look keeps nearly all of α. A
-  mid-budget look measures another statistic (a score half-way through training), so it
-  spends its increment alone (a union bound), which is safe whatever its correlation with
-  the end. ``bonferroni`` is the even split α / n_looks (the race before issue 20).
+  looks, by a Lan–DeMets spending function of the information fraction t (seeds seen / seeds
+  at most, times the budget fraction for a mid-budget rung). ``pocock`` (the race's default,
+  ``adrl.sweep.decide.race.RaceSettings.spending``) spends α · ln(1 + (e − 1) t): early looks get
+  enough α to drop clear losers before they cost seeds. ``obf`` (O'Brien–Fleming type)
+  spends 2 − 2Φ(z_{1−α/2} / √t): little at early looks, most at the last. The looks at the
+  full budget see nested seed sets of the same statistic, so their boundaries are computed
+  jointly (:func:`group_sequential_bounds`, the recursive numerical integration of Armitage,
+  McPherson & Rowe). A mid-budget look measures another statistic (a score half-way through
+  training), so it spends its increment alone (a union bound), which is safe whatever its
+  correlation with the end. ``bonferroni`` is the even split α / n_looks.
 - :func:`holm`: Holm's step-down over the comparisons of one look, each step at the
   sequential level of α / (comparisons not yet rejected).
 - :func:`plausible_set`: one look at the full budget (what the report uses when there was no

@@ -1,7 +1,7 @@
 """The results store: one tidy Parquet table per sweep, what both wings read.
 
 Reports and dashboards read this table. A sweep writes it from its write-ahead log
-(``adrl.sweep.wal``, the source of truth a resume rebuilds the table from), so the table
+(``adrl.sweep.store.log``, the source of truth a resume rebuilds the table from), so the table
 holds exactly the log's rows. One row per evaluation of a trial (long format):
 
     column        dtype     meaning
@@ -52,10 +52,14 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from adrl.compare import MAX_SEEDS_ESTIMATE
 
 RESULTS_FILE = "results.parquet"
 # The sweep's Optuna JournalStorage (one study per group); optuna-dashboard reads it.
@@ -256,3 +260,195 @@ def diagnostic_columns(df: pd.DataFrame) -> list[str]:
     """The diagnostic columns of a results table: every column beyond the schema's."""
     known = {*COLUMNS, *OPTIONAL_COLUMNS}
     return [c for c in df.columns if c not in known]
+
+
+# ---------------------------------------------------------------------------- the answer's words
+# Both wings write the same answer: the sweep's CLI line and race.json's "line", the report's
+# answer card and ``adrl report``'s line per group are all :func:`answer_text` of one record.
+SIGNIFICANT = 3  # the one precision rule: the largest figure shown together gets 3 digits
+DASH = "—"
+
+
+def figures(*xs: object) -> list[str]:
+    """Numbers shown together (a value and its interval, a mean and its std), by the one
+    precision rule: the largest finite magnitude among them gets ``SIGNIFICANT`` significant
+    digits and every one of them the same decimals. Integers stay whole; None, NA and NaN are
+    an em dash, ±∞ is ∞ / −∞.
+
+    >>> figures(1.41, -1.076, 3.896)
+    ['1.41', '-1.08', '3.90']
+    """
+    vals: list[float | None] = []
+    for x in xs:
+        try:
+            vals.append(float(x))  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            vals.append(None)
+    finite = [abs(v) for v in vals if v is not None and np.isfinite(v)]
+    top = max(finite, default=0.0)
+    decimals = 0
+    if top > 0:
+        decimals = max(0, SIGNIFICANT - 1 - int(np.floor(np.log10(top))))
+        if round(top, decimals) >= 10 ** (SIGNIFICANT - decimals) and decimals:
+            decimals -= 1  # 9.996 rounds up to 10.0, not 10.00
+    out = []
+    for x, v in zip(xs, vals, strict=True):
+        if v is None or np.isnan(v):
+            out.append(DASH)
+        elif np.isinf(v):
+            out.append("∞" if v > 0 else "−∞")
+        elif isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+            out.append(str(int(x)))
+        else:
+            text = f"{v:.{decimals}f}"
+            out.append(text[1:] if text.lstrip("-0.") == "" and text.startswith("-") else text)
+    return out
+
+
+def figure(x: object) -> str:
+    """One number by the one precision rule (:func:`figures`)."""
+    return figures(x)[0]
+
+
+def answer_label(env: str, delay: int, noise: float, algo: str) -> str:
+    """A group as its answer names it: "toy-tradeoff Δ=5 ad-ql" (p only when noisy)."""
+    return f"{env} Δ={delay}" + (f" p={noise:g}" if noise else "") + f" {algo}"
+
+
+def _order(key: str) -> tuple[int, int]:
+    return (1, 0) if key == "-" else (0, int(key))
+
+
+def _dts(keys: list[str]) -> str:
+    return "Δτ = " + ", ".join(keys)
+
+
+def _is(keys: list[str]) -> str:
+    return "is" if len(keys) == 1 else "are"
+
+
+def _seeds(ns: list[int]) -> str:
+    lo, hi = min(ns, default=0), max(ns, default=0)
+    return f"{lo} seed{'' if hi == 1 else 's'}" if lo == hi else f"{lo}–{hi} seeds"
+
+
+def _upper(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def about_seeds(n: int) -> str:
+    """"about 36", or "more than 10000" past what the estimate counts."""
+    return f"more than {MAX_SEEDS_ESTIMATE}" if n > MAX_SEEDS_ESTIMATE else f"about {n}"
+
+
+def answer_text(label: str, record: Mapping[str, Any]) -> str:
+    """The answer sentence of one group: the recommendation first, then what it rests on.
+
+    ``record`` holds the facts, keyed by candidate ("3"; "-" for an algorithm without Δτ): a
+    race's ``race.json`` entry, or the report's one look at the budget. It needs ``best`` and
+    ``evidence`` (per candidate its ``verdict`` — best, equivalent, not separable, worse or
+    failed — the ``seeds`` it was paired with the best on and, for an open comparison,
+    ``seeds_needed``: paired seeds in all that would decide it, None where no number would);
+    and uses ``scores`` (the ranking score), ``seeds`` (seed ids), ``epsilon``, ``confidence``
+    and ``spend`` (the fraction of the full grid trained) where given.
+
+    A tie is never presented as a winner: where nothing is shown worse than the highest score
+    the sentence opens "No Δτ is shown better on N seeds yet", and it says what more seeds
+    would buy only where a number of seeds would decide a comparison (never for equal scores
+    that sit at ε).
+
+    >>> answer_text("g", {"best": 4, "spend": 0.5, "evidence": {
+    ...     "3": {"verdict": "not separable", "seeds": 3, "seeds_needed": 36},
+    ...     "4": {"verdict": "best"}, "0": {"verdict": "worse", "seeds": 3}}})
+    'g: Use Δτ = 4. Δτ = 3 is as good as far as 3 seeds can tell (about 36 seeds in all \
+would decide it); Δτ = 0 is worse. 50 % of the full grid's env steps.'
+    """
+    evidence = {str(k): v for k, v in record.get("evidence", {}).items()}
+    keys = sorted(evidence, key=_order)
+    verdict = {k: str(evidence[k].get("verdict")) for k in keys}
+    scores = {str(k): v for k, v in (record.get("scores") or {}).items()}
+    seed_ids = {str(k): v for k, v in (record.get("seeds") or {}).items()}
+    b = "-" if record.get("best") is None else str(record["best"])
+    tail = []
+    if record.get("confidence") is not None:
+        tail.append(f"tested at {100 * float(record['confidence']):g} % confidence")
+    if record.get("spend") is not None:
+        tail.append(f"{100 * float(record['spend']):.0f} % of the full grid's env steps")
+
+    def sentences(*xs: str) -> str:
+        end = [_upper("; ".join(tail))] if tail else []
+        return f"{label}: " + " ".join(f"{x}." for x in (*xs, *end) if x)
+
+    if len(keys) == 1:  # a lone configuration: nothing was compared, nothing tested
+        (k,) = keys
+        tail = tail[1:] if record.get("confidence") is not None else tail
+        what = "No Δτ to choose" if k == "-" else f"Δτ = {k}, the only candidate"
+        if verdict[k] == "failed":
+            tail.clear()
+            return sentences(f"{what}{', and it' if k == '-' else ','} failed: no score (see "
+                             "its trials' errors)")
+        score = scores.get(k)
+        got = (f"score {figure(score)} over {_seeds([len(seed_ids.get(k, ()))])}"
+               if score is not None else "no score")
+        return sentences(f"{what}: nothing compared ({got})")
+    if "best" not in verdict.values():
+        tail.clear()
+        return sentences("Every candidate failed: no score (see the trials' errors)")
+
+    def of(v: str) -> list[str]:
+        return [k for k in keys if verdict[k] == v]
+
+    def same(k: str) -> bool:
+        return k in scores and b in scores and scores[k] == scores[b]
+
+    def n_of(ks: list[str]) -> list[int]:
+        ns = [int(evidence[k]["seeds"]) for k in ks if evidence[k].get("seeds") is not None]
+        return ns or [len(seed_ids.get(b, ()))]
+
+    open_, equal, worse, failed = (of("not separable"), of("equivalent"), of("worse"),
+                                   of("failed"))
+    # What more seeds would buy: only the comparisons a number of seeds would decide.
+    needs = [(k, int(evidence[k]["seeds_needed"])) for k in open_
+             if evidence[k].get("seeds_needed") is not None]
+    each = ", ".join(f"{about_seeds(n) if i == 0 else about_seeds(n).removeprefix('about ')} for "
+                     f"{'Δτ = ' if i == 0 else ''}{k}" for i, (k, n) in enumerate(needs))
+    eps = figure(float(record.get("epsilon") or 0.0))
+    alike = [k for k in equal if same(k)]
+    within = [k for k in equal if not same(k)]
+    shown = (f"{_dts(within)} {_is(within)} shown within ε = {eps} of Δτ = {b} on "
+             f"{_seeds(n_of(within))}") if within else ""
+    rest = ([f"{_dts(worse)} {_is(worse)} worse"] if worse else []) + (
+        [f"{_dts(failed)} failed"] if failed else [])
+    if open_ and not worse:
+        # Nothing is shown worse than the highest score: no Δτ is shown better yet.
+        top = [b, *(k for k in keys if k != b and same(k) and verdict[k] != "failed")]
+        head = f"No Δτ is shown better on {_seeds(n_of(open_))} yet"
+        if len(top) == len(keys) - len(failed):
+            head += f": {_dts(top)} scored the same"
+        elif len(top) > 1:
+            head += f"; {_dts(top)} scored the same, the highest"
+        else:
+            head += f"; Δτ = {b} scored highest"
+        buy = "" if not needs else (
+            f"{_upper(about_seeds(needs[0][1]))} seeds in all would decide Δτ = {b} against "
+            f"Δτ = {needs[0][0]}" if len(needs) == 1
+            else f"Seeds in all that would decide Δτ = {b} against each: {each}")
+        return sentences(head, "; ".join([*([shown] if shown else []), *rest]), buy)
+    same_text = f"{_dts(alike)} scored the same" if alike else ""
+    if open_:
+        buy = "" if not needs else (
+            f" ({about_seeds(needs[0][1])} seeds in all would decide it)" if len(needs) == 1
+            and len(open_) == 1 else f" (seeds in all that would decide each: {each})")
+        others = [f"{_dts(open_)} {_is(open_)} as good as far as {_seeds(n_of(open_))} can "
+                  f"tell{buy}", *(x for x in (same_text, shown) if x), *rest]
+        return sentences(f"Use Δτ = {b}", "; ".join(others))
+    head = f"Use Δτ = {b}"
+    if equal:
+        head += f", or equally {_dts(equal)}"
+        if alike and not within:
+            head += ", which scored the same"
+        elif within and not alike:
+            head += f", shown within ε = {eps} of it on {_seeds(n_of(within))}"
+        else:
+            head += f" ({same_text}; {shown})"
+    return sentences(head, "; ".join(rest))

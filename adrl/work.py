@@ -9,7 +9,7 @@ declares, next to the schedule it runs, how many *units* of each kind a run does
 a run of budget ``total_steps``); the plan's probe times each kind briefly, and the ETA is
 Σ units × seconds per unit (:func:`work_seconds`).
 
-On config's floor (README, Architecture): the agents count with it, and it reads only the
+On config's floor (docs/architecture.md): the agents count with it, and it reads only the
 registry (a count never needs torch; a torch agent's module is imported only to ask it).
 """
 
@@ -29,6 +29,12 @@ KINDS = (WARMUP, LEARN, ROLLOUT, IMITATION, KL, EVAL)
 
 Work = dict[str, int]
 """Units of work per kind (only the kinds an algorithm does; a missing kind is 0)."""
+
+
+def hms(seconds: float) -> str:
+    """A duration as h:mm:ss, rounded to the second (the plan's ETAs, the progress line)."""
+    s = max(0, round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
 def is_eval_step(step: int, eval_interval: int, total_steps: int) -> bool:

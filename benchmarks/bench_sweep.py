@@ -53,9 +53,9 @@ from ray.tune.schedulers import TrialScheduler
 from adrl.report.build import analyze_sweep
 from adrl.results import read_table, results_path
 from adrl.sweep.command import find_spec_file
-from adrl.sweep.pruners import make_pruner
-from adrl.sweep.pruning import OptunaPruningScheduler, TuneGridSampler
-from adrl.sweep.runner import SweepOutcome, run_sweep
+from adrl.sweep.decide.pruners import make_pruner
+from adrl.sweep.run.optuna_pruning import OptunaPruningScheduler, TuneGridSampler
+from adrl.sweep.run.runner import SweepOutcome, run_sweep
 from adrl.sweep.spec import Budget, SweepSpec, parse_spec
 
 WORKERS = 2

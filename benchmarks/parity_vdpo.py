@@ -1,11 +1,12 @@
-"""Print the VDPO parity table (docs/sac.md, "Parity with the authors' code") from two runs.
+"""Print the VDPO parity table (docs/evidence/sac-parity.md) from two runs.
 
 Not a benchmark (``benchmarks/run.py`` does not pick it up): it only reads outputs.
 
 - adrl: the ``--out`` folder of ``adrl train --algo vdpo --seeds 0,1,2 ...``
   (``seed<s>/evals.csv``: ``step``, ``return_mean``; ``wall_s`` since the trial's start).
 - the authors' code: one CSV per seed written by a small wrapper around their ``VDPO.py``,
-  run outside the project in its own venv (docs/sac.md says what the wrapper does). Columns:
+  run outside the project in its own venv (docs/evidence/sac-parity.md says what the wrapper
+  does). Columns:
   ``step``, ``authors_mean`` (their evaluation: every episode reset to the seed's one start
   state), ``adrl_protocol_mean`` (the same policy scored on adrl's evaluation start states),
   ``cpu_s`` / ``wall_s`` since the trainer's start, ``cpu_at_learn_start``.

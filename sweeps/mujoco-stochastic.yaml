@@ -24,7 +24,7 @@ profiles:
     seeds: 3
   paper: {total_steps: 1000000, eval_interval: 5000, eval_episodes: 10, seeds: 10}
 sampler: {type: auto, seed: 0}
-# The race (docs/sweep.md). ε is left to its default, 2 % of each task's score scale (the
+# The race (docs/race.md). ε is left to its default, 2 % of each task's score scale (the
 # paper's delay-free − random return): the nine tasks' returns differ in scale by 10^3, so no
 # one margin in return units fits them all. Pusher-v5 has no shipped reference: ε = 0 there.
 pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95}

@@ -11,6 +11,7 @@ the smoke modules are not even imported (their imports, Ray's among them, cost s
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +21,14 @@ import pytest
 from gymnasium import spaces
 
 TESTS = Path(__file__).resolve().parent
+# The plan's probe cache (adrl.sweep.cost.probe_cache) stays off in tests: a cost cached by an
+# earlier run would change what a test's plan measures; tests that need it set their own file.
+os.environ["ADRL_PROBE_CACHE"] = "off"
 SMOKE_MODULES = frozenset({
     "test_cli.py",  # `adrl train` in a subprocess
     "test_sweep_to_report.py",  # a 2-worker Ray sweep, then its report
-    "sweep/test_runner.py",  # 2-worker Ray sweeps
-    "sweep/test_faults.py",  # 2-worker Ray sweeps, damaged and resumed
+    "sweep/run/test_runner.py",  # 2-worker Ray sweeps
+    "sweep/run/test_faults.py",  # 2-worker Ray sweeps, damaged and resumed
     "report/test_browser.py",  # headless chromium renders index.html
     "report/test_dashboard.py",  # an optuna-dashboard server
     "report/test_build.py",  # whole reports: every table, figure and page

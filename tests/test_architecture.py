@@ -1,4 +1,4 @@
-"""The floors of README's Architecture section, checked on the import graph drawn from the source.
+"""The floors of docs/architecture.md, checked on the import graph drawn from the source.
 
 Every ``import`` / ``from … import`` statement under ``adrl/`` counts, at module level or inside a
 function (the lazy imports too) or under ``TYPE_CHECKING``. A registry naming a module by its path
@@ -21,7 +21,8 @@ import adrl
 
 ROOT = Path(adrl.__file__).resolve().parent
 
-# README's floors, top to bottom: unit (first name under adrl, "" for adrl/__init__) → floor.
+# docs/architecture.md's floors, top to bottom: unit (first name under adrl, "" for
+# adrl/__init__) → floor.
 FLOORS: tuple[tuple[str, ...], ...] = (
     ("cli",),
     ("report", "sweep"),
@@ -33,6 +34,17 @@ FLOORS: tuple[tuple[str, ...], ...] = (
     ("algos", "compare", "spaces", "errors", "provenance", "tb", ""),
 )
 FLOOR = {unit: len(FLOORS) - i for i, units in enumerate(FLOORS) for unit in units}
+# docs/architecture.md's rooms of sweep/, top to bottom: room (a sub-package of adrl/sweep/ or
+# a module at its top, "" for adrl/sweep/__init__) → floor. Inside the unit the same rule holds.
+SWEEP_ROOMS: tuple[tuple[str, ...], ...] = (
+    ("", "command"),
+    ("check",),
+    ("run",),
+    ("store", "cost"),
+    ("spec",),
+    ("decide", "scale"),
+)
+SWEEP_FLOOR = {room: len(SWEEP_ROOMS) - i for i, rooms in enumerate(SWEEP_ROOMS) for room in rooms}
 GROUND = ("algos", "compare", "spaces", "errors", "provenance", "results", "tb")
 
 
@@ -53,6 +65,13 @@ def unit(module: str) -> str:
     """``adrl.agents.a_dqn`` → ``agents``; ``adrl.cli`` → ``cli``; ``adrl`` → ``""``."""
     parts = module.split(".")
     return parts[1] if len(parts) > 1 else ""
+
+
+def sweep_room(module: str) -> str:
+    """``adrl.sweep.run.runner`` → ``run``; ``adrl.sweep.spec`` → ``spec``; ``adrl.sweep`` →
+    ``""``."""
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 else ""
 
 
 def modules() -> dict[str, tuple[Path, bool]]:
@@ -152,6 +171,20 @@ def test_ground_floor_imports_only_ground_floor() -> None:
 def test_agents_envs_tabular_never_import_the_wings_trial_or_cli() -> None:
     lower, upper = ("agents", "envs", "tabular"), ("sweep", "report", "cli", "trial")
     bad = [e for e in GRAPH if unit(e.source) in lower and unit(e.target) in upper]
+    assert not bad, offending(bad)
+
+
+def test_every_sweep_room_has_a_floor() -> None:
+    rooms = {sweep_room(m) for m in modules() if unit(m) == "sweep"}
+    assert rooms == set(SWEEP_FLOOR), "a new room of sweep/ needs a floor in SWEEP_ROOMS"
+
+
+def test_sweep_imports_point_down_its_rooms() -> None:
+    """Inside sweep/: two rooms on one floor never import each other, so the rooms' graph is
+    acyclic (run/ → store/, cost/ → spec → decide/, scale)."""
+    bad = [e for e in GRAPH if unit(e.source) == unit(e.target) == "sweep"
+           and sweep_room(e.source) != sweep_room(e.target)
+           and SWEEP_FLOOR[sweep_room(e.target)] >= SWEEP_FLOOR[sweep_room(e.source)]]
     assert not bad, offending(bad)
 
 

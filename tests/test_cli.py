@@ -6,7 +6,7 @@ import csv
 import json
 
 from adrl.cli import main
-from adrl.trial import EVAL_COLUMNS
+from adrl.trial.loop import EVAL_COLUMNS
 
 
 def train(out, *extra: str) -> int:

@@ -37,7 +37,7 @@ from pathlib import Path
 import pytest
 
 from adrl.algos import ALGOS, FAMILY_DOCS, in_family, markdown_table
-from adrl.sweep import pruners
+from adrl.sweep.decide import pruners
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = [p.relative_to(REPO).as_posix()
@@ -46,12 +46,12 @@ DOCS = [p.relative_to(REPO).as_posix()
 LANGUAGES = ("bash", "python", "yaml", "text")
 # `adrl.algos.ALGOS`, `adrl.agents.nets.seeded_init`: a module, then attributes.
 DOTTED = re.compile(r"adrl(?:\.\w+)+")
-# `runner._run_race_group`, `store.check_or_write_spec`: a module of adrl's, then a name.
+# `runner._run_race_group`, `layout.check_or_write_spec`: a module of adrl's, then a name.
 SHORT = re.compile(r"([a-z_]\w*)\.([A-Za-z_]\w*)")
-SHORT_PACKAGES = ("adrl", "adrl.sweep", "adrl.report", "adrl.agents", "adrl.tabular",
-                  "adrl.envs")
+SHORT_PACKAGES = ("adrl", "adrl.sweep", "adrl.sweep.decide", "adrl.sweep.store", "adrl.sweep.run",
+                  "adrl.sweep.cost", "adrl.report", "adrl.agents", "adrl.tabular", "adrl.envs")
 FILE_SUFFIXES = ("py", "json", "md", "yaml", "yml", "csv", "parquet", "html", "pt", "journal",
-                 "tex", "txt", "png", "svg")
+                 "tex", "txt", "png", "svg", "lock")
 # `adrl/algos.py`, `tests/agents/test_a_dqn.py`: a repository path (placeholders excluded).
 PATH = re.compile(r"(?:adrl|tests|docs|sweeps|dashboards|benchmarks)/[\w./*-]*")
 PLACEHOLDERS = ("my_algo", "my-algo", "my_pruner")
@@ -99,7 +99,7 @@ def resolve(name: str) -> object:
 
 
 def _short_module(name: str) -> str | None:
-    """``runner`` → ``adrl.sweep.runner`` (the first adrl package holding it), else None."""
+    """``runner`` → ``adrl.sweep.run.runner`` (the first adrl package holding it), else None."""
     for package in SHORT_PACKAGES:
         try:
             importlib.import_module(f"{package}.{name}")

@@ -52,6 +52,8 @@ def test_report_from_a_real_smoke_sweep(tmp_path: Path) -> None:
             want = (by_aux[r["aux_delay"]] - 45.0) / (80.32 - 45.0)
             assert r["scale"] == "normalized" and r["score_mean"] == pytest.approx(want, abs=1e-6)
     assert report.html is not None and "toy" in report.html.read_text()
-    # curves, sample efficiency, training diagnostics, Δτ_best vs Δ, heat map
-    assert len(report.plots) == 5
+    # curves, sample efficiency, training diagnostics; one Δ and one row: no Δτ_best-vs-Δ
+    # plot and no heat map (they would say nothing)
+    assert len(report.plots) == 3
+    assert not any(p.name.startswith(("best_aux_delay_vs", "heatmap")) for p in report.plots)
     assert any(p.name.startswith("diagnostics_") for p in report.plots)

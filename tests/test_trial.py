@@ -82,7 +82,8 @@ def test_train_in_dir_writes_every_diagnostic_to_evals_csv_and_tensorboard(tmp_p
     import csv
 
     from adrl.tb import read_scalars
-    from adrl.trial import EVAL_COLUMNS, train_in_dir
+    from adrl.trial.loop import EVAL_COLUMNS
+    from adrl.trial.run_dir import train_in_dir
 
     cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
                       total_steps=600, eval_interval=200, eval_episodes=1)
@@ -108,7 +109,8 @@ def test_a_diagnostic_appearing_late_gets_its_column_and_earlier_rows_stay_empty
         tmp_path) -> None:
     import csv
 
-    from adrl.trial import CsvEvalSink, EvalRecord
+    from adrl.trial import EvalRecord
+    from adrl.trial.run_dir import CsvEvalSink
 
     sink = CsvEvalSink(tmp_path / "evals.csv")
     sink(EvalRecord(1, 0.0, 0.0, 1, 0.0, 0.0, {"eps": 1.0}))
@@ -124,7 +126,7 @@ def test_a_nan_diagnostic_raises_before_anything_is_written(tmp_path, seeds) -> 
     import csv
 
     from adrl.errors import DivergenceError
-    from adrl.trial import train_in_dir
+    from adrl.trial.run_dir import train_in_dir
 
     cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=3, aux_delay=1, seed=0,
                       total_steps=600, eval_interval=200, eval_episodes=1)
@@ -165,7 +167,7 @@ def test_random_delay_evaluation_is_stored_beside_the_constant_one(tmp_path) -> 
 
     from adrl.envs import RandomDelay
     from adrl.errors import ConfigError
-    from adrl.trial import train_in_dir
+    from adrl.trial.run_dir import train_in_dir
 
     cfg = TrialConfig(algo="ad-ql", env="toy-tradeoff", delay=4, aux_delay=2, seed=0,
                       total_steps=400, eval_interval=200, eval_episodes=3, eval_delay="random")
@@ -388,7 +390,7 @@ def test_train_in_dir_with_seeds_writes_one_run_dir_per_seed(tmp_path) -> None:
     import json
 
     from adrl.errors import ConfigError
-    from adrl.trial import train_in_dir
+    from adrl.trial.run_dir import train_in_dir
 
     cfg = config(total_steps=400)
     out = tmp_path / "run"
@@ -408,7 +410,7 @@ def test_train_in_dir_with_seeds_writes_one_run_dir_per_seed(tmp_path) -> None:
     again = train_in_dir(cfg, out, seeds=(3, 4))  # the same config may rerun
     assert [_same(m) for m in again] == [_same(m) for m in records]
     # Another config in one seed's directory: refused, naming it, before any compute.
-    from adrl.trial import run_metadata
+    from adrl.trial.run_dir import run_metadata
 
     other = tmp_path / "other"
     (other / "seed4").mkdir(parents=True)
@@ -468,7 +470,7 @@ def test_cli_refuses_bad_seeds_and_devices_before_any_compute(tmp_path, capsys, 
 def test_a_single_run_and_a_block_never_share_a_run_directory(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Each directory holds one checkpoint: a block refuses a single run's directory and a
     single run refuses a block's, before any compute."""
-    from adrl.trial import train_in_dir
+    from adrl.trial.run_dir import train_in_dir
 
     cfg = TrialConfig(algo="random", env="CartPole-v1", delay=1, seed=0, total_steps=20,
                       eval_interval=20, eval_episodes=1)

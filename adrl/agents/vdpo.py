@@ -46,7 +46,7 @@ x_t's state slot holds s_0 and its Δ − n oldest action slots zeros (the repla
 wrappers' rule). The authors' belief puts the n real actions first (tokens 0 … n − 1, time
 embeddings 0 … n − 1, the rest masked). :func:`belief_inputs` reorders x_t's slots the same
 way, reading n as the number of leading all-zero action slots (a real continuous action is
-never exactly zero: README, "Zero padding with Box actions"), so the tokens and their targets
+never exactly zero: docs/envs.md, "Zero padding with Box actions"), so the tokens and their targets
 are the authors' and causal attention keeps every real token off the padding. With n = 0 (the
 episode's first step) there is no token: π_D's action is uniform (the authors' too), from
 the seed's ``rngs``.

@@ -43,7 +43,7 @@ CHECK_SEED = 12345
 CHECK_STEPS = 100
 REPLAY_STEPS = 10
 # The longest episode adrl runs: an env without max_episode_steps whose random episode runs
-# past it is refused, and an evaluation episode is cut there (adrl.trial).
+# past it is refused, and an evaluation episode is cut there (adrl.trial.loop).
 EPISODE_CAP = 10_000
 # Modules whose envs are not the user's: their code is pinned by the installed versions,
 # which every sweep's provenance records already.

@@ -1,8 +1,10 @@
-"""Sweep reports: ``load`` → ``stats`` (pure) → ``tables`` / ``plots`` → ``build`` (md, csv, tex,
-html). Reads only the sweep's results table (``adrl.results``).
+"""Sweep reports: ``load`` → ``stats`` (pure) → ``analysis`` (the numbers) → ``tables`` (their
+rendering) / ``plots`` → ``build`` (md, csv, tex, html). Reads only the sweep's results table
+(``adrl.results``).
 
 Entry points: :func:`build_report` (``adrl report SWEEP_DIR``; the sweep calls it when it ends),
-:func:`compare_sweeps` (``adrl report --compare OLD NEW``) and ``adrl.report.dashboard``
+:func:`compare_sweeps` (``adrl report --compare OLD NEW``: the diff of two sweeps' Δτ_best,
+``adrl.report.diff``) and ``adrl.report.dashboard``
 (``adrl dashboard`` / ``make dashboard``). Imports are lazy so that ``import adrl.report`` stays
 cheap for the sweep.
 """
@@ -27,7 +29,7 @@ def build_report(sweep_dir: Any, out_dir: Any = None, **kwargs: Any) -> Report:
 
 
 def compare_sweeps(old: Any, new: Any, **kwargs: Any) -> Any:
-    """See :func:`adrl.report.compare.compare_sweeps`."""
-    from adrl.report.compare import compare_sweeps as _compare
+    """See :func:`adrl.report.diff.compare_sweeps`."""
+    from adrl.report.diff import compare_sweeps as _compare
 
     return _compare(old, new, **kwargs)

@@ -7,10 +7,12 @@ Layout written::
       index.html                    the dashboard page (template: dashboards/, packaged)
       report.md                     all tables, problems and plot links in one Markdown file
       tables/<name>.{md,csv,tex}    best_aux_delay, per_aux_delay, normalized_scores, references
-      plots/*.png                   learning curves, sample efficiency, Δτ_best vs Δ, heat-maps
+      plots/*.png                   learning curves, sample efficiency, diagnostics, and where
+                                    a series has two delays or more, Δτ_best vs Δ and heat-maps
 
 The directory is built beside the old one and swapped in, so a failed build leaves the previous
-report intact.
+report intact. The page fits a window of 1,400 px: wide tables are shown in parts
+(``table_parts``), and each figure at its own pixel size (plots.py draws them for that width).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import base64
 import dataclasses
 import datetime as _dt
 import html
+import math
 import os
 import shutil
 import string
@@ -31,6 +34,7 @@ import pandas as pd
 
 from adrl.provenance import provenance
 from adrl.report import plots
+from adrl.report.analysis import Analysis, analyze
 from adrl.report.load import (
     GROUP,
     SELECTIONS,
@@ -45,14 +49,12 @@ from adrl.report.load import (
 )
 from adrl.report.tables import (
     RENDERERS,
-    Analysis,
     Rendered,
-    analyze,
     to_csv,
     to_latex,
     to_markdown,
 )
-from adrl.results import RESULTS_FILE
+from adrl.results import RESULTS_FILE, about_seeds, answer_text, figure, figures
 
 REPORT_DIR = "report"
 # The page's template and stylesheet are package data (a wheel install has them). They are
@@ -104,32 +106,35 @@ ANSWER_NOTE = (
     "seeds, by one-sided t-tests (Holm's step-down over the candidates; one variance pooled "
     "over the look's candidates where their spreads are alike), at levels that spend "
     "1 − confidence over the looks the race can take. A candidate is worse when it trails the "
-    "leader by more than ε with confidence, equivalent when it is shown within ε, and not "
-    "separable otherwise; the answer is decisive when nothing is left not separable. The "
-    "difference is best − candidate in score units, with the one-sided bounds it was tested "
-    "at. Spend counts env steps against every candidate trained on every seed for the whole "
-    "budget.")
+    "leader by more than ε with confidence, as good (within ε) when it is shown within ε, and "
+    "as good as far as the seeds can tell (not separable) otherwise; where nothing is shown "
+    "worse than the highest score, no Δτ is shown better yet. The seeds that would decide an "
+    "open comparison are paired seeds in all, at its current difference and spread (none are "
+    "named where no number would: a difference that sits at ε). The difference is best − "
+    "candidate in score units, with the one-sided bounds it was tested at. Spend counts env "
+    "steps against every candidate trained on every seed for the whole budget. Every figure "
+    "has three significant digits of the largest figure it is shown with.")
 
 
 def answer_card(ans: dict[str, Any]) -> tuple[str, list[str]]:
-    """A race answer as (headline, evidence lines): "use Δτ = X" and, per other candidate,
-    equivalent / not separable / worse with its difference, bounds and seeds.
+    """A race answer as (sentence, evidence lines): the answer sentence
+    (:func:`adrl.results.answer_text`, the sweep's own words) and, per other candidate, its
+    verdict with its difference, bounds and paired seeds, figures by one precision rule.
 
-    An answer written before the evidence was recorded gives its one line and no evidence.
+    An answer written before the evidence was recorded gives its stored line and no evidence.
     """
     line = str(ans["line"])
     evidence = ans.get("evidence")
     if not evidence:
         return line, []
+
     def fmt(c: Any) -> str:
         return "-" if c is None else str(c)
 
-    label = line.partition(": ")[0]
-    others = ", ".join(fmt(c) for c in ans.get("not_separable", []))
-    head = f"{label}: use Δτ={fmt(ans['best'])}" + (f" or {others} (not separable)"
-                                                     if others else "")
-    eps = float(ans.get("epsilon", 0.0))
-    words = {"equivalent": f"equivalent within ε={eps:g}", "not separable": "not separable",
+    head = answer_text(line.partition(": ")[0], ans)
+    eps = figure(float(ans.get("epsilon", 0.0)))
+    words = {"equivalent": f"as good (within ε = {eps})",
+             "not separable": "as good as far as the seeds can tell (not separable)",
              "worse": "worse", "failed": "failed"}
     lines = []
     for verdict in ("equivalent", "not separable", "worse", "failed"):
@@ -137,28 +142,29 @@ def answer_card(ans: dict[str, Any]) -> tuple[str, list[str]]:
             if ev.get("verdict") != verdict:
                 continue
             if verdict == "failed":
-                lines.append(f"Δτ={cand}: failed (no score)")
+                lines.append(f"Δτ = {cand}: failed (no score)")
                 continue
-            lo = "−∞" if ev.get("lo") is None else f"{ev['lo']:.4g}"
-            hi = "∞" if ev.get("hi") is None else f"{ev['hi']:.4g}"
             diff = ev.get("diff")
-            text = (f"Δτ={cand}: {words[verdict]} — trails Δτ={ev['vs']} by "
-                    f"{diff:.4g} [{lo}, {hi}] on {ev['seeds']} paired seeds"
-                    if diff is not None else f"Δτ={cand}: {words[verdict]}")
+            if diff is None:
+                lines.append(f"Δτ = {cand}: {words[verdict]}")
+                continue
+            d, lo, hi = figures(diff, -math.inf if ev.get("lo") is None else ev["lo"],
+                                math.inf if ev.get("hi") is None else ev["hi"])
+            text = (f"Δτ = {cand}: {words[verdict]} — trails Δτ = {ev['vs']} by {d} "
+                    f"[{lo}, {hi}] on {ev['seeds']} paired seeds")
             need = ev.get("seeds_needed")
-            if verdict == "not separable":
-                text += ("; no number of seeds would separate them" if need is None
-                         else f"; about {need} paired seeds in all would close it")
+            if verdict == "not separable" and need is not None:
+                text += f"; {about_seeds(int(need))} paired seeds in all would decide it"
             lines.append(text)
     conf = ans.get("confirm")
     if conf:  # the winner's curse, measured on seeds the race never saw
-        lo = "−∞" if conf.get("lo") is None else f"{conf['lo']:.4g}"
-        hi = "∞" if conf.get("hi") is None else f"{conf['hi']:.4g}"
-        text = (f"confirmed on {len(conf['seeds'])} fresh seeds: Δτ={fmt(conf['best'])} "
-                f"beats Δτ={fmt(conf['reference'])} by {conf['gain']:.4g} [{lo}, {hi}]")
+        gain, lo, hi, in_race = figures(
+            conf["gain"], -math.inf if conf.get("lo") is None else conf["lo"],
+            math.inf if conf.get("hi") is None else conf["hi"], conf.get("in_race_gain"))
+        text = (f"confirmed on {len(conf['seeds'])} fresh seeds: Δτ = {fmt(conf['best'])} "
+                f"beats Δτ = {fmt(conf['reference'])} by {gain} [{lo}, {hi}]")
         if conf.get("in_race_gain") is not None:
-            text += (f" (in the race: {conf['in_race_gain']:.4g} on {conf['in_race_seeds']} "
-                     "seeds)")
+            text += f" (in the race: {in_race} on {conf['in_race_seeds']} seeds)"
         lines.append(text)
     return head, lines
 
@@ -246,7 +252,8 @@ def build_report(
     tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "tables").mkdir(parents=True)
-    report = Report(out, list(a.problems), answers=[ans["line"] for ans in a.answers.values()])
+    report = Report(out, list(a.problems),
+                    answers=[answer_card(ans)[0] for ans in a.answers.values()])
     for name, render in RENDERERS.items():
         t = render(a)
         report.tables[name] = t
@@ -318,9 +325,7 @@ def render_markdown(
         out += ["## Answer", ""]
         for ans in a.answers.values():
             head, lines = answer_card(ans)
-            out += [f"- **{head}**", *[f"  - {x}" for x in lines]]
-            if lines:
-                out += [f"  - {ans['line']}"]
+            out += [f"- **{head}**", *[f"  - {x}" for x in lines]]  # the sentence once
         out += ["", ANSWER_NOTE, ""]
     if a.problems:
         out += ["## Problems", "", *[f"- {p}" for p in a.problems], ""]
@@ -337,14 +342,100 @@ def render_markdown(
     return "\n".join(out) + "\n"
 
 
-def _html_table(t: Rendered) -> str:
+# The page's tables fit a window of 1,400 px. A table wider than TABLE_PX shows its rarely read
+# columns (LATER) in a second table below the first, and is split further by columns where a
+# part is still wider, each part repeating the columns that name a row (ROW_KEYS). Widths are
+# estimated from the text (CHAR_PX a character of the tables' font, CELL_PX of padding a
+# cell); headers wrap at spaces, and so do the list and prose columns (WRAP, or a cell over
+# WRAP_CHARS). Markdown, CSV and LaTeX keep every table whole.
+ROW_KEYS = ("env", "Δ", "p", "algo", "budget", "Δτ")
+LATER = {
+    "best_aux_delay": ("runner-up", "race: plausible", "decisive", "spend", "scale",
+                       "reference"),
+    "normalized_scores": ("Ret_df", "Ret_rand", "reference"),
+}
+WRAP = ("tied with", "race: plausible", "best", "source")
+WRAP_CHARS = 24
+WRAP_MIN_CHARS = 12
+TABLE_PX = 1250
+CHAR_PX = 7.5
+CELL_PX = 20
+
+
+def _wraps(t: Rendered, j: int) -> bool:
+    return t.headers[j] in WRAP or any(len(r[j]) > WRAP_CHARS for r in t.rows)
+
+
+def _column_px(t: Rendered, j: int) -> float:
+    """The narrowest a column can be laid out: its longest word where it wraps (at least
+    WRAP_MIN_CHARS), its longest cell where it does not; a header's longest word."""
+    head = max(len(w) for w in t.headers[j].split() or [""])
+    if _wraps(t, j):
+        cells = max([WRAP_MIN_CHARS, *(len(w) for r in t.rows for w in r[j].split())])
+    else:
+        cells = max((len(r[j]) for r in t.rows), default=0)
+    return max(head, cells) * CHAR_PX + CELL_PX
+
+
+def table_parts(t: Rendered, width_px: float = TABLE_PX) -> list[list[int]]:
+    """The column indices of each part a table is shown in, each starting with the row keys:
+    the whole table where it fits in ``width_px``; else a first part of the most read columns
+    that fit, then the columns left over and LATER, packed in order into as few parts as fit."""
+    n_keys = 0
+    while n_keys < len(t.headers) and t.headers[n_keys] in ROW_KEYS:
+        n_keys += 1
+    keys = list(range(n_keys))
+    later = [j for j in range(n_keys, len(t.headers)) if t.headers[j] in LATER.get(t.name, ())]
+    first = [j for j in range(n_keys, len(t.headers)) if j not in later]
+    widths = {j: _column_px(t, j) for j in range(len(t.headers))}
+    if sum(widths.values()) <= width_px:
+        return [list(range(len(t.headers)))]  # it fits whole
+    parts: list[list[int]] = []
+    part = list(keys)
+    for k, j in enumerate(first + later):
+        full = sum(widths[i] for i in part) + widths[j] > width_px
+        later_starts = k == len(first) and not parts  # the first part never takes LATER
+        if len(part) > n_keys and (full or later_starts):
+            parts.append(part)
+            part = list(keys)
+        part.append(j)
+    if len(part) > n_keys:
+        parts.append(part)
+    return parts or [keys]
+
+
+def _html_table(t: Rendered, columns: list[int] | None = None, suffix: str = "") -> str:
     if not t.rows:
         return '<p class="empty">(no rows)</p>'
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in t.headers)
-    body = "\n".join(
-        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in t.rows)
-    return (f'<table class="data" id="table-{t.name}">\n<thead><tr>{head}</tr></thead>\n'
+    cols = list(range(len(t.headers))) if columns is None else columns
+    wrap = {j for j in cols if _wraps(t, j)}
+
+    def cell(tag: str, j: int, text: str) -> str:
+        cls = ' class="wrap"' if j in wrap else ""
+        return f"<{tag}{cls}>{html.escape(text)}</{tag}>"
+
+    head = "".join(cell("th", j, t.headers[j]) for j in cols)
+    body = "\n".join("<tr>" + "".join(cell("td", j, row[j]) for j in cols) + "</tr>"
+                     for row in t.rows)
+    return (f'<table class="data" id="table-{t.name}{suffix}">\n<thead><tr>{head}</tr></thead>\n'
             f"<tbody>\n{body}\n</tbody></table>")
+
+
+def _html_tables(t: Rendered) -> str:
+    """A table as the page shows it: its parts one below the other (see ``table_parts``)."""
+    parts = table_parts(t) if t.rows else [list(range(len(t.headers)))]
+    out = [f'<div class="scroll">{_html_table(t, parts[0])}</div>']
+    for k, columns in enumerate(parts[1:], start=2):
+        out.append(f'<p class="more">More columns of these rows ({k} of {len(parts)}):</p>'
+                   f'<div class="scroll">{_html_table(t, columns, f"-{k}")}</div>')
+    return "".join(out)
+
+
+def _png_size(data: bytes) -> tuple[int, int]:
+    """(width, height) in pixels from a PNG's IHDR chunk."""
+    if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
+        raise ValueError("not a PNG")
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
 
 
 def render_html(
@@ -364,8 +455,7 @@ def render_html(
             head, lines = answer_card(ans)
             items = "".join(f"<li>{html.escape(x)}</li>" for x in lines)
             cards += (f'<div class="card"><p><strong>{html.escape(head)}</strong></p>'
-                      + (f"<ul>{items}</ul><p class=\"line\">{html.escape(ans['line'])}</p>"
-                         if lines else "") + "</div>")
+                      + (f"<ul>{items}</ul>" if lines else "") + "</div>")
         answers = (f'<section id="answer"><h2>Answer</h2>{cards}'
                    f'<p class="note">{html.escape(ANSWER_NOTE)}</p></section>')
     sections = []
@@ -374,11 +464,14 @@ def render_html(
             continue  # an empty section says nothing
         sections.append(f'<section id="{name}"><h2>{html.escape(TITLES[name])}</h2>'
                         f'<p class="note">{html.escape(NOTES[name].replace("`", ""))}</p>'
-                        f'<div class="scroll">{_html_table(t)}</div></section>')
+                        f"{_html_tables(t)}</section>")
     figures = []
     for p in plot_paths:
-        data = base64.b64encode(p.read_bytes()).decode("ascii")
-        figures.append(f'<figure><img alt="{html.escape(p.stem)}" '
+        raw = p.read_bytes()
+        # Drawn at its own size (never stretched), narrower only where the window is.
+        w, h = _png_size(raw)
+        data = base64.b64encode(raw).decode("ascii")
+        figures.append(f'<figure><img alt="{html.escape(p.stem)}" width="{w}" height="{h}" '
                        f'src="data:image/png;base64,{data}"><figcaption>'
                        f"{html.escape(p.name)}</figcaption></figure>")
     report_prov = prov["report"]

@@ -17,7 +17,9 @@ def run_report(args: argparse.Namespace) -> int:
             return _compare(args)
         if not args.sweep_dir:
             raise ReportError("give SWEEP_DIR (or --compare OLD NEW)")
+        from adrl.report.analysis import group_record
         from adrl.report.build import build_report
+        from adrl.results import answer_label, answer_text
 
         report = build_report(args.sweep_dir, args.out, selection=args.select, seed=args.seed,
                               n_boot=args.n_boot, make_plots=not args.no_plots)
@@ -28,30 +30,27 @@ def run_report(args: argparse.Namespace) -> int:
         print(f"adrl report: warning: {p}", file=sys.stderr)
     for line in report.answers:  # the race's answer per group comes first
         print(line)
+    raced = {line.partition(": ")[0] for line in report.answers}
     best = report.tables["best_aux_delay"]
     per = report.tables["per_aux_delay"].csv
     for _, r in best.csv.iterrows():
-        tied = str(r["tied_with"]).replace(" ", ", ")
+        label = answer_label(str(r["env"]), int(r["delay"]), float(r["noise"]), str(r["algo"]))
+        if label in raced:
+            continue  # its race's sentence, printed above, is the answer
         same = per[(per[list(GROUP)] == r[list(GROUP)]).all(axis=1)]
-        if len(same) == 1:
-            verdict = "the only candidate (nothing compared)"
-        elif tied:
-            verdict = f"tied with Δτ {tied} (not shown worse on paired seeds: more seeds would " \
-                      "separate them)"
-        else:
-            verdict = "every other completed candidate is shown worse"
+        sentence = answer_text(label, group_record({str(k): v for k, v in r.items()}, same))
         stopped = same[(same["n_seeds"] == 0) & (same["n_pruned"] > 0)]["aux_delay"].tolist()
-        if stopped:  # judged on partial curves only: say so next to the verdict
-            verdict += f"; pruned early: Δτ {', '.join(str(int(d)) for d in stopped)}"
-        print(f"{r['env']} Δ={r['delay']} p={float(r['noise']):g} {r['algo']}: "
-              f"Δτ_best = {r['aux_delay_best']}, {verdict}")
+        if stopped:  # judged on partial curves only: say so next to the answer
+            sentence += (f" Pruned early (partial curves only): Δτ = "
+                         f"{', '.join(str(int(d)) for d in stopped)}.")
+        print(sentence)
     print(f"report written to {report.out_dir} ({len(best.rows)} groups with a Δτ_best, "
           f"{len(report.plots)} figures, {len(report.problems)} problems)")
     return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from adrl.report.compare import compare_sweeps
+    from adrl.report.diff import compare_sweeps
     from adrl.report.tables import to_markdown
 
     old, new = args.compare

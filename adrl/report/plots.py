@@ -2,7 +2,12 @@
 so no display or GUI backend is ever touched and nothing global is left behind.
 
 Each figure states on itself what it shows (title, axis labels with units/scale, legend), so it
-reads without the surrounding text.
+reads without the surrounding text. A figure is drawn only where it says something: Δτ_best
+against Δ only for series with at least two delays, a heat map only with at least two rows.
+
+Sizes are for the page (report/index.html) at 1,400 px: a figure of WIDTH inches at DPI is about
+640 px, so two sit side by side at their own size, and the wide ones (training diagnostics) take
+a row of their own at about 1,300 px; no text is drawn under 8 pt (12 px at DPI).
 """
 
 from __future__ import annotations
@@ -17,16 +22,20 @@ matplotlib.use("Agg")  # before anything else imports pyplot
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from adrl.report import stats
+from adrl.report.analysis import Analysis, group_label
 from adrl.report.load import GROUP, GroupKey, Reference, group_key
-from adrl.report.tables import Analysis, group_label
 from adrl.results import diagnostic_columns
 
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 DPI = 110
+WIDTH = 5.8    # inches: a figure that shares a row of the page with another
+WIDE = 11.4    # inches: a figure that takes a row of its own
+MIN_DELAYS = 2  # a series (Δτ_best against Δ) or heat map rows needs this many delays to draw
 
 
 def slug(*parts: object) -> str:
@@ -39,6 +48,18 @@ def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
     return path
+
+
+def _legend(ax: Axes, inside: int = 6) -> None:
+    """A legend inside the axes for up to ``inside`` entries; more go in columns below the
+    axes, where they cover no line."""
+    n = len(ax.get_legend_handles_labels()[0])
+    if n == 0:
+        return
+    if n <= inside:
+        ax.legend(fontsize=8, loc="best")
+    else:
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=4)
 
 
 def _ylabel(ref: Reference | None, selection: str) -> str:
@@ -61,7 +82,7 @@ def learning_curves(
         ref: its normalization reference, or None for raw returns.
         path: PNG to write.
     """
-    fig = Figure(figsize=(7.0, 4.2))
+    fig = Figure(figsize=(WIDTH, 4.2))
     ax = fig.add_subplot()
     colors = matplotlib.colormaps["viridis"]
     auxes = sorted(int(a) for a in table["aux_delay"].dropna().unique())
@@ -86,24 +107,28 @@ def learning_curves(
             last = pruned.sort_values("step").groupby("trial_id").tail(1)
             ax.scatter(last["step"], last["y"], marker="x", color=color, s=50, zorder=3,
                        label=f"Δτ={aux} pruned ({len(last)})")
-    ax.set_title(f"Learning curves — {group_label(key)}\nmean ± std over completed seeds")
+    ax.set_title(f"Learning curves — {group_label(key)}\nmean ± std over completed seeds",
+                 fontsize=11)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(_ylabel(ref, "final").replace("final return", "evaluation return"))
     ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="best")
+    _legend(ax)
     return _save(fig, path)
 
 
-def best_vs_delay(a: Analysis, path: Path) -> Path:
-    """Δτ_best against Δ, one series per (env, p, algo, budget); hollow markers are ties."""
-    fig = Figure(figsize=(7.0, 4.2))
+def best_vs_delay(a: Analysis, path: Path) -> Path | None:
+    """Δτ_best against Δ, one series per (env, p, algo, budget) with at least two delays;
+    hollow markers are ties. None when no series has two delays (a single point says nothing
+    the table does not)."""
+    series = [(key, g.sort_values("delay")) for key, g in
+              a.best_aux_delay.groupby(["env", "noise", "algo", "total_steps"], sort=True)
+              if g["delay"].nunique() >= MIN_DELAYS]
+    if not series:
+        return None
+    fig = Figure(figsize=(WIDTH, 4.2))
     ax = fig.add_subplot()
-    best = a.best_aux_delay
-    series = best.groupby(["env", "noise", "algo", "total_steps"], sort=True)
     max_delay = 1
     for i, (key, g) in enumerate(series):
-        g = g.sort_values("delay")
         color = f"C{i % 10}"
         x = g["delay"].to_numpy(dtype=float)
         y = g["aux_delay_best"].to_numpy(dtype=float)
@@ -115,16 +140,20 @@ def best_vs_delay(a: Analysis, path: Path) -> Path:
         ax.scatter(x[tie], y[tie], facecolors="none", edgecolors=color, s=60, zorder=3)
     ax.plot([0, max_delay], [0, max_delay], color="grey", ls=":", lw=1, label="Δτ = Δ (bound)")
     ax.scatter([], [], facecolors="none", edgecolors="k", label="tie with runner-up")
-    ax.set_title(f"Best auxiliary delay Δτ_best against delay Δ (by {a.selection} score)")
+    ax.set_title(f"Best auxiliary delay Δτ_best against delay Δ\n(by {a.selection} score)",
+                 fontsize=11)
     ax.set_xlabel("delay Δ")
     ax.set_ylabel("Δτ_best")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    # Below the axes, so that many series never cover the points.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15),
+              ncol=2 if len(series) > 2 else 1)
     return _save(fig, path)
 
 
-def heatmap(per: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path:
+def heatmap(per: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path | None:
     """IQM score over (Δ rows, Δτ columns) for one (env, p, algo, budget); best cells boxed.
+    None with fewer than two delays (a one-row heat map says nothing the table does not).
 
     Args:
         per: the ``per_aux_delay`` rows of this (env, p, algo, budget), all Δ.
@@ -132,11 +161,15 @@ def heatmap(per: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path:
         path: PNG to write.
     """
     delays = sorted(int(d) for d in per["delay"].unique())
+    if len(delays) < MIN_DELAYS:
+        return None  # one row: the per-candidate table already says it
     auxes = sorted(int(a) for a in per["aux_delay"].unique())
     grid = np.full((len(delays), len(auxes)), np.nan)
     for _, r in per.iterrows():
         grid[delays.index(int(r["delay"])), auxes.index(int(r["aux_delay"]))] = r["iqm"]
-    fig = Figure(figsize=(1.2 + 0.9 * len(auxes), 1.6 + 0.6 * len(delays)))
+    # 0.9 in a cell, narrower past WIDE (a cell's "0.00" still fits at 8 pt)
+    cell = min(0.9, max(0.4, (WIDE - 1.2) / len(auxes)))
+    fig = Figure(figsize=(max(4.0, 1.2 + cell * len(auxes)), 1.6 + 0.6 * len(delays)))
     ax = fig.add_subplot()
     im = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", aspect="auto")
     finite = grid[np.isfinite(grid)]
@@ -166,7 +199,7 @@ def sample_efficiency(
     table: pd.DataFrame, key: tuple[object, ...], ref: Reference | None, path: Path
 ) -> Path:
     """Score at fractions of the budget, one line per Δτ (mean ± std over COMPLETE seeds)."""
-    fig = Figure(figsize=(6.0, 4.0))
+    fig = Figure(figsize=(WIDTH, 4.2))
     ax = fig.add_subplot()
     total = int(key[4])  # type: ignore[call-overload]
     xs = np.array(FRACTIONS) * 100
@@ -188,10 +221,9 @@ def sample_efficiency(
     ax.set_xlabel(f"fraction of the budget ({total} steps)")
     ax.set_ylabel(_ylabel(ref, "final").replace("final return", "return"))
     ax.set_title(f"Sample efficiency — {group_label(key)}\n"
-                 "latest evaluation by each fraction, mean ± std")
+                 "latest evaluation by each fraction, mean ± std", fontsize=11)
     ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+    _legend(ax)
     return _save(fig, path)
 
 
@@ -202,7 +234,8 @@ def all_plots(
 
     Args:
         table: the results table (one row per evaluation).
-        a: the analysis (for Δτ_best and the heat-map cells).
+        a: the analysis (for Δτ_best and the heat-map cells); Δτ_best against Δ and the heat
+            maps are left out where they would hold a single delay.
         refs: reference per group key (GROUP order), None where scores are raw.
         out: directory for the PNGs.
     """
@@ -220,12 +253,11 @@ def all_plots(
     for raw_key, rows in a.robustness.groupby(list(GROUP), sort=True):
         rkey = group_key(raw_key)
         paths.append(robustness(rows, rkey, out / f"robustness_{slug(*rkey)}.png"))
-    if len(a.best_aux_delay):
-        paths.append(best_vs_delay(a, out / "best_aux_delay_vs_delay.png"))
+    drawn = [best_vs_delay(a, out / "best_aux_delay_vs_delay.png")]
     per = a.per_aux_delay[a.per_aux_delay["n_seeds"] > 0]
     for hkey, g in per.groupby(["env", "noise", "algo", "total_steps"], sort=True):
-        paths.append(heatmap(g, tuple(hkey), out / f"heatmap_{slug(*hkey)}.png"))
-    return paths
+        drawn.append(heatmap(g, tuple(hkey), out / f"heatmap_{slug(*hkey)}.png"))
+    return paths + [p for p in drawn if p is not None]
 
 
 def diagnostics(table: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path | None:
@@ -242,9 +274,12 @@ def diagnostics(table: pd.DataFrame, key: tuple[object, ...], path: Path) -> Pat
     names = [c for c in diagnostic_columns(table) if table[c].notna().any()]
     if not names:
         return None
+    # Three panels a row at most, on a row of the page of its own: each panel as wide as
+    # a third of WIDE (about 430 px), its text at 8 pt or more.
     cols = min(3, len(names))
     rows = (len(names) + cols - 1) // cols
-    fig = Figure(figsize=(4.0 * cols, 2.8 * rows))
+    fig = Figure(figsize=(WIDTH if cols == 1 else WIDE * cols / 3, 0.6 + 3.0 * rows),
+                 layout="constrained")
     colors = matplotlib.colormaps["viridis"]
     auxes = sorted(int(a) for a in table["aux_delay"].dropna().unique())
     for k, name in enumerate(names):
@@ -259,14 +294,16 @@ def diagnostics(table: pd.DataFrame, key: tuple[object, ...], path: Path) -> Pat
                 ax.plot(steps, mean.to_numpy(), color=color, lw=1.5, label=f"Δτ={aux}")
                 ax.fill_between(steps, mean.to_numpy() - std, mean.to_numpy() + std,
                                 color=color, alpha=0.2, lw=0)
-        ax.set_title(name, fontsize=9)
-        ax.tick_params(labelsize=7)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("environment steps", fontsize=8)
+        ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
     handles, labels = fig.axes[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, fontsize=7, loc="upper right")
+        fig.legend(handles, labels, fontsize=9, loc="outside lower center",
+                   ncol=min(len(handles), 8))
     fig.suptitle(f"Training diagnostics — {group_label(key)} (mean ± std over seeds)",
-                 fontsize=10)
+                 fontsize=11)
     return _save(fig, path)
 
 
@@ -278,7 +315,7 @@ def robustness(rows: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path:
         key: the group (env, Δ, p, algo, budget).
         path: PNG to write.
     """
-    fig = Figure(figsize=(7.0, 4.0))
+    fig = Figure(figsize=(WIDTH, 4.2))
     ax = fig.add_subplot()
     rows = rows.sort_values("aux_delay", na_position="first")
     labels = ["—" if pd.isna(a) else f"Δτ={int(a)}" for a in rows["aux_delay"]]
@@ -290,7 +327,8 @@ def robustness(rows: pd.DataFrame, key: tuple[object, ...], path: Path) -> Path:
     ax.set_xticks(x, labels)
     scale = str(rows["scale"].iloc[0]) if len(rows) else "raw"
     ax.set_ylabel("normalized score" if scale == "normalized" else "final return")
-    ax.set_title(f"Robustness to random delays — {group_label(key)}\nmean ± std over seeds")
+    ax.set_title(f"Robustness to random delays — {group_label(key)}\nmean ± std over seeds",
+                 fontsize=11)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
     return _save(fig, path)

@@ -181,7 +181,7 @@ def spec_from_identity(name: str, identity: Mapping[str, Any]) -> Any:
     ``identity`` is ``SweepSpec.identity()`` (every field that decides results); the fields
     it leaves out (where trials run, how often Tune checkpoints) take their defaults.
     """
-    from adrl.sweep.race import RaceSettings
+    from adrl.sweep.decide.race import RaceSettings
     from adrl.sweep.spec import Budget, Group, SearchParam, SweepSpec
 
     d = dict(identity)
@@ -203,11 +203,11 @@ def gather(sweep_dir: Path) -> Facts:
     import io
 
     from adrl.results import ResultsError, eval_steps, read_table, results_path
-    from adrl.sweep import lock, store, wal
+    from adrl.sweep.store import layout, lock, log
 
     sweep_dir = Path(sweep_dir)
     facts = Facts(str(sweep_dir))
-    spec_file = sweep_dir / store.SPEC_FILE
+    spec_file = sweep_dir / layout.SPEC_FILE
     try:
         meta = json.loads(spec_file.read_text())
         spec = spec_from_identity(str(meta.get("name") or sweep_dir.name), meta["identity"])
@@ -231,16 +231,16 @@ def gather(sweep_dir: Path) -> Facts:
             facts.table_error = ("lacks required columns" if "lacks required" in str(err)
                                  else "not a readable Parquet file")
         else:
-            from adrl.sweep.monitor import _row_group
+            from adrl.sweep.run.monitor import _row_group
 
             facts.table_rows = len(table)
             for row in table.to_dict("records"):
                 table_rows[(_row_group(row), str(row["tune_trial_id"]), int(row["seed"]),
                             int(row["step"]))] = {str(k): v for k, v in row.items()}
-    log = wal.read_log(sweep_dir)
-    compacted = wal.compact_log(log)
-    facts.log_files, facts.log_rows = len(log.files), len(compacted.rows)
-    facts.torn = [f"{p.relative_to(sweep_dir).as_posix()}:{n}" for p, n in log.torn]
+    logged = log.read_log(sweep_dir)
+    compacted = log.compact_log(logged)
+    facts.log_files, facts.log_rows = len(logged.files), len(compacted.rows)
+    facts.torn = [f"{p.relative_to(sweep_dir).as_posix()}:{n}" for p, n in logged.torn]
     log_rows = {k: e for k, (_, e) in compacted.rows.items()}
     if facts.table == "ok":
         only_log, only_table, stale, differ = compare_rows(table_rows, log_rows,
@@ -248,11 +248,11 @@ def gather(sweep_dir: Path) -> Facts:
         facts.only_in_log, facts.only_in_table, facts.stale_in_table = only_log, only_table, stale
         facts.differ = [f"{k[0]} {k[1]} seed {k[2]} step {k[3]}" for k in differ]
 
-    from adrl.sweep import answers as race_files
-    from adrl.sweep import rounds
-    from adrl.sweep.monitor import SweepMonitor
-    from adrl.sweep.race import run_race
-    from adrl.sweep.schedule import segments
+    from adrl.sweep.cost.schedule import segments
+    from adrl.sweep.decide.race import run_race
+    from adrl.sweep.run import rounds
+    from adrl.sweep.run.monitor import SweepMonitor
+    from adrl.sweep.store import answers as race_files
 
     facts.journal_torn = race_files.journal_torn(sweep_dir)
     try:
@@ -263,12 +263,12 @@ def gather(sweep_dir: Path) -> Facts:
                            readonly=True)
     steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
     for group in spec.groups:
-        done = (store.tune_root(sweep_dir) / group.key / store.DONE_MARK).exists()
+        done = (layout.tune_root(sweep_dir) / group.key / layout.DONE_MARK).exists()
         g = GroupFacts(group.key, race=spec.race is not None, done=done)
         facts.groups.append(g)
         if spec.race is None:
             continue
-        failed = frozenset(store.read_failed(store.race_root(sweep_dir) / group.key))
+        failed = frozenset(layout.read_failed(layout.race_root(sweep_dir) / group.key))
         settings = spec.race_for(group)
         res = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
                        failed)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from adrl.errors import ConfigError
-from adrl.sweep.spec import SweepSpec, load_spec, parse_aux_delays
+from adrl.sweep.spec import SweepSpec, driver_sys_path, load_spec, parse_aux_delays
 
 # The shipped specs are package data, so a wheel install has them too. They are copies of the
 # top-level sweeps/*.yaml (the files to read and edit; `make sync-data` copies them here and
@@ -134,8 +134,6 @@ def default_sweep_dir(spec: SweepSpec, args: argparse.Namespace) -> Path:
 def resolve(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
     """Spec (with overrides and ``--set`` hyper-parameters) and sweep directory."""
     if getattr(args, "py_modules", None):  # the env named below may live there
-        from adrl.sweep.cluster import driver_sys_path
-
         driver_sys_path([str(Path(p).resolve()) for p in _split(args.py_modules) or []])
     path = find_spec_file(args.spec, args.env)
     overrides = overrides_from(args)
@@ -212,7 +210,7 @@ def _set_per_algo(spec: SweepSpec, items: list[str]) -> dict[str, dict[str, Any]
 
 def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     """Run ``adrl sweep``; returns (exit code, sweep dir when it finished)."""
-    from adrl.sweep.plan import make_plan
+    from adrl.sweep.cost.plan import make_plan
 
     if getattr(args, "check", None):
         from adrl.sweep.check import run_check
@@ -225,16 +223,16 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     if args.plan_only:
         plan = make_plan(spec, args.workers or _cpus(), probe=not args.no_probe)
         print(plan.describe(spec))
-        from adrl.sweep.schedule import plan_lines
+        from adrl.sweep.cost.schedule import plan_lines
 
         print("\n".join(plan_lines(spec, plan.workers, dict(plan.rates) or None)))
         print(f"[sweep] would write to {sweep_dir}")
         return 0, None
-    from adrl.sweep.lock import check_free
+    from adrl.sweep.store.lock import check_free
 
     check_free(sweep_dir)  # a second sweep is refused before Ray & co. are even imported
-    from adrl.sweep import stop
-    from adrl.sweep.runner import (
+    from adrl.sweep.run import stop
+    from adrl.sweep.run.runner import (
         SweepFailed,
         SweepInterrupted,
         SweepPreflightError,

@@ -28,13 +28,13 @@ budget profile, optional hyper-parameters to search, the sampler and the pruner:
     score: {window: 2}        # a seed's score: mean of its last `window` evaluations
                               # (default: those in the last 10 % of the budget, >= 1)
     pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 0.0,
-             seeds_min: 3, seeds_step: 2}    # race (default; see adrl.sweep.race) | peer
+             seeds_min: 3, seeds_step: 2}    # race (default; see adrl.sweep.decide.race) | peer
                               # | median | percentile | successive-halving | hyperband
                               # | threshold | asha | none (all but race and none depend on
                               # timing: which peers happened to report first)
     retries: 2                # re-runs of a crashed / diverged trial before it is FAILED
     confirm_seeds: 0          # after the race: Δτ_best and Δτ=0 on this many fresh seeds
-                              # (the winner's curse, measured; adrl.sweep.confirm)
+                              # (the winner's curse, measured; adrl.sweep.decide.confirm)
 
 Several algorithms (a method-comparison table, e.g. ``sweeps/mujoco-table1.yaml``) replace
 ``algo`` with ``algos``; each gets its own groups::
@@ -57,6 +57,7 @@ import dataclasses
 import json
 import math
 import re
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,7 +67,8 @@ from adrl.errors import ConfigError, int_at_least
 
 PROFILES = ("smoke", "quick", "paper")
 SAMPLERS = ("auto", "grid", "tpe", "random")
-# Pruner names come from the registry (adrl.sweep.pruners): adding one touches that module only.
+# Pruner names come from the registry (adrl.sweep.decide.pruners): adding one touches that
+# module only.
 SEARCH_TYPES = ("uniform", "loguniform", "int", "choice")
 
 # Budget defaults per profile; a spec's `profiles:` section overrides any of these keys.
@@ -165,7 +167,7 @@ class SweepSpec:
         confirm_seeds: with the race, fresh seeds (:attr:`confirm_seed_ids`) on which each
             group's answer and its reference are re-trained after the race (0: none).
         py_modules: the user's code shipped to every Ray worker (absolute paths of ``.py``
-            files, package directories or wheels; :mod:`adrl.sweep.cluster`); on the driver
+            files, package directories or wheels; :mod:`adrl.sweep.run.cluster`); on the driver
             their directories are on ``sys.path``. Not part of the identity: the env's code
             enters it through its fingerprint.
         references: the spec's score-scale references per env (``{env: {random: R,
@@ -190,7 +192,7 @@ class SweepSpec:
     behavior: str | None = None
     checkpoint_every: int = 1
     score_window: int | None = None
-    race: Any = None  # adrl.sweep.race.RaceSettings
+    race: Any = None  # adrl.sweep.decide.race.RaceSettings
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     train_delay: str = "constant"
     eval_delay: str = "constant"
@@ -388,8 +390,6 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
             raise ConfigError(f"spec key {key!r} is missing")
     py_modules = _py_modules(data.get("py_modules"))
     if py_modules:  # the envs below are checked on the driver: it imports them from there
-        from adrl.sweep.cluster import driver_sys_path
-
         driver_sys_path(py_modules)
 
     algos = _algos(data)
@@ -467,7 +467,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     if not isinstance(pruner_cfg, Mapping) or "type" not in pruner_cfg:
         raise ConfigError("spec key 'pruner' must be a name or a mapping with 'type'")
     pruner = str(pruner_cfg["type"])
-    from adrl.sweep.pruners import entry
+    from adrl.sweep.decide.pruners import entry
 
     entry(pruner)  # an unknown name fails here, listing the registered ones
     pruner_args = {k: v for k, v in pruner_cfg.items() if k != "type"}
@@ -480,7 +480,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         window = _int("score.window", window, 1)
     race = None
     if pruner == "race":
-        from adrl.sweep.race import parse_race
+        from adrl.sweep.decide.race import parse_race
 
         if search:
             raise ConfigError("spec key 'pruner.type': the race compares the Δτ grid; with "
@@ -520,11 +520,11 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
         raise ConfigError(f"spec key 'confirm_seeds'={spec.confirm_seeds} confirms a race's "
                           f"answer: it needs pruner: race (this spec's pruner is {pruner})")
     check_trials(spec)
-    from adrl.sweep.pruners import make_pruner
+    from adrl.sweep.decide.pruners import make_pruner
 
     if race is not None:
         from adrl.results import eval_steps
-        from adrl.sweep.race import rung_steps
+        from adrl.sweep.decide.race import rung_steps
 
         rung_steps(race, eval_steps(budget.total_steps, budget.eval_interval))  # fail here
         if isinstance(pruner_args.get("epsilon"), str):  # an explicit share needs a scale
@@ -920,3 +920,17 @@ def _py_modules(value: Any) -> tuple[str, ...]:
         if str(path) not in out:
             out.append(str(path))
     return tuple(out)
+
+
+def driver_sys_path(py_modules: Sequence[str]) -> None:
+    """Put the directories of ``py_modules`` first on the driver's ``sys.path`` (a wheel
+    itself), so the driver imports what the workers get from the runtime env."""
+    for entry in reversed([_import_root(p) for p in py_modules]):
+        if entry in sys.path:
+            sys.path.remove(entry)
+        sys.path.insert(0, entry)
+
+
+def _import_root(path: str) -> str:
+    p = Path(path)
+    return str(p) if p.suffix == ".whl" else str(p.parent)

@@ -31,7 +31,7 @@ def _expert_returns(trial) -> list[float]:
     """Per seed, the frozen expert's mean return acting with its mode on the true state s_t
     (the undelayed task), on the trial's evaluation start states."""
     from adrl.envs import make_env
-    from adrl.trial import _EVAL_SEED_TAG, derived_seed
+    from adrl.trial.loop import _EVAL_SEED_TAG, derived_seed
 
     agent, out = trial.agent, []
     for k, seed in enumerate(trial.seeds):

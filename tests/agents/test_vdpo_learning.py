@@ -2,7 +2,7 @@
 
 One block of 3 seeds, ``ADRL_VDPO_STEPS`` env steps (default 10k), every one counted once: the
 reference SAC on s_t and π_D share them (the trial's budget). The configuration is the parity
-run's against the authors' code (docs/sac.md, "Parity with the authors' code"): VDPO's defaults
+run's against the authors' code (docs/evidence/sac-parity.md): VDPO's defaults
 but a narrower belief (E = 64; the authors' 256 costs about ten times more per step) and a
 1k-step warm-up. That run, ``adrl train --algo vdpo --env Pendulum-v1 --delay 5 --steps 10000
 --seeds 0,1,2 --set embedding_dim=64 --set learning_starts=1000 --eval-interval 2500

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from adrl.results import eval_steps
-from adrl.sweep.race import RaceSettings, run_race
+from adrl.sweep.decide.race import RaceSettings, run_race
 from tests.benchmarks import load
 
 STEPS = eval_steps(100, 10)

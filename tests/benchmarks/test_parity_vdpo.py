@@ -1,5 +1,6 @@
-"""benchmarks/parity_vdpo.py reads two sides' outputs into the parity table of docs/sac.md: the
-gap on the same start states and its 95 % interval, seeds read from several blocks' folders."""
+"""benchmarks/parity_vdpo.py reads two sides' outputs into the parity table of
+docs/evidence/sac-parity.md: the gap on the same start states and its 95 % interval, seeds read
+from several blocks' folders."""
 
 from __future__ import annotations
 

@@ -200,7 +200,7 @@ def test_checker_free_trial_env_gives_the_checked_trajectory() -> None:
 
 # ---------------------------------------------------------------------------- evaluation cap
 def test_evaluation_episodes_are_cut_at_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
-    import adrl.trial as trial_mod
+    import adrl.trial.loop as trial_mod  # Trial._episodes reads EPISODE_CAP there
     from adrl.trial import Trial
 
     config = TrialConfig(algo="random", env="myrobot:MyPoint-v0", delay=0, seed=0,

@@ -47,22 +47,51 @@ def test_all_files_written_and_page_is_self_contained(make_sweep: Callable[..., 
     for name in ("best_aux_delay", "per_aux_delay", "normalized_scores", "references"):
         for ext in ("md", "csv", "tex"):
             assert (out / "tables" / f"{name}.{ext}").stat().st_size > 0
+    # One Δ: no Δτ_best-against-Δ figure (a single point) and no heat map (a single row).
     assert sorted(p.name for p in report.plots) == [
-        "best_aux_delay_vs_delay.png", "curves_toy-stochastic_4_0.1_ad-ql_4000.png",
-        "efficiency_toy-stochastic_4_0.1_ad-ql_4000.png",
-        "heatmap_toy-stochastic_0.1_ad-ql_4000.png"]
+        "curves_toy-stochastic_4_0.1_ad-ql_4000.png",
+        "efficiency_toy-stochastic_4_0.1_ad-ql_4000.png"]
     for p in report.plots:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (out / "index.html").read_text()
     assert EXTERNAL.findall(page) == []
     # A toy is normalized by the exact solver (optimal Δ=4-delayed and random returns), so
-    # all four tables have rows.
-    assert page.count('<table class="data"') == 4 and "solver@4000" in page
-    assert page.count("data:image/png;base64,") == 4
+    # all four tables have rows (the best-Δτ table in two parts, to fit the page's width).
+    ids = re.findall(r'<table class="data" id="table-([^"]+)"', page)
+    assert ids == ["best_aux_delay", "best_aux_delay-2", "per_aux_delay", "normalized_scores",
+                   "references"] and "solver@4000" in page
+    assert page.count("data:image/png;base64,") == 2
+    assert re.search(r'<img alt="curves_[^"]*" width="\d+" height="\d+" src="data:', page)
     assert "name: synthetic" in page and "abc123" in page  # spec and commit provenance
     csv = pd.read_csv(out / "tables" / "best_aux_delay.csv")
     assert csv.loc[0, "aux_delay_best"] == 1 and csv.loc[0, "scale"] == "normalized"
     assert csv.loc[0, "reference"] == "solver@4000"
+
+
+def test_a_table_wider_than_the_page_is_shown_in_parts() -> None:
+    from adrl.report.build import TABLE_PX, _column_px, _html_tables, table_parts
+    from adrl.report.tables import Rendered
+
+    headers = ["env", "Δ", "p", "algo", "budget", "Δτ_best", "score", "tied with", "runner-up",
+               "scale", "reference", *[f"m{k}" for k in range(12)]]
+    row = ["HalfCheetah-v4", "5", "0", "ad-sac", "4000", "3", "0.25 ± 0.01",
+           ", ".join(str(k) for k in range(13)), "4 [0.21, 0.26]", "normalized", "paper@1000000",
+           *["0.243 ± 0.003 (Δτ=11)"] * 12]
+    t = Rendered("best_aux_delay", headers, headers, [row, row], pd.DataFrame())
+    parts = table_parts(t)
+    named = [[headers[j] for j in part] for part in parts]
+    assert len(parts) >= 2 and all(p[:5] == headers[:5] for p in named)  # keys in every part
+    assert sorted(j for part in parts for j in part[5:]) == list(range(5, len(headers)))
+    assert not {"runner-up", "scale", "reference"} & set(named[0])  # LATER, below
+    assert named[0][5:8] == ["Δτ_best", "score", "tied with"]
+    assert all(sum(_column_px(t, j) for j in part) <= TABLE_PX for part in parts)
+    page = _html_tables(t)
+    assert page.count("<table") == len(parts) and 'id="table-best_aux_delay-2"' in page
+    assert '<td class="wrap">0, 1, 2' in page  # a list wraps; numbers do not
+    # Narrow enough, a table stays whole and in its own order.
+    small = Rendered("best_aux_delay", headers[:8], headers[:8], [row[:8]], pd.DataFrame())
+    assert table_parts(small) == [list(range(8))]
+    assert table_parts(small, width_px=TABLE_PX / 4)[0][:5] == [0, 1, 2, 3, 4]
 
 
 def test_external_reference_check_can_fail() -> None:
@@ -91,10 +120,12 @@ def test_cli_report_ok_and_bad_input(make_sweep: Callable[..., Path], tmp_path: 
     out, err = capsys.readouterr()
     assert "3 groups with a Δτ_best" in out and "no completed Δτ=0 run" in err
     lines = {ln.split(":")[0]: ln for ln in out.splitlines()}
-    assert "Δτ_best = 3, tied with Δτ 0 (" in lines["toy-stochastic Δ=8 p=0.1 ad-ql"]
+    assert lines["toy-stochastic Δ=8 p=0.1 ad-ql"] == (
+        "toy-stochastic Δ=8 p=0.1 ad-ql: No Δτ is shown better on 4 seeds yet; Δτ = 3 scored "
+        "highest. Tested at 95 % confidence.")
     # Δτ=2 of Δ=4 lost one seed to pruning but completed four: nothing was pruned *early*.
     assert lines["toy-stochastic Δ=4 p=0.1 ad-ql"].endswith(
-        "Δτ_best = 1, every other completed candidate is shown worse")
+        ": Use Δτ = 1. Δτ = 0, 2 are worse. Tested at 95 % confidence.")
     (tmp_path / "foreign").mkdir()
     assert main(["report", str(tmp_path / "foreign")]) == 2
     assert "not a sweep directory" in capsys.readouterr().err
@@ -144,9 +175,7 @@ def test_answer_card_lists_the_evidence_and_the_table_agrees_with_the_race(
     import json
 
     sweep = make_sweep(golden_table())
-    line = ("toy-stochastic Δ=4 p=0.1 ad-ql: use Δτ=1 or 2 — not separable (highest score "
-            "Δτ=1; paired seeds in all that would close it: 1 vs 2: about 12); worse: 0 "
-            "(not decisive: 1 comparison open at 95 %; 40 % of the full grid's env steps)")
+    line = "toy-stochastic Δ=4 p=0.1 ad-ql: an older sweep's words"  # the card says it anew
     (sweep / "race.json").write_text(json.dumps({"toy-stochastic_d4_p0.1_ad-ql": {
         "line": line, "best": 1, "plausible": [1, 2], "decisive": False, "confidence": 0.95,
         "epsilon": 2.0, "spend": 0.4, "equivalent": [], "not_separable": [2], "worse": [0],
@@ -158,17 +187,20 @@ def test_answer_card_lists_the_evidence_and_the_table_agrees_with_the_race(
     report = build_report(sweep, make_plots=False)
     md = (report.out_dir / "report.md").read_text()
     answer = md[md.index("## Answer"):md.index("## Best auxiliary delay")]
-    assert "- **toy-stochastic Δ=4 p=0.1 ad-ql: use Δτ=1 or 2 (not separable)**" in answer
-    assert ("  - Δτ=2: not separable — trails Δτ=1 by 0.05 [-0.2, 0.3] on 4 paired seeds; "
-            "about 12 paired seeds in all would close it") in answer
-    assert "  - Δτ=0: worse — trails Δτ=1 by 0.4 [0.31, ∞] on 4 paired seeds" in answer
-    assert answer.index("Δτ=2: not separable") < answer.index("Δτ=0: worse")
+    assert ("- **toy-stochastic Δ=4 p=0.1 ad-ql: Use Δτ = 1. Δτ = 2 is as good as far as 4 "
+            "seeds can tell (about 12 seeds in all would decide it); Δτ = 0 is worse. Tested "
+            "at 95 % confidence; 40 % of the full grid's env steps.**") in answer
+    assert ("  - Δτ = 2: as good as far as the seeds can tell (not separable) — trails Δτ = 1 "
+            "by 0.050 [-0.200, 0.300] on 4 paired seeds; about 12 paired seeds in all would "
+            "decide it") in answer
+    assert "  - Δτ = 0: worse — trails Δτ = 1 by 0.400 [0.310, ∞] on 4 paired seeds" in answer
+    assert answer.index("Δτ = 2: as good") < answer.index("Δτ = 0: worse")
     # One interval rule: the table's tied-with and worse are the race's verdicts.
     best = report.tables["best_aux_delay"].csv.set_index(["env", "delay"])
     row = best.loc[("toy-stochastic", 4)]
     assert (row["aux_delay_best"], row["tied_with"], row["worse"]) == (1, "2", "0")
     page = (report.out_dir / "index.html").read_text()
-    assert "<li>Δτ=0: worse — trails Δτ=1 by 0.4 [0.31, ∞] on 4 paired seeds</li>" in page
+    assert "<li>Δτ = 0: worse — trails Δτ = 1 by 0.400 [0.310, ∞] on 4 paired seeds</li>" in page
 
 
 def test_the_answer_card_shows_the_confirmation_beside_the_in_race_gain() -> None:
@@ -183,7 +215,7 @@ def test_the_answer_card_shows_the_confirmation_beside_the_in_race_gain() -> Non
                        "lo": 8.0, "hi": 14.5, "in_race_gain": 14.0, "in_race_seeds": 6,
                        "shrinkage": 2.75}}
     head, lines = answer_card(ans)
-    assert head == "toy Δ=5 ad-ql: use Δτ=3"
-    assert lines[-1] == ("confirmed on 3 fresh seeds: Δτ=3 beats Δτ=0 by 11.25 [8, 14.5] "
-                         "(in the race: 14 on 6 seeds)")
+    assert head == "toy Δ=5 ad-ql: Use Δτ = 3. Δτ = 0 is worse."
+    assert lines[-1] == ("confirmed on 3 fresh seeds: Δτ = 3 beats Δτ = 0 by 11.2 [8.0, 14.5] "
+                         "(in the race: 14.0 on 6 seeds)")
     assert len(answer_card({k: v for k, v in ans.items() if k != "confirm"})[1]) == 1

@@ -20,10 +20,12 @@ def test_report_prints_one_verdict_per_group_and_writes_the_report(
     out, err = capsys.readouterr()
     lines = out.splitlines()
     # Δ=4: Δτ=1 clearly best; Δτ=2's fifth seed was pruned, but Δτ=2 has completed seeds too.
-    assert ("toy-stochastic Δ=4 p=0.1 ad-ql: Δτ_best = 1, every other completed "
-            "candidate is shown worse") in lines
+    assert ("toy-stochastic Δ=4 p=0.1 ad-ql: Use Δτ = 1. Δτ = 0, 2 are worse. Tested at 95 % "
+            "confidence.") in lines
     (d8,) = [ln for ln in lines if ln.startswith("toy-stochastic Δ=8")]
-    assert "tied with Δτ 0" in d8  # not shown worse on its paired seeds: the verdict says so
+    # Δτ = 0 is not shown worse on its paired seeds: no Δτ is shown better, and no winner.
+    assert "No Δτ is shown better on 4 seeds yet; Δτ = 3 scored highest." in d8
+    assert "Use" not in d8
     assert lines[-1].startswith(f"report written to {sweep / 'report'} (3 groups with a Δτ_best, "
                                 "0 figures, 2 problems)")
     # The Δ=6 group has no Δτ=0 run: a warning on stderr, and no verdict line.
@@ -43,8 +45,8 @@ def test_a_candidate_with_only_pruned_seeds_is_named_next_to_the_verdict(
         rows += trial_rows("toy-tradeoff", 5, 0.0, "ad-ql", 4, s, [0.1, 0.1], state="PRUNED")
     assert main(["report", str(make_sweep(pd.DataFrame(rows))), *FAST]) == 0
     (line,) = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("toy-")]
-    assert line == ("toy-tradeoff Δ=5 p=0 ad-ql: Δτ_best = 3, every other completed candidate "
-                    "is shown worse; pruned early: Δτ 4")
+    assert line == ("toy-tradeoff Δ=5 ad-ql: Use Δτ = 3. Δτ = 0 is worse. Tested at 95 % "
+                    "confidence. Pruned early (partial curves only): Δτ = 4.")
 
 
 def test_bad_input_exits_2_with_the_reason(tmp_path: Path, make_sweep, capsys) -> None:

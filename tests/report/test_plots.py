@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -110,6 +111,45 @@ def test_best_vs_delay_draws_ties_hollow(golden, figures, tmp_path):
     assert all(any(np.allclose(t, p) for p in points) for t in tied)
 
 
+def test_best_vs_delay_draws_only_series_with_two_delays(golden, figures, tmp_path):
+    _, a, _ = golden
+    plots.best_vs_delay(a, tmp_path / "b.png")
+    (ax,) = figures["b.png"].axes
+    labels = [c.get_label() for c in ax.collections if not c.get_label().startswith("_")]
+    assert not any(lb.startswith("Hopper") for lb in labels)  # one Δ: no series
+    best = a.best_aux_delay
+    hopper_only = dataclasses.replace(a, best_aux_delay=best[best["env"] == "Hopper-v4"])
+    assert plots.best_vs_delay(hopper_only, tmp_path / "none.png") is None
+    assert not (tmp_path / "none.png").exists()
+
+
+def test_no_heatmap_of_one_row(golden, tmp_path):
+    _, a, _ = golden
+    per = a.per_aux_delay
+    rows = per[(per["env"] == "Hopper-v4") & (per["n_seeds"] > 0)]
+    assert rows["delay"].nunique() == 1 and rows["aux_delay"].nunique() == 2
+    assert plots.heatmap(rows, ("Hopper-v4", 0.0, "ad-sac", BUDGET), tmp_path / "h.png") is None
+    assert not (tmp_path / "h.png").exists()
+
+
+def test_figures_are_drawn_for_the_page_at_1400px(golden, tmp_path):
+    """Two standard figures fit a row of the page at their own size (about 1,290 px wide at a
+    1,400 px window; tests/report/test_browser.py measures it), a wide one fits it alone."""
+    from PIL import Image
+
+    table, a, refs = golden
+    g = _group(table).copy()
+    for k, name in enumerate(("loss_q", "loss_pi", "alpha", "entropy", "q_mean", "updates")):
+        g[name] = g["step"] * (k + 1.0)
+    key = ("toy-stochastic", 4, 0.1, "ad-ql", BUDGET)
+    wide = plots.diagnostics(g, key, tmp_path / "d.png")
+    paths = plots.all_plots(table, a, refs, tmp_path / "plots")
+    assert wide is not None
+    widths = {p.name: Image.open(p).size[0] for p in [*paths, wide]}
+    assert 1000 <= widths.pop("d.png") <= 1280
+    assert all(400 <= w <= 635 for w in widths.values()), widths
+
+
 def test_all_plots_writes_two_figures_per_ad_group_plus_summaries(golden, tmp_path):
     table, a, refs = golden
     paths = plots.all_plots(table, a, refs, tmp_path / "plots")
@@ -118,9 +158,10 @@ def test_all_plots_writes_two_figures_per_ad_group_plus_summaries(golden, tmp_pa
         ["env", "delay", "noise", "algo", "total_steps"]).ngroups
     assert sum(n.startswith("curves_") for n in names) == ad_groups == 4
     assert sum(n.startswith("efficiency_") for n in names) == ad_groups
-    assert "best_aux_delay_vs_delay.png" in names
+    assert "best_aux_delay_vs_delay.png" in names  # toy-stochastic ad-ql has Δ = 4 and 8
+    # Hopper has one Δ: a heat map of one row would say nothing the table does not.
     assert [n for n in names if n.startswith("heatmap_")] == [
-        "heatmap_Hopper-v4_0.0_ad-sac_4000.png", "heatmap_toy-stochastic_0.1_ad-ql_4000.png"]
+        "heatmap_toy-stochastic_0.1_ad-ql_4000.png"]
     assert all(p.read_bytes()[:8] == PNG for p in paths)
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == names
 
@@ -153,7 +194,7 @@ def test_diagnostics_small_multiples_one_panel_per_diagnostic_mean_over_seeds(
 def test_robustness_bars_constant_beside_random_per_aux_delay(figures, tmp_path):
     import pandas as pd
 
-    from adrl.report.tables import ROBUSTNESS_COLUMNS
+    from adrl.report.analysis import ROBUSTNESS_COLUMNS
 
     key = ("toy-tradeoff", 5, 0.0, "ad-ql", BUDGET)
     rows = pd.DataFrame([

@@ -1,4 +1,5 @@
-"""adrl.report.tables on the golden synthetic sweep (answers worked out in conftest.py)."""
+"""adrl.report.analysis and adrl.report.tables on the golden synthetic sweep (answers worked out
+in conftest.py)."""
 
 from __future__ import annotations
 
@@ -10,12 +11,10 @@ import pandas as pd
 import pytest
 from report_synth import golden_table, ramp, trial_rows
 
+from adrl.report.analysis import Analysis, analyze, method_ranking
 from adrl.report.load import paper_references, trial_summary
 from adrl.report.tables import (
-    Analysis,
     _ranking_cell,
-    analyze,
-    method_ranking,
     render_best,
     render_normalized,
     tex_cell,
@@ -88,7 +87,7 @@ def test_normalized_scores_use_best_aux_delay_and_skip_references(golden: Analys
     wide = render_normalized(golden)
     # The paper's columns first (adrl.algos.method_order), then the others in registry order.
     assert wide.headers[-4:] == ["ad-sac", "ad-ql", "a-ql", "best"]
-    assert "0.55 ± 0.05 (Δτ=1)" in wide.rows[1]
+    assert "0.550 ± 0.050 (Δτ=1)" in wide.rows[1]
 
 
 def test_normalized_columns_follow_the_papers_order_then_the_others(golden: Analysis) -> None:
@@ -106,7 +105,7 @@ def test_normalized_columns_follow_the_papers_order_then_the_others(golden: Anal
 
 def _methods(seed_scores: dict[str, list[float]]) -> pd.DataFrame:
     """Long-table rows of methods on seeds 0, 1, …: the IQM and the per-seed scores."""
-    from adrl.report.tables import seed_scores_text
+    from adrl.report.analysis import seed_scores_text
     from adrl.results import interquartile_mean
 
     return pd.DataFrame([{"algo": a, "iqm": float(interquartile_mean(np.array(v))),
@@ -199,14 +198,15 @@ def test_renderers_markdown_and_booktabs(golden: Analysis) -> None:
     tex = to_latex(t)
     for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}"):
         assert rule in tex
-    assert r"0.55 $\pm$ 0.05" in tex and "measured@4000" in tex
+    assert r"0.550 $\pm$ 0.050" in tex and "measured@4000" in tex
     assert tex_cell("a_b & 5% ±") == r"a\_b \& 5\% $\pm$"
     assert to_markdown(type(t)("x", ["a"], ["a"], [["p|q"]], pd.DataFrame())) == \
         "| a |\n|---|\n| p\\|q |\n"
 
 
 def test_robustness_table_compares_constant_and_random_delay_scores() -> None:
-    from adrl.report.tables import analyze, render_robustness
+    from adrl.report.analysis import analyze
+    from adrl.report.tables import render_robustness
 
     rows = []
     for seed, (c, r) in enumerate([(60.0, 50.0), (70.0, 54.0)]):

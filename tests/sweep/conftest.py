@@ -20,7 +20,7 @@ def ray_local():
              logging_level=logging.ERROR)
     yield ray
     ray.shutdown()
-    from adrl.sweep.store import reap_stale_ray
+    from adrl.sweep.store.layout import reap_stale_ray
 
     reap_stale_ray(Path(temp))
 
@@ -29,7 +29,7 @@ def study_trials(sweep_dir: Path, key: str):
     """The Optuna trials of one group's study, by Tune trial id."""
     import optuna
 
-    from adrl.sweep.store import open_storage
+    from adrl.sweep.store.layout import open_storage
 
     study = optuna.load_study(study_name=key, storage=open_storage(sweep_dir))
     # A trial asked for just before a kill -9, which Tune never recorded, is closed as an
@@ -59,8 +59,8 @@ def check_race_storage_agrees_with_table(sweep_dir: Path, table: pd.DataFrame, k
     import optuna
 
     from adrl.results import group_key
-    from adrl.sweep.race import seed_blocks
-    from adrl.sweep.store import open_storage
+    from adrl.sweep.decide.race import seed_blocks
+    from adrl.sweep.store.layout import open_storage
 
     study = optuna.load_study(study_name=key, storage=open_storage(sweep_dir))
     blocks = seed_blocks(spec.race, spec.seeds)

@@ -15,7 +15,7 @@ from adrl.sweep.check import (
     exit_code,
     spec_from_identity,
 )
-from adrl.sweep.store import storage_problem
+from adrl.sweep.store.layout import storage_problem
 
 
 def _levels(facts: Facts) -> list[tuple[str, str]]:

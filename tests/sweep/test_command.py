@@ -161,7 +161,7 @@ def test_a_sweep_started_with_pruner_race_resumes_without_the_flag(tmp_path):
     """The acceptance of issue 22: ``adrl sweep --spec toy --pruner race`` and the same
     command without the flag are one design, so the directory accepts the second as a
     resume; a changed argument is still refused as a different design."""
-    from adrl.sweep.store import check_or_write_spec
+    from adrl.sweep.store.layout import check_or_write_spec
 
     out = str(tmp_path / "sweep")
     first, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "race",
@@ -179,7 +179,7 @@ def test_the_resume_check_catches_a_flag_that_drops_the_specs_arguments(tmp_path
     """A broken copy of the merge (the old ``--pruner NAME`` → ``{type: NAME}``) makes the
     acceptance above fail: the flag's run and the plain run are then different designs."""
     from adrl.sweep import spec as spec_module
-    from adrl.sweep.store import check_or_write_spec
+    from adrl.sweep.store.layout import check_or_write_spec
 
     out = tmp_path / "sweep"
     plain, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke"))

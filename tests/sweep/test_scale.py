@@ -18,7 +18,7 @@ from adrl.cli import build_parser
 from adrl.errors import ConfigError
 from adrl.results import write_table
 from adrl.sweep.command import resolve
-from adrl.sweep.plan import epsilon_lines, make_plan
+from adrl.sweep.cost.plan import epsilon_lines, make_plan
 from adrl.sweep.scale import (
     REFERENCES_FILE,
     References,

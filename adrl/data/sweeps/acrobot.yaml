@@ -26,10 +26,10 @@ profiles:
   # The paper: 1M steps, 10 seeds (cluster scale); the agent's own defaults otherwise.
   paper: {total_steps: 1000000, eval_interval: 10000, eval_episodes: 10, seeds: 10}
 sampler: {type: auto, seed: 0}
-# The race (docs/sweep.md): looks at a quarter, half and all of the budget (a seed that fails
+# The race (docs/race.md): looks at a quarter, half and all of the budget (a seed that fails
 # outright trails early: the 300k grid's clear loser drops at a quarter, spend 62 → 35 %); ε = 5
 # (return units; Acrobot returns span -500..-60). Later blocks keep 3 seeds: a 3-seed AD-DQN
-# block trains 1.70× a lone seed's env steps per CPU second (docs/sweep.md "The race, calibrated").
+# block trains 1.70× a lone seed's env steps per CPU second (docs/evidence/race-calibration.md).
 pruner: {type: race, rungs: [0.25, 0.5, 1.0], confidence: 0.95, epsilon: 5.0}
 retries: 2
 # Same run bit for bit as paper (AD-DQN's rule keeps Q(x_t)'s action), without x^τ_t (docs/sac.md).

@@ -16,12 +16,12 @@ profiles:
   quick: {total_steps: 200000, eval_interval: 10000, eval_episodes: 10, seeds: 6}
   paper: {total_steps: 1000000, eval_interval: 50000, eval_episodes: 20, seeds: 10}
 sampler: {type: auto, seed: 0}
-# The race (docs/sweep.md): looks at 50 % and the end of the first seed block, then at the end
+# The race (docs/race.md): looks at 50 % and the end of the first seed block, then at the end
 # of each later block (1 seed each: a comparison stops the moment it closes, and tabular seeds
 # cost the same alone); 95 % confidence spent over the looks (Pocock-type), Holm
 # over one look's comparisons; ε = 2 (return units, 2.5 % of the optimal 80): closer than that
-# is "as good". Calibrated on two stored 100-seed grids (benchmarks/bench_race.py, docs/sweep.md
-# "The race, calibrated"); a 75 % rung cost spend there and dropped nothing the others missed.
+# is "as good". Calibrated on two stored 100-seed grids (benchmarks/bench_race.py,
+# docs/evidence/race-calibration.md); a 75 % rung cost spend there and dropped nothing the others missed.
 pruner: {type: race, rungs: [0.5, 1.0], confidence: 0.95, epsilon: 2.0, seeds_step: 1}
 retries: 2
 # AD-QL's rule always keeps the Δ-greedy action (no bias); paper keeps the fixtures' seeds (docs/sac.md).

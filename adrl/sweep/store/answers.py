@@ -1,0 +1,205 @@
+"""A finished race's derived files: its ``race.json`` answer and its Optuna study.
+
+Both are mirrors of the results table (a race is a pure function of the table), written when a
+group's race ends and rewritten on resume whenever they no longer mirror it
+(:func:`adrl.sweep.run.runner.repair_finished`); ``adrl sweep --check`` compares them the same way.
+The Optuna journal's own repair (a record cut by a kill) lives here too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from adrl.results import answer_label, race_path
+from adrl.sweep.spec import Group, SweepSpec
+from adrl.sweep.store import layout
+
+__all__ = ["group_answer", "journal_torn", "race_answer", "race_study_mirrors", "race_trials",
+           "read_answers", "repair_journal", "study_attrs", "write_answer", "write_race_study"]
+
+
+def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
+    """The JSON-able answer of a finished race (what ``race.json`` holds per group)."""
+    from adrl.sweep.decide.race import answer_line, answer_record
+
+    label = answer_label(group.env, group.delay, group.noise, group.algo)
+    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
+            **answer_record(res, settings), "line": answer_line(label, res, settings)}
+
+
+def group_answer(spec: SweepSpec, group: Group, res: Any, curves: Any) -> dict[str, Any] | None:
+    """A finished group's whole answer: the race's, plus its confirmation on fresh seeds when
+    the spec asks for one (``confirm``); None while confirmation rows are still missing."""
+    from adrl.results import eval_steps
+    from adrl.sweep.decide.confirm import confirm_summary, confirm_work
+
+    settings = spec.race_for(group)
+    answer = race_answer(group, res, settings)
+    fresh = spec.confirm_seed_ids
+    if not fresh:
+        return answer
+    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+    if confirm_work(res, fresh, settings.seeds_min, steps, curves):
+        return None
+    answer["confirm"] = confirm_summary(res, settings, fresh, steps, curves,
+                                        answer.get("evidence", {}))
+    return answer
+
+
+def read_answers(sweep_dir: Path) -> dict[str, dict[str, Any]]:
+    path = race_path(sweep_dir)
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any],
+                 base: dict[str, dict[str, Any]] | None = None) -> None:
+    """Merge one group's answer into ``race.json`` (atomically); ``base``: the answers to
+    merge into instead of the file's (when the file is damaged)."""
+    answers = dict(base) if base is not None else read_answers(sweep_dir)
+    answers[key] = answer
+    path = race_path(sweep_dir)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(answers, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def study_attrs(spec: SweepSpec, group: Group) -> dict[str, Any]:
+    """What a group's Optuna study carries as user attrs (optuna-dashboard shows them)."""
+    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
+            "total_steps": spec.budget.total_steps, "profile": spec.budget.profile,
+            "pruner": spec.pruner, "sweep": spec.name,
+            "env_kwargs": dict(spec.env_kwargs)}
+
+
+def write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
+                      spec: SweepSpec) -> None:
+    """Mirror the finished race into the group's Optuna study (public API only).
+
+    One Optuna trial per (candidate, seed block): its intermediate values are the block's
+    seed means per step; COMPLETE when the block ran the whole budget, PRUNED when the race
+    stopped it earlier, FAIL for a failed candidate. Written once, from the table, when the
+    race ends (a re-run rewrites it), so the study never disagrees with the table.
+    """
+    import optuna
+    from optuna.distributions import BaseDistribution, CategoricalDistribution
+    from optuna.trial import TrialState, create_trial
+
+    storage = layout.open_storage(sweep_dir)
+    with contextlib.suppress(KeyError):
+        optuna.delete_study(study_name=group.key, storage=storage)
+    study = optuna.create_study(study_name=group.key, storage=storage, direction="maximize")
+    for k, v in study_attrs(spec, group).items():
+        study.set_user_attr(k, v)
+    dist: dict[str, BaseDistribution] = {
+        "aux_delay": CategoricalDistribution(list(group.aux_delays))}
+    for t in race_trials(group, table, res, spec):
+        state = {"COMPLETE": TrialState.COMPLETE, "PRUNED": TrialState.PRUNED,
+                 "FAIL": TrialState.FAIL}[t["state"]]
+        study.add_trial(create_trial(
+            params={"aux_delay": t["aux"]}, distributions=dist, value=t["value"], state=state,
+            intermediate_values=t["intermediate"],
+            user_attrs=t["attrs"]))
+
+
+def race_trials(group: Group, table: pd.DataFrame, res: Any,
+                 spec: SweepSpec) -> list[dict[str, Any]]:
+    """The Optuna trials mirroring a finished race: one per (candidate, seed block) with
+    rows; COMPLETE when the block ran the whole budget, PRUNED when the race stopped it
+    earlier, FAIL for a failed candidate."""
+    from adrl.sweep.decide.race import seed_blocks
+
+    rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
+                 & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
+    total = int(rows["total_steps"].max()) if not rows.empty else 0
+    out = []
+    for aux in group.aux_delays:
+        tid = layout.candidate_id(aux)
+        for b, block in enumerate(seed_blocks(spec.race, spec.seeds)):
+            part = rows[(rows["tune_trial_id"] == tid) & rows["seed"].isin(block)]
+            if part.empty:
+                continue
+            means = part.groupby("step")["return_mean"].mean()
+            states = set(part["trial_state"])
+            attrs = {"tune_trial_id": tid, "block": b, "seeds": list(block),
+                     "plausible": aux in res.plausible}
+            value: float | None
+            if "FAILED" in states:
+                state, value = "FAIL", None
+            elif int(part["step"].max()) >= total and "PRUNED" not in states:
+                state, value = "COMPLETE", float(means.iloc[-1])
+            else:
+                state, value = "PRUNED", None
+            out.append({"aux": aux, "state": state, "value": value, "attrs": attrs,
+                        "intermediate": {int(k): float(v)  # type: ignore[call-overload]
+                                         for k, v in means.items()}})
+    return out
+
+
+def race_study_mirrors(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
+                       spec: SweepSpec) -> bool:
+    """Whether a finished race's Optuna study holds exactly the trials the table implies."""
+    import optuna
+
+    try:
+        study = optuna.load_study(study_name=group.key, storage=layout.open_storage(sweep_dir))
+    except KeyError:
+        return False
+
+    def key(aux: Any, state: str, value: Any, attrs: dict[str, Any],
+            inter: dict[int, float]) -> str:
+        return json.dumps([aux, state, value, attrs, sorted(inter.items())], sort_keys=True,
+                          default=str)
+
+    want = sorted(key(t["aux"], t["state"], t["value"], t["attrs"], t["intermediate"])
+                  for t in race_trials(group, table, res, spec))
+    have = sorted(key(t.params.get("aux_delay"), t.state.name, t.value, dict(t.user_attrs),
+                      {int(k): float(v) for k, v in t.intermediate_values.items()})
+                  for t in study.get_trials(deepcopy=False))
+    return want == have
+
+
+def journal_torn(sweep_dir: Path) -> bool:
+    """Whether the Optuna journal ends in an incomplete or unreadable record."""
+    path = layout.journal_path(sweep_dir)
+    if not path.exists() or path.stat().st_size == 0:
+        return False
+    return journal_prefix(path.read_bytes()) < path.stat().st_size
+
+
+def journal_prefix(data: bytes) -> int:
+    """Bytes of the longest prefix of complete, parseable journal lines."""
+    end = 0
+    for line in data.splitlines(keepends=True):
+        if not line.endswith(b"\n"):
+            break
+        try:
+            json.loads(line)
+        except ValueError:
+            break
+        end += len(line)
+    return end
+
+
+def repair_journal(sweep_dir: Path) -> int:
+    """Cut the journal after its last complete record (Optuna skips a cut last line, but the
+    next append would be glued to it); the damaged file is kept as ``.damaged``.
+
+    Returns:
+        How many complete lines were kept.
+    """
+    import shutil
+
+    path = layout.journal_path(sweep_dir)
+    data = path.read_bytes()
+    end = journal_prefix(data)
+    shutil.copyfile(path, path.with_name(path.name + ".damaged"))
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data[:end])
+    os.replace(tmp, path)
+    return data[:end].count(b"\n")
