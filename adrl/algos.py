@@ -56,7 +56,7 @@ class AlgoSpec:
             module builds one learner per seed (``build(config, spaces)``; the tabular family),
             which the trial runs side by side (:class:`adrl.agents.per_seed.PerSeed`) and a
             race trains as one segment per seed
-            (:func:`adrl.sweep.cost.schedule.per_seed_segments`).
+            (:func:`adrl.sweep.cost.model.per_seed_segments`).
         options: what makes this entry a variant of its module: values of the module's
             ``Options`` fields (checked when a config is built, naming the field); the
             module's defaults where empty. Not hyper-parameters: ``--set`` cannot reach them.

@@ -13,8 +13,8 @@ The pieces, bottom to top:
 - :func:`spent` and :func:`sequential_levels`: how a race's error budget α is spread over its
   looks, by a Lan–DeMets spending function of the information fraction t (seeds seen / seeds
   at most, times the budget fraction for a mid-budget rung). ``pocock`` (the race's default,
-  ``adrl.sweep.decide.race.RaceSettings.spending``) spends α · ln(1 + (e − 1) t): early looks get
-  enough α to drop clear losers before they cost seeds. ``obf`` (O'Brien–Fleming type)
+  ``adrl.sweep.decide.settings.RaceSettings.spending``) spends α · ln(1 + (e − 1) t): early
+  looks get enough α to drop clear losers before they cost seeds. ``obf`` (O'Brien–Fleming type)
   spends 2 − 2Φ(z_{1−α/2} / √t): little at early looks, most at the last. The looks at the
   full budget see nested seed sets of the same statistic, so their boundaries are computed
   jointly (:func:`group_sequential_bounds`, the recursive numerical integration of Armitage,

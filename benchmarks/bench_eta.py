@@ -1,6 +1,6 @@
 """The plan's ETA against measured runs, one per algorithm family (issue 23, "Honest ETAs").
 
-For each case: the plan's probe (:func:`adrl.sweep.cost.plan.probe_costs`) times the unit costs of
+For each case: the plan's probe (:func:`adrl.sweep.cost.probe.probe_costs`) times the unit costs of
 the spec's first candidate; the ETA model predicts the seconds of env steps 1 … S of one seed
 block (its units of work up to S, :func:`adrl.work.trial_work`, evaluation included); then the
 same block really trains S steps with the spec's evaluation schedule, timed. S covers ≥ 10 %
@@ -8,7 +8,7 @@ of the budget and at least one DAgger fit / KL phase / a few evaluations where t
 has them. Target: predicted / measured within [0.75, 1.25] for every case. The old ETA
 (``S`` steps at the probe's learning-step rate alone) is printed next to it.
 
-Times are process CPU seconds, the probe's unit (:func:`~adrl.sweep.cost.plan.probe_costs`: a
+Times are process CPU seconds, the probe's unit (:func:`~adrl.sweep.cost.probe.probe_costs`: a
 trial owns a core, so its CPU seconds are its wall seconds there); the run's wall seconds and
 the 1-minute load average are printed too: on this shared machine wall time also measures the
 other tenants, and CPU time drifts with them as well (±30 % between 1000-step stretches of
@@ -87,7 +87,8 @@ def _hms(seconds: float) -> str:
 
 def check(case: Case) -> bool:
     """Probe, predict S steps, run S steps; print the figures; whether the ratio is met."""
-    from adrl.sweep.cost.plan import probe_block, probe_costs, sweep_seconds
+    from adrl.sweep.cost.plan import sweep_seconds
+    from adrl.sweep.cost.probe import probe_block, probe_costs
     from adrl.sweep.spec import parse_spec
     from adrl.trial import Trial
     from adrl.work import LEARN, trial_work, work_seconds

@@ -192,7 +192,8 @@ def seed_sets(pool: Sequence[int], seeds_max: int, n_sets: int, rng_seed: int
 def calibrate(settings, curves, steps: Sequence[int], sets: Sequence[Sequence[int]],
               optimal: frozenset[int] = OPTIMAL) -> Calibration:
     """Race every seed set (``run_race`` on stored curves) and count what it decided."""
-    from adrl.sweep.decide.race import run_race, score_window
+    from adrl.sweep.decide.race import run_race
+    from adrl.sweep.decide.settings import score_window
 
     cands = sorted(curves)
     window = score_window(settings, steps)
@@ -299,7 +300,7 @@ FIXTURES = (
 
 def spec_race(fixture: Fixture, seeds_max: int):
     """The fixture's spec's race settings at ``seeds_max`` seeds, and its quick seed count."""
-    from adrl.sweep.decide.race import parse_race
+    from adrl.sweep.decide.settings import parse_race
     from adrl.sweep.spec import load_spec
 
     spec = load_spec(fixture.spec, fixture.overrides)
@@ -360,7 +361,7 @@ def block_gain(blocks: tuple | str, k: int) -> float:
 def cpu_spend(settings, res, seeds: Sequence[int], total: int, blocks: tuple | str) -> float:
     """CPU of the race's blocks against the full grid's (every candidate one block of all
     ``seeds_max`` seeds), each env step of a k-seed block costing 1 / block_gain(k)."""
-    from adrl.sweep.decide.race import seed_blocks
+    from adrl.sweep.decide.settings import seed_blocks
 
     cut = seed_blocks(settings, seeds)
     cost = sum(at * len(cut[b]) / block_gain(blocks, len(cut[b]))
@@ -404,7 +405,7 @@ def _fig_row(label: str, smax: int, kind: str, f: Figures) -> str:
 def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
     """Print today's race and the shipped one on one fixture; whether the targets hold
     (None: the fixture is not stored)."""
-    from adrl.sweep.decide.race import score_window
+    from adrl.sweep.decide.settings import score_window
 
     path = HERE / "fixtures" / fixture.file
     if not path.exists():

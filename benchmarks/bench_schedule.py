@@ -1,10 +1,10 @@
 """Keeping a cluster busy, simulated: the retired round barrier against per-group + longest
 first (what the runner does).
 
-:func:`adrl.sweep.cost.schedule.simulate` replays the race's real decisions (``run_race`` round by
+:func:`adrl.sweep.cost.simulator.simulate` replays the race's real decisions (``run_race`` round by
 round) on synthetic curves (``synthetic(0)``) for the paper profile of
 ``sweeps/mujoco-stochastic.yaml`` and ``sweeps/mujoco-table1.yaml`` at 8, 64 and 256 workers,
-with the reference rates of :func:`adrl.sweep.cost.schedule.reference_rate`
+with the reference rates of :func:`adrl.sweep.cost.model.reference_rate`
 (docs/evidence/cluster-simulation.md), and prints the docs' table: makespan, utilization,
 critical path and the lower bound max(critical path, work / workers), both schedulers.
 
@@ -45,7 +45,8 @@ def _h(seconds: float) -> str:
 
 
 def rows(label: str, spec, workers=WORKERS) -> list[tuple[str, int, object, object]]:
-    from adrl.sweep.cost.schedule import model_rates, simulate
+    from adrl.sweep.cost.model import model_rates
+    from adrl.sweep.cost.simulator import simulate
 
     rates = model_rates(spec)
     return [(label, w, simulate(spec, rates, w, "barrier"), simulate(spec, rates, w, "per-group"))
@@ -74,7 +75,7 @@ def totals(all_rows) -> str:
 
 
 def rates_table() -> str:
-    from adrl.sweep.cost.schedule import model_rates
+    from adrl.sweep.cost.model import model_rates
 
     stoch, t1 = load("mujoco-stochastic"), load("mujoco-table1")
     r1, r2 = model_rates(stoch), model_rates(t1)
@@ -128,7 +129,8 @@ def explore() -> None:
     print(table(all_rows))
     print(totals(all_rows))
     # How much the figures owe to one draw of synthetic curves: seeds 0-4 at 64 workers.
-    from adrl.sweep.cost.schedule import model_rates, simulate, synthetic
+    from adrl.sweep.cost.model import model_rates
+    from adrl.sweep.cost.simulator import simulate, synthetic
 
     for name in SPECS[:1]:
         spec = load(name)

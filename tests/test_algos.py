@@ -39,7 +39,7 @@ def test_batched_says_how_the_module_builds_and_how_a_race_segments_it():
     # device, a per-seed one's only (config, spaces).
     import inspect
 
-    from adrl.sweep.cost.schedule import per_seed_segments
+    from adrl.sweep.cost.model import per_seed_segments
 
     assert {n for n, s in ALGOS.items() if not s.batched} == {"ad-ql", "a-ql"}
     for name, spec in ALGOS.items():

@@ -248,9 +248,9 @@ def bad_commands(text: str) -> list[str]:
 
 # ----------------------------------------------------------------------------- spec keys
 def _spec_keys() -> set[str]:
-    from adrl.sweep.spec import _TOP_KEYS
+    from adrl.sweep.spec.keys import TOP_KEYS
 
-    return set(_TOP_KEYS)
+    return set(TOP_KEYS)
 
 
 def bad_spec_keys(text: str) -> list[str]:

@@ -181,7 +181,7 @@ def spec_from_identity(name: str, identity: Mapping[str, Any]) -> Any:
     ``identity`` is ``SweepSpec.identity()`` (every field that decides results); the fields
     it leaves out (where trials run, how often Tune checkpoints) take their defaults.
     """
-    from adrl.sweep.decide.race import RaceSettings
+    from adrl.sweep.decide.settings import RaceSettings
     from adrl.sweep.spec import Budget, Group, SearchParam, SweepSpec
 
     d = dict(identity)
@@ -202,7 +202,7 @@ def gather(sweep_dir: Path) -> Facts:
     """Read a sweep directory as a resume would, writing nothing."""
     import io
 
-    from adrl.results import ResultsError, eval_steps, read_table, results_path
+    from adrl.results import ResultsError, read_table, results_path
     from adrl.sweep.store import layout, lock, log
 
     sweep_dir = Path(sweep_dir)
@@ -248,7 +248,7 @@ def gather(sweep_dir: Path) -> Facts:
         facts.only_in_log, facts.only_in_table, facts.stale_in_table = only_log, only_table, stale
         facts.differ = [f"{k[0]} {k[1]} seed {k[2]} step {k[3]}" for k in differ]
 
-    from adrl.sweep.cost.schedule import segments
+    from adrl.sweep.cost.model import segments
     from adrl.sweep.decide.race import run_race
     from adrl.sweep.run import rounds
     from adrl.sweep.run.monitor import SweepMonitor
@@ -259,9 +259,11 @@ def gather(sweep_dir: Path) -> Facts:
         answers = race_files.read_answers(sweep_dir)
     except ValueError:
         answers, facts.answers = {}, "damaged"
-    monitor = SweepMonitor(spec, sweep_dir, None, io.StringIO(), 1e9,  # type: ignore[arg-type]
+    from adrl.sweep.spec import resolve_sweep
+
+    resolved = resolve_sweep(spec)
+    monitor = SweepMonitor(resolved, sweep_dir, None, io.StringIO(), 1e9,  # type: ignore[arg-type]
                            readonly=True)
-    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
     for group in spec.groups:
         done = (layout.tune_root(sweep_dir) / group.key / layout.DONE_MARK).exists()
         g = GroupFacts(group.key, race=spec.race is not None, done=done)
@@ -269,16 +271,18 @@ def gather(sweep_dir: Path) -> Facts:
         if spec.race is None:
             continue
         failed = frozenset(layout.read_failed(layout.race_root(sweep_dir) / group.key))
-        settings = spec.race_for(group)
-        res = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
-                       failed)
+        settings = resolved[group.key].race
+        assert settings is not None  # spec.race is set
+        res = run_race(settings, group.aux_delays, spec.seeds, resolved.steps,
+                       monitor.curves(group), failed)
         g.race_finished = res.finished
         if done and res.finished:
             monitor.set_race_states(group, res, failed)
-            want = race_files.group_answer(spec, group, res, monitor.curves(group))
+            want = race_files.group_answer(resolved, group, res, monitor.curves(group))
             g.answer = ("missing" if group.key not in answers
                         else "ok" if answers[group.key] == want else "stale")
-            if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
+            if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res,
+                                                 resolved):
                 g.study = "stale"
         elif not done:
             for w in (p for pending in res.pending for p in segments(group, pending)):

@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
     if args.plan_only:
         plan = make_plan(spec, args.workers or _cpus(), probe=not args.no_probe)
         print(plan.describe(spec))
-        from adrl.sweep.cost.schedule import plan_lines
+        from adrl.sweep.cost.simulator import plan_lines
 
         print("\n".join(plan_lines(spec, plan.workers, dict(plan.rates) or None)))
         print(f"[sweep] would write to {sweep_dir}")

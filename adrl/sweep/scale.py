@@ -25,7 +25,7 @@ import functools
 import json
 import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -149,17 +149,17 @@ def measured_random(env: str, delay: int, noise: float, env_kwargs: Mapping[str,
                      action_encoding, tuple(int(s) for s in seeds), int(episodes))
 
 
-def references_table(spec: Any) -> dict[str, dict[str, Any]]:
-    """Group key → env, delay, noise and the rule's references
-    (:meth:`adrl.sweep.spec.SweepSpec.references_for`), for every group of ``spec``."""
-    return {g.key: {"env": g.env, "delay": g.delay, "noise": g.noise,
-                    **spec.references_for(g).as_json()} for g in spec.groups}
+def references_table(groups: Iterable[tuple[Any, References]]) -> dict[str, dict[str, Any]]:
+    """Group key → env, delay, noise and the rule's references, for each (group, its
+    references) pair (:meth:`adrl.sweep.spec.ResolvedSweep.references`)."""
+    return {g.key: {"env": g.env, "delay": g.delay, "noise": g.noise, **refs.as_json()}
+            for g, refs in groups}
 
 
-def write_references(sweep_dir: Path, spec: Any) -> Path:
+def write_references(sweep_dir: Path, groups: Iterable[tuple[Any, References]]) -> Path:
     """Write ``<sweep_dir>/references.json`` atomically (:func:`references_table`): what the
     race's ε was resolved from, and what the report normalizes a user's task by."""
-    out = references_table(spec)
+    out = references_table(groups)
     path = Path(sweep_dir) / REFERENCES_FILE
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")

@@ -321,7 +321,7 @@ class Trial:
     def time_evaluation(self, episodes: int) -> tuple[float, int]:
         """Process CPU seconds and ``act`` calls of ``episodes`` evaluation episodes of the
         block as it is now, its random streams put back (the plan's probe,
-        :mod:`adrl.sweep.cost.plan`, which counts CPU time: see there)."""
+        :mod:`adrl.sweep.cost.probe`, which counts CPU time: see there)."""
         t0 = time.process_time()
         self._side_episodes(self.eval_envs, episodes)
         return time.process_time() - t0, self.eval_acts

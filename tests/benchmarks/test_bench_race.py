@@ -9,7 +9,8 @@ import pandas as pd
 import pytest
 
 from adrl.results import eval_steps
-from adrl.sweep.decide.race import RaceSettings, run_race
+from adrl.sweep.decide.race import run_race
+from adrl.sweep.decide.settings import RaceSettings
 from tests.benchmarks import load
 
 STEPS = eval_steps(100, 10)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from adrl.sweep.cost.schedule import CriticalPath, Simulation
+from adrl.sweep.cost.simulator import CriticalPath, Simulation
 from tests.benchmarks import load
 
 

@@ -59,7 +59,7 @@ def check_race_storage_agrees_with_table(sweep_dir: Path, table: pd.DataFrame, k
     import optuna
 
     from adrl.results import group_key
-    from adrl.sweep.decide.race import seed_blocks
+    from adrl.sweep.decide.settings import seed_blocks
     from adrl.sweep.store.layout import open_storage
 
     study = optuna.load_study(study_name=key, storage=open_storage(sweep_dir))

@@ -178,13 +178,13 @@ def test_a_sweep_started_with_pruner_race_resumes_without_the_flag(tmp_path):
 def test_the_resume_check_catches_a_flag_that_drops_the_specs_arguments(tmp_path, monkeypatch):
     """A broken copy of the merge (the old ``--pruner NAME`` → ``{type: NAME}``) makes the
     acceptance above fail: the flag's run and the plain run are then different designs."""
-    from adrl.sweep import spec as spec_module
+    from adrl.sweep.spec import parse as spec_parse
     from adrl.sweep.store.layout import check_or_write_spec
 
     out = tmp_path / "sweep"
     plain, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke"))
     check_or_write_spec(out, plain)
-    monkeypatch.setattr(spec_module, "merge_pruner", lambda data, override: override)
+    monkeypatch.setattr(spec_parse, "merge_pruner", lambda data, override: override)
     dropped, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "race"))
     assert dropped.race.epsilon == 0.0  # the race's defaults, not toy.yaml's ε = 2
     with pytest.raises(ConfigError, match="different design"):

@@ -27,7 +27,7 @@ from adrl.sweep.scale import (
     references_table,
     write_references,
 )
-from adrl.sweep.spec import parse_spec
+from adrl.sweep.spec import parse_spec, resolve_sweep
 
 USERENVS = Path(__file__).resolve().parents[1] / "userenvs"
 POINT, CHAIN = "myrobot:MyPoint-v0", "myrobot:MyChain-v0"
@@ -190,17 +190,18 @@ def test_the_plan_prints_each_tasks_epsilon_and_its_source():
     assert f"ε {POINT} Δ=3 p=0.1: 2 % of |delay-free − random| = 0.6 (spec)" in text
     assert "ε = 0" not in text
     units = _spec(pruner={"type": "race", "epsilon": 5})
-    assert epsilon_lines(units) == [f"[sweep]   ε {POINT} Δ=3 p=0.1: 5 return units (spec)"]
+    assert epsilon_lines(resolve_sweep(units)) == [
+        f"[sweep]   ε {POINT} Δ=3 p=0.1: 5 return units (spec)"]
     bare = _spec()
-    (line,) = epsilon_lines(bare)
+    (line,) = epsilon_lines(resolve_sweep(bare))
     assert "has no delay-free reference" in line
     assert line.endswith("ε = 0: no comparison can end 'equivalent' (give pruner.epsilon in "
                          "return units or references: {random: R, delay_free: D})")
     paper = parse_spec({"name": "p", "algo": "ad-sac", "envs": ["HalfCheetah-v4"],
                         "delays": [5], "profile": "smoke", "hparams": {"learning_starts": 100}})
-    (line,) = epsilon_lines(paper)  # 2 % of 5322.74 + 304.29 = 112.5406
+    (line,) = epsilon_lines(resolve_sweep(paper))  # 2 % of 5322.74 + 304.29 = 112.5406
     assert line.endswith("2 % of |delay-free − random| = 113 (paper)")
-    assert epsilon_lines(_spec(pruner="median")) == []  # no race, no ε
+    assert epsilon_lines(resolve_sweep(_spec(pruner="median"))) == []  # no race, no ε
 
 
 # ---------------------------------------------------------------------------- the report
@@ -219,7 +220,7 @@ def _user_sweep(tmp_path: Path, spec) -> Path:
     d = tmp_path / "sweep"
     write_table(pd.DataFrame(rows), d / "results.parquet")
     if spec is not None:
-        write_references(d, spec)
+        write_references(d, resolve_sweep(spec).references())
     return d
 
 
@@ -250,7 +251,7 @@ def test_the_report_uses_a_measured_random_end_as_stored(tmp_path):
     from adrl.report.build import analyze_sweep
 
     spec = _spec(references={"delay_free": -10})
-    table = references_table(spec)
+    table = references_table(resolve_sweep(spec).references())
     rand = table[spec.groups[0].key]["random"]
     assert table[spec.groups[0].key]["random_source"] == "measured"
     d = _user_sweep(tmp_path, spec)

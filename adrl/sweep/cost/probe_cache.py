@@ -1,4 +1,4 @@
-"""The probe cache: the plan's probe costs (:mod:`adrl.sweep.cost.plan`) kept between plans, per
+"""The probe cache: the plan's probe costs (:mod:`adrl.sweep.cost.probe`) kept between plans, per
 (algo, env, Δ, block size, machine) and a digest of the rest of the probed trial, so that a
 second ``--plan-only`` reuses them instead of probing again. The file lives in the user's cache
 directory, never in the repository or a sweep directory; it holds measurements only (a result

@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from adrl.compare import paired_bounds
-from adrl.sweep.decide.race import Curves, RaceResult, RaceSettings, Segment, score_window
+from adrl.sweep.decide.race import Curves, RaceResult, Segment
+from adrl.sweep.decide.settings import RaceSettings, score_window
 
 __all__ = ["CONFIRM_BLOCK0", "confirm_pair", "confirm_summary", "confirm_work"]
 

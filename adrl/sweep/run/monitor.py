@@ -39,7 +39,7 @@ from adrl.results import (
 from adrl.sweep.cost.plan import Plan
 from adrl.sweep.run.optuna_pruning import STEP
 from adrl.sweep.run.trainable import candidate_params
-from adrl.sweep.spec import Group, SweepSpec
+from adrl.sweep.spec import Group, ResolvedSweep
 from adrl.sweep.store import layout, log
 from adrl.sweep.store.layout import candidate_id
 
@@ -71,13 +71,18 @@ _ACTIVE: dict[str, SweepMonitor] = {}
 
 
 class SweepMonitor:
-    """Driver-side sink for every Tune result: table rows, trial states, progress lines."""
+    """Driver-side sink for every Tune result: table rows, trial states, progress lines.
 
-    def __init__(self, spec: SweepSpec, sweep_dir: Path, plan: Plan, stream: TextIO,
+    It reads each group's facts (trial configs, seed blocks) from ``resolved`` and the spec's
+    plain fields (name, budget, seeds, env arguments) from ``resolved.spec``.
+    """
+
+    def __init__(self, resolved: ResolvedSweep, sweep_dir: Path, plan: Plan, stream: TextIO,
                  every_s: float, readonly: bool = False):
         from adrl.provenance import git_commit, package_versions
 
-        self.spec, self.sweep_dir, self.plan, self.stream = spec, sweep_dir, plan, stream
+        self.resolved, self.spec = resolved, resolved.spec
+        self.sweep_dir, self.plan, self.stream = sweep_dir, plan, stream
         self.every_s = every_s
         self.version = package_versions().get("adrl") or ""
         self.commit = git_commit() or ""
@@ -85,7 +90,7 @@ class SweepMonitor:
         self.states: dict[tuple[str, str], str] = {}  # (group key, tune_trial_id) → state
         self.trial_stats: dict[str, dict[str, float]] = {}
         self._hparams: dict[tuple[str, str], str] = {}  # per (group, candidate): JSON
-        self._groups = {g.key: g for g in spec.groups}
+        self._groups = {g.key: g.group for g in resolved.groups}
         self.group: Group | None = None
         self._last_write = self._last_print = 0.0
         self._t0 = time.perf_counter()
@@ -199,7 +204,7 @@ class SweepMonitor:
         if "record" in result:
             # A race segment: logged (and fsynced) by the trainable before it reported.
             record = json.loads(result["record"])
-            self.group = self.spec.group(str(record["group"]))
+            self.group = self._groups[str(record["group"])]
         elif "seeds" in result and self.group is not None:
             # A trial of an Optuna-pruned group: logged here, before the table is written.
             aux, extra = candidate_params(trial.config)
@@ -242,9 +247,9 @@ class SweepMonitor:
         """One table row: a seed's entry of a log record, in its group's context."""
         gk, tid, step = group.key, str(record["candidate"]), int(record["step"])
         aux = record.get("aux_delay")
-        if (gk, tid) not in self._hparams:  # resolving a TrialConfig builds env spaces: once
-            self._hparams[(gk, tid)] = json.dumps(dataclasses.asdict(self.spec.trial_config(
-                group, aux, self.spec.seeds[0], dict(record.get("extra") or {})).hparams),
+        if (gk, tid) not in self._hparams:  # a searched trial's config is built once
+            self._hparams[(gk, tid)] = json.dumps(dataclasses.asdict(self.resolved[gk].config(
+                aux, dict(record.get("extra") or {})).hparams),
                 sort_keys=True)
         diag = {metric_column(k): float(v) for k, v in rec.get("metrics", {}).items()}
         self.metric_columns.update(dict.fromkeys(diag))
@@ -293,11 +298,9 @@ class SweepMonitor:
 
     def set_race_states(self, group: Group, res: Any, failed: frozenset[Any]) -> None:
         """Each (candidate, seed)'s rows take its seed block's state in the race."""
-        from adrl.sweep.decide.race import seed_blocks
-
         total_steps = self.spec.budget.total_steps
         state_of: dict[tuple[str, int], str] = {}
-        for b, block in enumerate(seed_blocks(self.spec.race, self.spec.seeds)):
+        for b, block in enumerate(self.resolved[group.key].blocks):
             for aux in group.aux_delays:
                 reached = res.block_reached.get((aux, b), 0)
                 if aux in failed:
@@ -310,7 +313,7 @@ class SweepMonitor:
                     state = "RUNNING"
                 for seed in block:
                     state_of[(candidate_id(aux), seed)] = state
-        fresh = set(self.spec.confirm_seed_ids)  # never raced: their own state
+        fresh = set(self.resolved.confirm_seeds)  # never raced: their own state
         for (gk, tid, seed, _), row in self.rows.items():
             if gk == group.key and (tid, seed) in state_of:
                 row["trial_state"] = state_of[(tid, seed)]
@@ -439,7 +442,7 @@ class SweepMonitor:
                     f"{spent:,} env steps{flight} = {spent / max(res.full_grid_steps, 1):.0%} "
                     f"of the full grid so far; leader Δτ={res.best}; {len(res.pending)} "
                     f"segment(s) in this round; ETA ≤ {eta}")
-        best = best_aux_delays(self.table(), provisional=True, window=self.spec.window)
+        best = best_aux_delays(self.table(), provisional=True, window=self.resolved.window)
         best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
         done = counts["COMPLETE"] + counts["PRUNED"] + counts["FAILED"]
         return (f"[sweep] trials {done}/{self.plan.trials} done (complete {counts['COMPLETE']}, "

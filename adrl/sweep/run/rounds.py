@@ -20,15 +20,14 @@ and "this segment ended" events, which the Tune searcher forwards (and tests for
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from adrl.results import eval_steps
-from adrl.sweep.cost.schedule import segments
+from adrl.sweep.cost.model import segments
 from adrl.sweep.run.monitor import MonitorProxy, SweepMonitor
-from adrl.sweep.spec import Group, SweepSpec
+from adrl.sweep.spec import Group, ResolvedSweep
 from adrl.sweep.store import answers, layout
 
 __all__ = ["RaceFeeder", "RaceRounds", "SweepFailed", "SweepInterrupted", "SweepStorageError",
@@ -83,21 +82,22 @@ class RaceRounds:
     """Per-group rounds of the race, fed to free workers longest first (no Ray here).
 
     Args:
-        spec: the sweep's spec (race settings per group, seeds, budget).
+        resolved: the resolved sweep (race settings per group, seeds, evaluation steps).
         groups: the unfinished groups, in spec order.
         sweep_dir: the sweep directory (rung checkpoints, answers, failures, done marks).
         monitor: the live monitor (its table is what each race is replayed on).
         cost: a ``(group, work)`` segment's expected seconds, for packing only
-            (:func:`adrl.sweep.cost.schedule.segment_cost`; default: its seed-steps).
+            (:func:`adrl.sweep.cost.model.segment_cost`; default: its seed-steps).
     """
 
-    def __init__(self, spec: SweepSpec, groups: list[Group], sweep_dir: Path,
+    def __init__(self, resolved: ResolvedSweep, groups: list[Group], sweep_dir: Path,
                  monitor: SweepMonitor, cost: Callable[[tuple[Group, Any]], float] | None = None):
-        from adrl.sweep.cost.schedule import segment_cost
+        from adrl.sweep.cost.model import segment_cost
 
-        self.spec, self.sweep_dir, self.monitor = spec, sweep_dir, monitor
-        self.cost = cost or segment_cost(spec)
-        self.steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+        self.resolved, self.spec = resolved, resolved.spec  # the spec: its plain fields
+        self.sweep_dir, self.monitor = sweep_dir, monitor
+        self.cost = cost or segment_cost(resolved.spec)
+        self.steps = resolved.steps
         self.groups = {g.key: _Group(g, i, layout.read_failed(self._root(g)))
                        for i, g in enumerate(groups)}
         self.ready: list[tuple[int, int, Group, Any]] = []  # (group order, i, group, work)
@@ -155,13 +155,14 @@ class RaceRounds:
         from adrl.sweep.decide.confirm import confirm_work
         from adrl.sweep.decide.race import run_race
 
-        group, spec = st.group, self.spec
-        settings = spec.race_for(group)  # ε resolved from the group's score scale
-        res = run_race(settings, group.aux_delays, spec.seeds, self.steps,
+        group, resolved = st.group, self.resolved
+        settings = resolved[group.key].race  # ε resolved from the group's score scale
+        assert settings is not None  # rounds are the race's
+        res = run_race(settings, group.aux_delays, self.spec.seeds, self.steps,
                        self.monitor.curves(group), frozenset(st.failed))
         curves = self.monitor.curves(group)
         # After the race, its answer's confirmation on fresh seeds (spec confirm_seeds).
-        confirm = (confirm_work(res, spec.confirm_seed_ids, settings.seeds_min, self.steps,
+        confirm = (confirm_work(res, resolved.confirm_seeds, settings.seeds_min, self.steps,
                                 curves) if res.finished else ())
         if st.launched:
             # Every segment of the round just run ended without an error, so none of them
@@ -183,12 +184,12 @@ class RaceRounds:
             print(f"[sweep] {group.key}: {what} — {len(works)} segment(s)",
                   file=self.stream, flush=True)
             return
-        answer = answers.group_answer(spec, group, res, curves)
+        answer = answers.group_answer(resolved, group, res, curves)
         assert answer is not None  # no confirmation segment is missing
         self.answers[group.key] = answer
         answers.write_answer(self.sweep_dir, group.key, answer)
         self.monitor.flush()
-        answers.write_race_study(self.sweep_dir, group, self.monitor.table(), res, spec)
+        answers.write_race_study(self.sweep_dir, group, self.monitor.table(), res, resolved)
         layout.drop_checkpoints(self._root(group))  # decided: no segment will start again
         mark = done_mark(self.sweep_dir, group)
         mark.parent.mkdir(parents=True, exist_ok=True)
@@ -200,7 +201,7 @@ class RaceRounds:
     def _queue(self, items: list[tuple[int, int, Group, Any]]) -> None:
         """Add ready segments; the queue is kept longest first, ties in spec order (group,
         then the race's order of its pending work), whenever they became ready."""
-        from adrl.sweep.cost.schedule import longest_first
+        from adrl.sweep.cost.model import longest_first
 
         ready = sorted(self.ready + items, key=lambda item: item[:2])
         self.ready = longest_first(ready, lambda item: self.cost((item[2], item[3])))
@@ -211,8 +212,8 @@ class RaceRounds:
         the next experiment."""
         for key, aux, why in failures:
             self.groups[key].failed.add(aux)
-            print(f"[sweep] {key}: Δτ={aux} failed after {self.spec.retries} retries ({why}); "
-                  "it leaves the race", file=self.stream, flush=True)
+            print(f"[sweep] {key}: Δτ={aux} failed after {self.spec.retries} retries "
+                  f"({why}); it leaves the race", file=self.stream, flush=True)
         for key in sorted({k for k, _, _ in failures}):
             layout.write_failed(self._root(self.groups[key].group), self.groups[key].failed)
         for st in self.groups.values():
@@ -263,15 +264,15 @@ def RaceFeeder(rounds: RaceRounds) -> Any:
     return _feeder_class()(rounds)
 
 
-def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: int,
-              monitor: SweepMonitor, verbose: bool,
-              rates: Mapping[str, float] | None = None) -> dict[str, dict[str, Any]]:
+def run_races(resolved: ResolvedSweep, groups: list[Group], sweep_dir: Path, workers: int,
+              monitor: SweepMonitor, verbose: bool) -> dict[str, dict[str, Any]]:
     """Race the groups, each advancing on its own, on ``workers`` concurrent segments.
 
     One Tune experiment runs them all (``tune/_race/runNNN``, one per invocation; a resume
     starts a new one and replays every race on the table). A segment that fails for good
     takes its candidate out of the race after the experiment, and the groups it held up go
-    on in a next one.
+    on in a next one. Ready segments are packed longest first at the groups' block rates
+    (``resolved.rates``, the plan's), or by their seed-steps where a group has none.
 
     Returns:
         Per group key decided in this invocation, its answer (also merged into race.json).
@@ -282,12 +283,13 @@ def run_races(spec: SweepSpec, groups: list[Group], sweep_dir: Path, workers: in
     """
     from ray import tune
 
-    from adrl.sweep.cost.schedule import model_rates, segment_cost
+    from adrl.sweep.cost.model import segment_cost
     from adrl.sweep.run import cluster
     from adrl.sweep.run.trainable import train_segment
 
-    rounds = RaceRounds(spec, groups, sweep_dir, monitor,
-                        segment_cost(spec, model_rates(spec, rates)))
+    spec = resolved.spec
+    rounds = RaceRounds(resolved, groups, sweep_dir, monitor,
+                        segment_cost(spec, resolved.rates))
     exp_root = layout.tune_root(sweep_dir) / layout.RACE_ROUNDS
     trainable = tune.with_resources(
         tune.with_parameters(train_segment, spec=spec, sweep_dir=str(sweep_dir)),
@@ -358,7 +360,7 @@ def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) ->
 
 
 def checkpoint_gap(sweep_dir: Path, group: Group, work: Any) -> int | None:
-    """None if ``work`` (a segment: :func:`adrl.sweep.cost.schedule.segments`) can start (from
+    """None if ``work`` (a segment: :func:`adrl.sweep.cost.model.segments`) can start (from
     0, or its rung checkpoint is there); else the step of the latest earlier checkpoint of its
     block or seed (0: none) to re-train from."""
     from adrl.sweep.run.trainable import segment_checkpoint, segment_seed

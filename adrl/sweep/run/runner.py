@@ -1,6 +1,8 @@
 """Run a sweep: per group a race (or one Tune experiment with an Optuna pruner); resume.
 
-    spec → race (the default), every (env, Δ, p, algo) group at once, each on its own
+    spec → resolved once per group (adrl.sweep.spec.resolved: ε and score scale, trial
+             configs, the plan's block rates), which everything below reads
+    → race (the default), every (env, Δ, p, algo) group at once, each on its own
              (adrl.sweep.run.rounds): run_race(table) per group → its next round of segments,
              fed longest first to free workers (train_segment, 1 CPU each, rung
              checkpoints) → table → that group's run_race(table) … → per group: race.json
@@ -33,7 +35,7 @@ from typing import Any, TextIO
 
 import pandas as pd
 
-from adrl.results import eval_steps, race_path, results_path
+from adrl.results import race_path, results_path
 from adrl.sweep.cost.plan import Plan, make_plan
 from adrl.sweep.run.cluster import SweepPreflightError
 from adrl.sweep.run.monitor import MonitorProxy, SweepMonitor, best_aux_delays
@@ -47,7 +49,7 @@ from adrl.sweep.run.rounds import (
     run_races,
     storage_line,
 )
-from adrl.sweep.spec import Group, SweepSpec, driver_sys_path
+from adrl.sweep.spec import Group, ResolvedSweep, SweepSpec, driver_sys_path, resolve_sweep
 from adrl.sweep.store import answers as race_files
 from adrl.sweep.store import layout
 
@@ -127,15 +129,21 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
     driver_sys_path(spec.py_modules)
     checks = cluster.env_checks(spec)  # the driver's: spaces, fingerprints (ConfigError)
     layout.check_or_write_spec(sweep_dir, spec, checks)
+    from adrl.sweep.cost.model import model_rates
     from adrl.sweep.scale import write_references
 
-    write_references(sweep_dir, spec)  # the race's ε and the report's normalization read it
+    # Each group's facts (ε, score scale, trial configs) are asked of the spec here, once: the
+    # run reads them from `resolved`, which takes the plan's rates once the plan is made.
+    resolved = resolve_sweep(spec)
+    # references.json: what the race's ε was resolved from; the report normalizes by it.
+    write_references(sweep_dir, resolved.references())
     address = address or os.environ.get("RAY_ADDRESS") or None
     local_workers = workers or os.cpu_count() or 1
     plan = make_plan(spec, local_workers, probe=probe)
-    print(plan.describe(spec), file=stream, flush=True)
+    resolved = resolved.with_rates(model_rates(spec, plan.rates))
+    print(plan.describe(spec, resolved), file=stream, flush=True)
     t0 = time.perf_counter()
-    monitor = SweepMonitor(spec, sweep_dir, plan, stream, progress_every_s)
+    monitor = SweepMonitor(resolved, sweep_dir, plan, stream, progress_every_s)
     for line in monitor.notices:  # what the resume found damaged or missing, and rebuilt
         print(f"[sweep] {line}", file=stream, flush=True)
     answers: dict[str, dict[str, Any]] = {}
@@ -152,19 +160,19 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
                     print(f"[sweep] {group.key}: already finished, kept", file=stream)
                 else:
                     todo.append(group)
-            for line in repair_finished(spec, [g for g in spec.groups if g not in todo],
+            for line in repair_finished(resolved, [g for g in spec.groups if g not in todo],
                                         sweep_dir, monitor):
                 print(f"[sweep] {line}", file=stream, flush=True)
             if spec.race is not None:
-                answers.update(run_races(spec, todo, sweep_dir, n_workers, monitor, verbose,
-                                         plan.rates))
+                answers.update(run_races(resolved, todo, sweep_dir, n_workers, monitor,
+                                         verbose))
                 todo = []
             for group in todo:
                 mark = done_mark(sweep_dir, group)
-                _run_group(spec, group, sweep_dir, n_workers, monitor, verbose)
+                _run_group(resolved, group, sweep_dir, n_workers, monitor, verbose)
                 finished = monitor.reconcile(group)
                 monitor.flush()
-                if finished < spec.samples(group):  # Tune returned early: Ctrl-C
+                if finished < resolved[group.key].samples:  # Tune returned early: Ctrl-C
                     raise SweepInterrupted(interrupted_line(sweep_dir))
                 _close_orphans(sweep_dir, group)
                 mark.write_text("done\n")
@@ -176,7 +184,7 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
         raise SweepFailed(f"every candidate of every group failed (see "
                           f"{layout.race_root(sweep_dir)}/*/failed.json and the trials' errors "
                           f"under {layout.tune_root(sweep_dir)}); no answer")
-    best = best_aux_delays(table, window=spec.window)
+    best = best_aux_delays(table, window=resolved.window)
     if spec.race is not None:
         answers = race_files.read_answers(sweep_dir)
         best = {key: a["best"] for key, a in answers.items()}
@@ -314,7 +322,7 @@ def _sampler(spec: SweepSpec, group: Group) -> Any:
     return optuna.samplers.TPESampler(seed=spec.sampler_seed)
 
 
-def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
+def _run_group(resolved: ResolvedSweep, group: Group, sweep_dir: Path, workers: int,
                monitor: SweepMonitor, verbose: bool) -> None:
     from ray import tune
 
@@ -323,6 +331,7 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
     from adrl.sweep.run.optuna_pruning import OptunaPruningScheduler, StudySearch
     from adrl.sweep.run.trainable import train_candidate
 
+    spec = resolved.spec
     root = layout.tune_root(sweep_dir)
     exp_dir = root / group.key
     # A setup error is noted, not stopped at (a stop would end the other trials as if
@@ -366,7 +375,7 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
         tuner = tune.Tuner(
             trainable,
             tune_config=tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
-                                        num_samples=spec.samples(group),
+                                        num_samples=resolved[group.key].samples,
                                         max_concurrent_trials=workers,
                                         # a fresh actor per trial re-imports torch & co.
                                         reuse_actors=True),
@@ -386,7 +395,7 @@ def _run_group(spec: SweepSpec, group: Group, sweep_dir: Path, workers: int,
         raise cluster.SweepPreflightError(line)
 
 
-def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
+def repair_finished(resolved: ResolvedSweep, groups: list[Group], sweep_dir: Path,
                     monitor: SweepMonitor) -> list[str]:
     """Bring a finished group's derived files back in line with the table (on resume).
 
@@ -415,18 +424,18 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
         notes.append(f"{path.name} was damaged: rebuilt from the table (the damaged file is "
                      "beside it, .damaged)")
     damaged = stored is None
-    if spec.race is None:
+    if resolved.spec.race is None:
         for group in groups:
             monitor.reconcile(group)
         return notes
-    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
     fixed_answers, fixed_studies = [], []
     for group in groups:
         failed = frozenset(layout.read_failed(layout.race_root(sweep_dir) / group.key))
-        settings = spec.race_for(group)
-        res = run_race(settings, group.aux_delays, spec.seeds, steps, monitor.curves(group),
-                       failed)
-        answer = (race_files.group_answer(spec, group, res, monitor.curves(group))
+        settings = resolved[group.key].race
+        assert settings is not None  # spec.race is set
+        res = run_race(settings, group.aux_delays, resolved.spec.seeds, resolved.steps,
+                       monitor.curves(group), failed)
+        answer = (race_files.group_answer(resolved, group, res, monitor.curves(group))
                   if res.finished else None)
         if answer is None:  # marked done, yet the table cannot finish its race (or confirm)
             notes.append(f"{group.key}: marked finished but its race is not: racing on")
@@ -437,8 +446,8 @@ def repair_finished(spec: SweepSpec, groups: list[Group], sweep_dir: Path,
             race_files.write_answer(sweep_dir, group.key, answer, base=stored or {})
             stored = race_files.read_answers(sweep_dir)
             fixed_answers.append(group.key)
-        if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, spec):
-            race_files.write_race_study(sweep_dir, group, monitor.table(), res, spec)
+        if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, resolved):
+            race_files.write_race_study(sweep_dir, group, monitor.table(), res, resolved)
             fixed_studies.append(group.key)
     if fixed_answers and not damaged:
         notes.append(f"{race_path(sweep_dir).name}: rewrote the answer of "

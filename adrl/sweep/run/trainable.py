@@ -135,9 +135,9 @@ def _metrics(step: int, records: list[Any], seeds: tuple[int, ...]) -> dict[str,
 # ---------------------------------------------------------------------------- race segments
 def segment_seed(algo: str, seeds: tuple[int, ...] | list[int]) -> int | None:
     """The seed of a one-seed segment of a per-seed learner (its checkpoint and log are its
-    own, apart from its block mates': :func:`adrl.sweep.cost.schedule.per_seed_segments`); None
+    own, apart from its block mates': :func:`adrl.sweep.cost.model.per_seed_segments`); None
     for a block's segment."""
-    from adrl.sweep.cost.schedule import per_seed_segments
+    from adrl.sweep.cost.model import per_seed_segments
 
     return int(seeds[0]) if len(seeds) == 1 and per_seed_segments(algo) else None
 
@@ -146,7 +146,7 @@ def segment_checkpoint(root: Path, aux: int | None, block: int, step: int,
                        seed: int | None = None) -> Path:
     """Where a race segment leaves its trial state at a rung (``root``: the group's):
     ``dt<Δτ>/block<b>/step<n>`` for a seed block, ``dt<Δτ>/block<b>/seed<s>/step<n>`` for one
-    seed of it trained on its own (:func:`adrl.sweep.cost.schedule.per_seed_segments`)."""
+    seed of it trained on its own (:func:`adrl.sweep.cost.model.per_seed_segments`)."""
     part = Path(root) / candidate_id(aux) / f"block{block}"
     return (part if seed is None else part / f"seed{seed}") / f"step{step}"
 

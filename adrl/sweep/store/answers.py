@@ -17,7 +17,7 @@ from typing import Any
 import pandas as pd
 
 from adrl.results import answer_label, race_path
-from adrl.sweep.spec import Group, SweepSpec
+from adrl.sweep.spec import Group, ResolvedSweep, SweepSpec
 from adrl.sweep.store import layout
 
 __all__ = ["group_answer", "journal_torn", "race_answer", "race_study_mirrors", "race_trials",
@@ -26,25 +26,26 @@ __all__ = ["group_answer", "journal_torn", "race_answer", "race_study_mirrors", 
 
 def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
     """The JSON-able answer of a finished race (what ``race.json`` holds per group)."""
-    from adrl.sweep.decide.race import answer_line, answer_record
+    from adrl.sweep.decide.answer import answer_line, answer_record
 
     label = answer_label(group.env, group.delay, group.noise, group.algo)
     return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
             **answer_record(res, settings), "line": answer_line(label, res, settings)}
 
 
-def group_answer(spec: SweepSpec, group: Group, res: Any, curves: Any) -> dict[str, Any] | None:
+def group_answer(resolved: ResolvedSweep, group: Group, res: Any, curves: Any
+                 ) -> dict[str, Any] | None:
     """A finished group's whole answer: the race's, plus its confirmation on fresh seeds when
     the spec asks for one (``confirm``); None while confirmation rows are still missing."""
-    from adrl.results import eval_steps
     from adrl.sweep.decide.confirm import confirm_summary, confirm_work
 
-    settings = spec.race_for(group)
+    settings = resolved[group.key].race
+    assert settings is not None  # an answer is a race's
     answer = race_answer(group, res, settings)
-    fresh = spec.confirm_seed_ids
+    fresh = resolved.confirm_seeds
     if not fresh:
         return answer
-    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+    steps = resolved.steps
     if confirm_work(res, fresh, settings.seeds_min, steps, curves):
         return None
     answer["confirm"] = confirm_summary(res, settings, fresh, steps, curves,
@@ -78,7 +79,7 @@ def study_attrs(spec: SweepSpec, group: Group) -> dict[str, Any]:
 
 
 def write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
-                      spec: SweepSpec) -> None:
+                     resolved: ResolvedSweep) -> None:
     """Mirror the finished race into the group's Optuna study (public API only).
 
     One Optuna trial per (candidate, seed block): its intermediate values are the block's
@@ -94,11 +95,11 @@ def write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: An
     with contextlib.suppress(KeyError):
         optuna.delete_study(study_name=group.key, storage=storage)
     study = optuna.create_study(study_name=group.key, storage=storage, direction="maximize")
-    for k, v in study_attrs(spec, group).items():
+    for k, v in study_attrs(resolved.spec, group).items():
         study.set_user_attr(k, v)
     dist: dict[str, BaseDistribution] = {
         "aux_delay": CategoricalDistribution(list(group.aux_delays))}
-    for t in race_trials(group, table, res, spec):
+    for t in race_trials(group, table, res, resolved):
         state = {"COMPLETE": TrialState.COMPLETE, "PRUNED": TrialState.PRUNED,
                  "FAIL": TrialState.FAIL}[t["state"]]
         study.add_trial(create_trial(
@@ -108,19 +109,17 @@ def write_race_study(sweep_dir: Path, group: Group, table: pd.DataFrame, res: An
 
 
 def race_trials(group: Group, table: pd.DataFrame, res: Any,
-                 spec: SweepSpec) -> list[dict[str, Any]]:
+                resolved: ResolvedSweep) -> list[dict[str, Any]]:
     """The Optuna trials mirroring a finished race: one per (candidate, seed block) with
     rows; COMPLETE when the block ran the whole budget, PRUNED when the race stopped it
     earlier, FAIL for a failed candidate."""
-    from adrl.sweep.decide.race import seed_blocks
-
     rows = table[(table["env"] == group.env) & (table["delay"] == group.delay)
                  & (table["noise"] == group.noise) & (table["algo"] == group.algo)]
     total = int(rows["total_steps"].max()) if not rows.empty else 0
     out = []
     for aux in group.aux_delays:
         tid = layout.candidate_id(aux)
-        for b, block in enumerate(seed_blocks(spec.race, spec.seeds)):
+        for b, block in enumerate(resolved[group.key].blocks):
             part = rows[(rows["tune_trial_id"] == tid) & rows["seed"].isin(block)]
             if part.empty:
                 continue
@@ -142,7 +141,7 @@ def race_trials(group: Group, table: pd.DataFrame, res: Any,
 
 
 def race_study_mirrors(sweep_dir: Path, group: Group, table: pd.DataFrame, res: Any,
-                       spec: SweepSpec) -> bool:
+                       resolved: ResolvedSweep) -> bool:
     """Whether a finished race's Optuna study holds exactly the trials the table implies."""
     import optuna
 
@@ -157,7 +156,7 @@ def race_study_mirrors(sweep_dir: Path, group: Group, table: pd.DataFrame, res: 
                           default=str)
 
     want = sorted(key(t["aux"], t["state"], t["value"], t["attrs"], t["intermediate"])
-                  for t in race_trials(group, table, res, spec))
+                  for t in race_trials(group, table, res, resolved))
     have = sorted(key(t.params.get("aux_delay"), t.state.name, t.value, dict(t.user_attrs),
                       {int(k): float(v) for k, v in t.intermediate_values.items()})
                   for t in study.get_trials(deepcopy=False))

@@ -5,8 +5,10 @@ from __future__ import annotations
 import pytest
 
 from adrl.results import eval_steps
+from adrl.sweep.decide.answer import answer_record
 from adrl.sweep.decide.confirm import CONFIRM_BLOCK0, confirm_pair, confirm_summary, confirm_work
-from adrl.sweep.decide.race import Segment, answer_record, parse_race, run_race
+from adrl.sweep.decide.race import Segment, run_race
+from adrl.sweep.decide.settings import parse_race
 
 pytestmark = pytest.mark.unit
 

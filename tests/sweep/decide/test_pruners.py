@@ -136,6 +136,7 @@ def test_the_walk_through_in_docs_registers_a_pruner_a_spec_can_use():
 @pytest.mark.smoke  # a Python subprocess (≈ 3 s): `make test` runs it, `make test-fast` does not
 def test_decision_rules_import_without_ray():
     code = ("import sys; import adrl.sweep.decide.pruners, adrl.sweep.decide.race, "
+            "adrl.sweep.decide.settings, adrl.sweep.decide.answer, "
             "adrl.sweep.spec; "
             "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.')); "
             "assert not bad, bad")

@@ -9,37 +9,11 @@ import numpy as np
 import pytest
 from scipy.stats import t as student_t
 
-from adrl.compare import spent
-from adrl.errors import ConfigError
-from adrl.sweep.decide.race import (
-    RaceSettings,
-    Segment,
-    answer_line,
-    answer_record,
-    paired_bounds,
-    parse_race,
-    run_race,
-    rung_steps,
-    seed_blocks,
-    seeds_for_margin,
-    sequential_levels,
-)
-
-STEPS = [25, 50, 75, 100]  # evaluation steps of a 100-step budget
-
-
-def legacy(**kw) -> RaceSettings:
-    """The race before issue 20 (α split evenly, per pair, no pooling, futility from the
-    first look): its numbers are small enough to check by hand, and the mechanism they
-    check (rungs, blocks, pending work, futility) is the same under the new defaults."""
-    return RaceSettings(spending="bonferroni", holm=False, pool=False,
-                        futility_min_seeds=2, futility_spread="point", **kw)
-
-
-def curves(scores: dict[int, list[float]]) -> dict:
-    """Constant curves: candidate → seed → step → that seed's score (at every step)."""
-    return {c: {seed: dict.fromkeys(STEPS, v) for seed, v in enumerate(vals)}
-            for c, vals in scores.items()}
+from adrl.compare import paired_bounds, seeds_for_margin, sequential_levels, spent
+from adrl.sweep.decide.answer import answer_line
+from adrl.sweep.decide.race import Segment, run_race
+from adrl.sweep.decide.settings import RaceSettings, seed_blocks
+from tests.sweep.decide.race_testing import STEPS, curves, legacy
 
 
 def test_paired_bounds_by_hand():
@@ -50,42 +24,6 @@ def test_paired_bounds_by_hand():
     assert paired_bounds([0.5, 0.5], 0.01) == (0.5, 0.5)  # identical differences
     with pytest.raises(ValueError):
         paired_bounds([1.0], 0.05)
-
-
-def test_seed_blocks_stages_and_alpha_split():
-    s = legacy(rungs=(0.5, 1.0), confidence=0.95, seeds_min=3, seeds_step=2, seeds_max=10)
-    assert seed_blocks(s, range(12)) == [(0, 1, 2), (3, 4), (5, 6), (7, 8), (9,)]
-    assert s.n_stages == 5
-    # every rung of stage 0, then the last rung of each later block: 2 + 4 looks
-    assert s.n_looks == 6
-    levels = sequential_levels(s.look_plan(seed_blocks(s, range(12))), s.alpha, "bonferroni")
-    assert levels == pytest.approx([0.05 / 6] * 6)
-
-
-def test_rungs_round_up_to_evaluations():
-    s = legacy(rungs=(0.25, 0.5, 1.0), seeds_min=2, seeds_max=2)
-    assert rung_steps(s, [10 * i for i in range(1, 11)]) == [30, 50, 100]
-    with pytest.raises(ConfigError, match="same evaluation"):
-        rung_steps(legacy(rungs=(0.8, 1.0), seeds_min=2, seeds_max=2), [50, 100])
-
-
-@pytest.mark.parametrize("args, match", [
-    ({"seeds_min": 1}, "seeds_min=1 must be >= 2"),
-    ({"rungs": [0.5, 0.9]}, "ending with 1.0"),
-    ({"rungs": [0.5, 0.25, 1.0]}, "ascending"),
-    ({"confidence": 1.0}, "confidence"),
-    ({"epsilon": -1}, "epsilon"),
-    ({"seeds_max": 5}, "seeds_max'=5 must be <= the profile's seeds \\(4\\)"),
-    ({"patience": 2}, "pruner.patience' is unknown"),
-])
-def test_parse_race_refuses_bad_settings_naming_the_key(args, match):
-    with pytest.raises(ConfigError, match=match):
-        parse_race(args, n_seeds=4)
-
-
-def test_parse_race_defaults():
-    s = parse_race({}, n_seeds=10)
-    assert (s.seeds_min, s.seeds_max, s.rungs, s.confidence) == (3, 10, (0.5, 1.0), 0.95)
 
 
 def test_clear_loser_dropped_at_the_first_rung_reference_only_at_the_last():
@@ -261,20 +199,7 @@ def test_a_lone_configuration_runs_every_seed_block_to_the_end():
     assert answer_line("g", res, s).startswith("g: Δτ = 3, the only candidate: nothing compared")
 
 
-# ---------------------------------------------------------------------------- issue 20's race
-def test_parse_race_new_defaults_and_their_errors():
-    s = parse_race({}, n_seeds=10)
-    assert (s.spending, s.holm, s.pool, s.min_seeds_for_futility, s.futility_spread) == (
-        "pocock", True, True, 3, "lower")
-    with pytest.raises(ConfigError, match=r"pruner\.futility_spread='upper' must be"):
-        parse_race({"futility_spread": "upper"}, n_seeds=10)
-    assert parse_race({"futility_min_seeds": 3}, n_seeds=10).min_seeds_for_futility == 3
-    with pytest.raises(ConfigError, match=r"pruner\.spending='even' must be one of"):
-        parse_race({"spending": "even"}, n_seeds=10)
-    with pytest.raises(ConfigError, match=r"futility_min_seeds=12 must be in \[2, seeds_max=10\]"):
-        parse_race({"futility_min_seeds": 12}, n_seeds=10)
-    with pytest.raises(ConfigError, match=r"pruner\.holm"):
-        parse_race({"holm": "yes"}, n_seeds=10)
+# ------------------------------------------------------- the defaults: spending, Holm, pool
 
 
 def test_looks_spend_alpha_by_the_spending_function():
@@ -353,47 +278,3 @@ def test_futility_judges_a_rough_spread_at_its_lower_bound():
     assert run_race(s, [1, 2], range(6), STEPS, data).seeds_used[1] == (0, 1)
     lower = run_race(replace(s, futility_spread="lower"), [1, 2], range(6), STEPS, data)
     assert len(lower.seeds_used[1]) > 2
-
-
-def test_answer_says_equivalent_not_separable_and_worse_with_their_evidence():
-    # Leader 3 (80 on every seed); 4 equals it exactly (equivalent, even at ε = 0); 2 trails
-    # by 0.075 with spread 0.26 (open: needs many seeds); 0 trails by 20 (worse).
-    data = curves({0: [60.0, 61.0, 59.0, 60.5], 2: [80.0, 79.6, 80.2, 79.9], 3: [80.0] * 4,
-                   4: [80.0] * 4})
-    s = legacy(rungs=(1.0,), confidence=0.9, seeds_min=4, seeds_max=4)
-    res = run_race(s, [0, 2, 3, 4], range(4), STEPS, data)
-    assert res.best == 3 and res.settled == (4,) and res.open == (2,)
-    assert res.dropped == {0: (0, 100)} and not res.decisive
-    line = answer_line("toy Δ=5", res, s)
-    assert line == (f"toy Δ=5: Use Δτ = 3. Δτ = 2 is as good as far as 4 seeds can tell (about "
-                    f"{res.seeds_needed} seeds in all would decide it); Δτ = 4 scored the same; "
-                    "Δτ = 0 is worse. Tested at 90 % confidence; 100 % of the full grid's env "
-                    "steps.")
-    assert res.seeds_needed_by[2] == res.seeds_needed and res.seeds_needed > 4
-    rec = answer_record(res, s)
-    assert (rec["equivalent"], rec["not_separable"], rec["worse"]) == ([4], [2], [0])
-    ev = rec["evidence"]
-    assert ev["3"] == {"verdict": "best"}
-    assert ev["0"]["verdict"] == "worse" and ev["0"]["diff"] == pytest.approx(19.875)
-    assert ev["0"]["seeds"] == 4 and ev["0"]["lo"] > 0 and ev["0"]["vs"] == 3
-    assert ev["2"]["seeds_needed"] == res.seeds_needed
-    assert ev["4"]["verdict"] == "equivalent" and ev["4"]["hi"] == 0.0
-    # Without the open one the answer is decisive: 3, or 4 just as well.
-    done = run_race(s, [0, 3, 4], range(4), STEPS, data)
-    assert answer_line("g", done, s) == ("g: Use Δτ = 3, or equally Δτ = 4, which scored the "
-                                         "same. Δτ = 0 is worse. Tested at 90 % confidence; "
-                                         "100 % of the full grid's env steps.")
-
-
-def test_the_cli_line_and_the_report_card_say_the_same_words():
-    import json
-
-    from adrl.report.build import answer_card
-
-    data = curves({0: [60.0, 61.0, 59.0, 60.5], 2: [80.0, 79.6, 80.2, 79.9], 3: [80.0] * 4,
-                   4: [80.0] * 4})
-    s = legacy(rungs=(1.0,), confidence=0.9, seeds_min=4, seeds_max=4)
-    for cands in ([0, 2, 3, 4], [0, 3, 4], [2, 3, 4], [3]):
-        res = run_race(s, cands, range(4), STEPS, data)
-        rec = json.loads(json.dumps({**answer_record(res, s), "line": answer_line("g", res, s)}))
-        assert answer_card(rec)[0] == rec["line"], cands

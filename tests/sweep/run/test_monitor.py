@@ -63,12 +63,13 @@ def test_race_candidates_of_different_groups_keep_their_own_rows(tmp_path):
     from adrl.results import read_table, results_path
     from adrl.sweep.cost.plan import make_plan
     from adrl.sweep.run.monitor import SweepMonitor
-    from adrl.sweep.spec import parse_spec
+    from adrl.sweep.spec import parse_spec, resolve_sweep
     from adrl.sweep.store.log import make_record
 
     spec = parse_spec({"name": "m", "algo": "ad-ql", "envs": ["toy-tradeoff", "toy-stochastic"],
                        "delays": [3], "aux_delays": [0], "profile": "smoke"})
-    monitor = SweepMonitor(spec, tmp_path, make_plan(spec, 1, probe=False), io.StringIO(), 1e9)
+    monitor = SweepMonitor(resolve_sweep(spec), tmp_path, make_plan(spec, 1, probe=False),
+                           io.StringIO(), 1e9)
     trial = SimpleNamespace(config={"work": {"aux_delay": 0}}, trial_id="x")
 
     def report(group, step, value):
@@ -92,7 +93,8 @@ def test_race_candidates_of_different_groups_keep_their_own_rows(tmp_path):
     monitor.flush()
     old = read_table(results_path(tmp_path)).assign(trial_id="dt0-s0")  # a pre-fix table
     old.to_parquet(results_path(tmp_path))
-    again = SweepMonitor(spec, tmp_path, make_plan(spec, 1, probe=False), io.StringIO(), 1e9)
+    again = SweepMonitor(resolve_sweep(spec), tmp_path, make_plan(spec, 1, probe=False),
+                         io.StringIO(), 1e9)
     assert set(again.table()["trial_id"]) == {f"{g1.key}/dt0-s0", f"{g2.key}/dt0-s0"}
     assert again.curves(g1) == monitor.curves(g1)
 
@@ -104,11 +106,12 @@ def test_the_progress_line_sums_up_groups_racing_side_by_side(tmp_path):
     from adrl.sweep.cost.plan import make_plan
     from adrl.sweep.decide.race import run_race
     from adrl.sweep.run.monitor import SweepMonitor
-    from adrl.sweep.spec import parse_spec
+    from adrl.sweep.spec import parse_spec, resolve_sweep
 
     spec = parse_spec({"name": "m", "algos": ["ad-ql", "a-ql"], "envs": ["toy-tradeoff"],
                        "delays": [3], "aux_delays": [0, 1], "profile": "smoke"})
-    monitor = SweepMonitor(spec, tmp_path, make_plan(spec, 1, probe=False), io.StringIO(), 1e9)
+    monitor = SweepMonitor(resolve_sweep(spec), tmp_path, make_plan(spec, 1, probe=False),
+                           io.StringIO(), 1e9)
     steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
     for group in spec.groups:
         res = run_race(spec.race, group.aux_delays, spec.seeds, steps, {})
@@ -130,7 +133,7 @@ def test_the_table_is_compacted_from_the_log_and_each_survives_the_others_loss(t
     from adrl.results import conform, read_table, results_path
     from adrl.sweep.cost.plan import make_plan
     from adrl.sweep.run.monitor import SweepMonitor
-    from adrl.sweep.spec import parse_spec
+    from adrl.sweep.spec import parse_spec, resolve_sweep
     from adrl.sweep.store import log
 
     spec = parse_spec({"name": "m", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3],
@@ -139,7 +142,7 @@ def test_the_table_is_compacted_from_the_log_and_each_survives_the_others_loss(t
     plan = make_plan(spec, 1, probe=False)
 
     def monitor():
-        return SweepMonitor(spec, tmp_path, plan, io.StringIO(), 1e9)
+        return SweepMonitor(resolve_sweep(spec), tmp_path, plan, io.StringIO(), 1e9)
 
     first = monitor()
     for aux in (0, 2):

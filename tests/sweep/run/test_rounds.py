@@ -14,11 +14,11 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from adrl.sweep.cost.schedule import segment_cost
+from adrl.sweep.cost.model import segment_cost
 from adrl.sweep.decide.race import Segment
 from adrl.sweep.run.rounds import RaceRounds
 from adrl.sweep.run.trainable import segment_checkpoint, segment_seed
-from adrl.sweep.spec import parse_spec
+from adrl.sweep.spec import parse_spec, resolve_sweep
 from adrl.sweep.store import answers
 
 pytestmark = pytest.mark.unit
@@ -97,7 +97,7 @@ def _drive(tmp: Path, workers: int, no_study: list[str]) -> tuple[RaceRounds, Fa
     """Run the race to the end on ``workers`` slots, always ending the oldest live one."""
     spec = parse_spec(RAW)
     fake = FakeMonitor()
-    rr = RaceRounds(spec, list(spec.groups), tmp, fake)  # type: ignore[arg-type]
+    rr = RaceRounds(resolve_sweep(spec), list(spec.groups), tmp, fake)  # type: ignore[arg-type]
     live: dict[str, dict[str, Any]] = {}
     n, events = 0, []
     while True:
@@ -119,7 +119,8 @@ def test_a_group_starts_its_next_round_while_another_groups_segment_runs(tmp_pat
     spec = parse_spec(RAW)
     short, long_ = spec.groups  # Δ=2: 2 candidates; Δ=4: 4 candidates
     fake = FakeMonitor()
-    rr = RaceRounds(spec, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
+    resolved = resolve_sweep(spec)
+    rr = RaceRounds(resolved, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
     live: dict[str, dict[str, Any]] = {}
     # Round 1 of both groups is queued: block 0 (seeds 0, 1) of 2 + 4 candidates to the rung,
     # one segment per seed (AD-QL is a per-seed learner).
@@ -164,7 +165,8 @@ def test_ready_segments_go_longest_first_ties_in_spec_order(tmp_path, no_study):
     spec = parse_spec({**raw, "algos": ["ad-ql", "a-ql"]})
     rates = {"ad-ql": 1000.0, "a-ql": 100.0}  # a-ql 10x slower per env step
     cost = segment_cost(spec, rates)
-    rr = RaceRounds(spec, list(spec.groups), tmp_path, FakeMonitor(), cost)  # type: ignore
+    resolved = resolve_sweep(spec)
+    rr = RaceRounds(resolved, list(spec.groups), tmp_path, FakeMonitor(), cost)  # type: ignore
     order = []
     while (cfg := rr.next_segment(f"t{len(order)}")) is not None:
         order.append((cfg["work"]["group"], cfg["work"]["aux_delay"], cfg["work"]["stop"]))
@@ -184,7 +186,8 @@ def test_a_failed_segment_holds_only_its_group_until_it_is_recorded(tmp_path, no
     spec = parse_spec(RAW)
     short, long_ = spec.groups
     fake = FakeMonitor()
-    rr = RaceRounds(spec, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
+    resolved = resolve_sweep(spec)
+    rr = RaceRounds(resolved, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
     live = {f"t{i}": rr.next_segment(f"t{i}") for i in range(12)}
     tids = {k: [t for t in live if live[t]["work"]["group"] == k]  # type: ignore[index]
             for k in (short.key, long_.key)}
@@ -208,7 +211,8 @@ def test_confirmation_runs_after_the_race_on_fresh_seeds_and_joins_the_answer(tm
     spec = parse_spec(raw)
     assert spec.confirm_seed_ids == (4, 5)
     fake = FakeMonitor()
-    rr = RaceRounds(spec, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
+    resolved = resolve_sweep(spec)
+    rr = RaceRounds(resolved, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
     live: dict[str, dict[str, Any]] = {}
     handed: list[dict[str, Any]] = []
     n = 0
@@ -253,13 +257,15 @@ def test_a_batched_learner_trains_its_seed_block_as_one_segment(tmp_path, no_stu
     # steps per CPU second): one segment per (candidate, block); AD-QL gets one per seed.
     smoke = {**RAW["profiles"]["smoke"], "hparams": {"learning_starts": 100}}  # type: ignore
     spec = parse_spec({**RAW, "algo": "ad-dqn", "delays": [2], "profiles": {"smoke": smoke}})
-    rr = RaceRounds(spec, list(spec.groups), tmp_path, FakeMonitor())  # type: ignore[arg-type]
+    resolved = resolve_sweep(spec)
+    rr = RaceRounds(resolved, list(spec.groups), tmp_path, FakeMonitor())  # type: ignore[arg-type]
     handed = []
     while (cfg := rr.next_segment(f"t{len(handed)}")) is not None:
         handed.append(cfg["work"])
     assert [(w["aux_delay"], w["seeds"]) for w in handed] == [(0, [0, 1]), (1, [0, 1])]
     tab = parse_spec({**RAW, "delays": [2]})
-    rr = RaceRounds(tab, list(tab.groups), tmp_path / "t", FakeMonitor())  # type: ignore
+    resolved = resolve_sweep(tab)
+    rr = RaceRounds(resolved, list(tab.groups), tmp_path / "t", FakeMonitor())  # type: ignore
     handed = []
     while (cfg := rr.next_segment(f"t{len(handed)}")) is not None:
         handed.append(cfg["work"])

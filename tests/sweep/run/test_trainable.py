@@ -183,7 +183,7 @@ def test_a_per_seed_segment_keeps_its_own_checkpoint_and_log_and_trains_as_in_it
         tmp_path, monkeypatch):
     """A tabular block's seeds run as one segment each (adrl.sweep.run.rounds.segments): the
     rung checkpoint and the log are the seed's own, and the rows equal the block's."""
-    from adrl.sweep.cost.schedule import per_seed_segments
+    from adrl.sweep.cost.model import per_seed_segments
     from adrl.sweep.run.trainable import segment_checkpoint, train_segment
     from adrl.sweep.store import log
 

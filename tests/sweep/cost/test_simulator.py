@@ -1,4 +1,5 @@
-"""The schedule simulator: cost model, longest-first packing, barrier vs per-group, by hand."""
+"""The simulator of the rounds by hand: list scheduling, barrier vs per-group, the critical path,
+utilization, ties, determinism, a stored table, and the plan's lines."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from adrl.sweep.cost import schedule as S
-from adrl.sweep.decide.race import Segment, run_race
+from adrl.sweep.cost import model as M
+from adrl.sweep.cost import simulator as S
+from adrl.sweep.decide.race import run_race
 from adrl.sweep.spec import parse_spec
 
 FIXTURES = Path(__file__).resolve().parents[3] / "benchmarks" / "fixtures"
@@ -59,68 +61,11 @@ TWO_RATES = {"ad-ql": 1500.0, "a-ql": 2000.0}
 @pytest.fixture
 def blocks(monkeypatch):
     """The hand computations below are of seed-block segments; a tabular block is split into
-    one segment per seed (:func:`adrl.sweep.cost.schedule.per_seed_segments`), tested apart."""
-    monkeypatch.setattr(S, "per_seed_segments", lambda algo: False)
+    one segment per seed (:func:`adrl.sweep.cost.model.per_seed_segments`), tested apart."""
+    monkeypatch.setattr(M, "per_seed_segments", lambda algo: False)
 
 
-# ---------------------------------------------------------------------------- cost model
-def test_segment_seconds_is_seed_steps_over_the_block_rate():
-    w = Segment(aux=0, block=1, seeds=(3, 4), start=500, stop=2000)
-    assert S.segment_seconds(w, "ad-sac", "Ant-v4", {"ad-sac": 30.0}) == pytest.approx(100.0)
-
-
-def test_rates_are_looked_up_per_algo_and_env_then_per_algo():
-    rates = {("ad-sac", "Ant-v4"): 25.0, "ad-sac": 50.0, ("ad-sac", "Ant-v4", 25): 40.0}
-    assert S.rate_for(rates, "ad-sac", "Ant-v4") == 25.0
-    assert S.rate_for(rates, "ad-sac", "Hopper-v4") == 50.0
-    assert S.rate_for(rates, "ad-sac", "Ant-v4", 25) == 40.0
-    assert S.rate_for(rates, "ad-sac", "Ant-v4", 50) == 25.0
-    with pytest.raises(KeyError, match="dcac"):
-        S.rate_for(rates, "dcac", "Ant-v4")
-    with pytest.raises(ValueError, match="nan"):
-        S.rate_for({"sac": float("nan")}, "sac", "Ant-v4")
-
-
-def test_the_width_law_passes_through_its_two_measured_rates():
-    # Delay-free SAC on Ant (obs 27) 87; AD-SAC Ant Δ=50 (27 + 50 × 8 = 427) 25 (the anchor).
-    assert S.input_width("ad-sac", "Ant-v4", 50) == 427
-    assert S.input_width("sac", "Ant-v4", 50) == 27
-    assert S.reference_rate("ad-sac", "Ant-v4", 50) == pytest.approx(25.0)
-    assert S.reference_rate("sac", "Humanoid-v4", 25) == pytest.approx(
-        87.0 * (27 + S.W0) / (376 + S.W0))
-    # Under the same law, AD-SAC's rate at SAC's width is SAC's measured one (within W0's
-    # rounding): the two anchors fix W0.
-    assert 25.0 * (427 + S.W0) / (27 + S.W0) == pytest.approx(87.0, rel=0.01)
-    # Humanoid Δ=50's input is ~8× Hopper's, its cost (w + W0) 4.6×.
-    assert S.input_width("ad-sac", "Humanoid-v4", 50) / S.input_width(
-        "ad-sac", "Hopper-v4", 50) == pytest.approx(7.6, abs=0.1)
-    assert S.reference_rate("vdpo", "Ant-v4", 5) == pytest.approx(1 / 0.753)
-    assert S.reference_rate("ad-ql", "toy-tradeoff", 5) is None
-
-
-def test_segment_cost_orders_runner_pairs_in_seconds_or_else_in_seed_steps():
-    spec = two_group_spec()
-    ad, a = spec.groups
-    pairs = [(ad, Segment(0, 0, (0, 1, 2), 0, 500)), (a, Segment(None, 0, (0, 1, 2), 0, 1000))]
-    secs = S.segment_cost(spec, TWO_RATES)
-    assert [secs(p) for p in pairs] == [1.0, 1.5]
-    # A rate missing for one group: seed-steps for every pair (one unit), never a KeyError.
-    steps = S.segment_cost(spec, {"ad-ql": 1500.0})
-    assert [steps(p) for p in pairs] == [1500.0, 3000.0] == [S.segment_cost(spec)(p)
-                                                            for p in pairs]
-    assert S.longest_first(pairs, secs) == pairs[::-1]
-
-
-# ---------------------------------------------------------------------------- packing
-def test_longest_first_orders_by_cost_and_keeps_spec_order_on_ties():
-    items = [("a", 2.0), ("b", 3.0), ("c", 2.0), ("d", 1.0), ("e", 3.0)]
-    out = S.longest_first(items, lambda x: x[1])
-    assert [x[0] for x in out] == ["b", "e", "a", "c", "d"]
-    assert S.longest_first([], lambda x: 1.0) == []
-    with pytest.raises(ValueError):
-        S.longest_first([1], lambda x: float("nan"))
-
-
+# ---------------------------------------------------------------------------- the simulator
 def _job(seconds: float, name: str = "g") -> S.Job:
     return S.Job(name, 0, 0, 0, (0,), 0, 1, seconds)
 
@@ -132,7 +77,7 @@ def test_list_scheduling_by_hand_spec_order_against_longest_first():
     spec_order = S.list_schedule(jobs, 2)
     assert max(j.ended for j in spec_order) == 5.0
     assert [j.began for j in spec_order] == [0.0, 0.0, 1.0, 2.0]
-    lpt = S.list_schedule(S.longest_first(jobs, lambda j: j.seconds), 2)
+    lpt = S.list_schedule(M.longest_first(jobs, lambda j: j.seconds), 2)
     assert max(j.ended for j in lpt) == 4.0
 
 
@@ -302,11 +247,8 @@ def test_plan_lines_name_the_runner_of_a_spec_without_the_race():
     assert "all groups' trials at once, longest first" in line
 
 
-def test_the_plans_rates_per_group_win_over_its_algorithms():
+def test_plan_lines_name_where_the_rates_come_from():
     spec = two_group_spec()
-    rates = S.model_rates(spec, {**TWO_RATES, ("ad-ql", "toy-tradeoff", 5): 700.0})
-    assert rates[("ad-ql", "toy-tradeoff", 5)] == 700.0
-    assert rates[("a-ql", "toy-tradeoff", 5)] == 2000.0  # the algorithm's, spread (here × 1)
     line = S.plan_lines(spec, 3, {("ad-ql", "toy-tradeoff", 5): 700.0,
                                   ("a-ql", "toy-tradeoff", 5): 2000.0})[0]
     assert "the plan's rates per (algo, env, Δ)" in line
@@ -330,7 +272,7 @@ def test_plan_only_prints_the_simulation(tmp_path, monkeypatch, capsys):
 
 
 def test_the_module_imports_without_ray_or_the_runner():
-    code = ("import sys, adrl.sweep.cost.schedule; "
+    code = ("import sys, adrl.sweep.cost.simulator; "
             "bad = [m for m in ('ray', 'adrl.sweep.run.runner', 'adrl.sweep.run.monitor', "
             "'adrl.sweep.run.trainable', 'adrl.trial') if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

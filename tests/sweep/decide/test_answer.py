@@ -1,0 +1,53 @@
+"""A finished race's answer (adrl.sweep.decide.answer): verdicts, evidence, the one sentence."""
+
+from __future__ import annotations
+
+import pytest
+
+from adrl.sweep.decide.answer import answer_line, answer_record
+from adrl.sweep.decide.race import run_race
+from tests.sweep.decide.race_testing import STEPS, curves, legacy
+
+
+def test_answer_says_equivalent_not_separable_and_worse_with_their_evidence():
+    # Leader 3 (80 on every seed); 4 equals it exactly (equivalent, even at ε = 0); 2 trails
+    # by 0.075 with spread 0.26 (open: needs many seeds); 0 trails by 20 (worse).
+    data = curves({0: [60.0, 61.0, 59.0, 60.5], 2: [80.0, 79.6, 80.2, 79.9], 3: [80.0] * 4,
+                   4: [80.0] * 4})
+    s = legacy(rungs=(1.0,), confidence=0.9, seeds_min=4, seeds_max=4)
+    res = run_race(s, [0, 2, 3, 4], range(4), STEPS, data)
+    assert res.best == 3 and res.settled == (4,) and res.open == (2,)
+    assert res.dropped == {0: (0, 100)} and not res.decisive
+    line = answer_line("toy Δ=5", res, s)
+    assert line == (f"toy Δ=5: Use Δτ = 3. Δτ = 2 is as good as far as 4 seeds can tell (about "
+                    f"{res.seeds_needed} seeds in all would decide it); Δτ = 4 scored the same; "
+                    "Δτ = 0 is worse. Tested at 90 % confidence; 100 % of the full grid's env "
+                    "steps.")
+    assert res.seeds_needed_by[2] == res.seeds_needed and res.seeds_needed > 4
+    rec = answer_record(res, s)
+    assert (rec["equivalent"], rec["not_separable"], rec["worse"]) == ([4], [2], [0])
+    ev = rec["evidence"]
+    assert ev["3"] == {"verdict": "best"}
+    assert ev["0"]["verdict"] == "worse" and ev["0"]["diff"] == pytest.approx(19.875)
+    assert ev["0"]["seeds"] == 4 and ev["0"]["lo"] > 0 and ev["0"]["vs"] == 3
+    assert ev["2"]["seeds_needed"] == res.seeds_needed
+    assert ev["4"]["verdict"] == "equivalent" and ev["4"]["hi"] == 0.0
+    # Without the open one the answer is decisive: 3, or 4 just as well.
+    done = run_race(s, [0, 3, 4], range(4), STEPS, data)
+    assert answer_line("g", done, s) == ("g: Use Δτ = 3, or equally Δτ = 4, which scored the "
+                                         "same. Δτ = 0 is worse. Tested at 90 % confidence; "
+                                         "100 % of the full grid's env steps.")
+
+
+def test_the_cli_line_and_the_report_card_say_the_same_words():
+    import json
+
+    from adrl.report.build import answer_card
+
+    data = curves({0: [60.0, 61.0, 59.0, 60.5], 2: [80.0, 79.6, 80.2, 79.9], 3: [80.0] * 4,
+                   4: [80.0] * 4})
+    s = legacy(rungs=(1.0,), confidence=0.9, seeds_min=4, seeds_max=4)
+    for cands in ([0, 2, 3, 4], [0, 3, 4], [2, 3, 4], [3]):
+        res = run_race(s, cands, range(4), STEPS, data)
+        rec = json.loads(json.dumps({**answer_record(res, s), "line": answer_line("g", res, s)}))
+        assert answer_card(rec)[0] == rec["line"], cands
