@@ -225,11 +225,8 @@ class SweepSpec:
     def identity(self) -> dict[str, Any]:
         """Everything that decides the results; a sweep directory refuses a different one."""
         out = dataclasses.asdict(self)
-        out.pop("name")
-        out.pop("checkpoint_every")  # changes when checkpoints are taken, not the results
-        out.pop("resources")  # where trials run, not what they compute
-        out.pop("py_modules")  # how the code reaches the workers (its fingerprint is in)
-        out.pop("device")
+        for key in RUN_ONLY_FIELDS:
+            out.pop(key)
         if out["action_encoding"] == "onehot":  # absent, as in sweeps made before the key
             out.pop("action_encoding")
         if not out["algo_hparams"]:  # likewise
@@ -246,6 +243,13 @@ class SweepSpec:
             one = set(rules.values())
             out["behavior"] = one.pop() if len(one) == 1 else rules
         return json.loads(json.dumps(out, default=str))
+
+
+RUN_ONLY_FIELDS = ("name", "checkpoint_every", "resources", "py_modules", "device")
+"""The spec's fields outside its identity (docs/resume.md, "What is the design"): they say
+where or how trials run, not what they compute. ``checkpoint_every`` moves when checkpoints
+are taken; ``resources`` and ``device`` where a trial runs; ``py_modules`` how the code
+reaches the workers (a user env's fingerprint is in the identity)."""
 
 
 def hyperparam_names(algo: str) -> frozenset[str]:

@@ -112,3 +112,24 @@ def test_epsilon_follows_each_groups_score_scale_unless_given_in_return_units():
                          pruner={"type": "race", "epsilon": "2%"}))
     with pytest.raises(ConfigError, match=r"'pruner\.epsilon'='two' must be a number"):
         parse_spec(base_raw(pruner={"type": "race", "epsilon": "two"}))
+
+
+def test_the_run_only_fields_are_all_the_identity_leaves_out_and_the_docs_name_them():
+    import dataclasses
+    import re
+    from pathlib import Path
+
+    from adrl.sweep.spec import SweepSpec
+    from adrl.sweep.spec.design import RUN_ONLY_FIELDS
+
+    spec = parse_spec(base_raw())
+    identity = spec.identity()
+    assert not set(RUN_ONLY_FIELDS) & set(identity)
+    # every other field is in, or left out only while at its default (older sweeps' identity)
+    at_default = {"action_encoding", "algo_hparams", "confirm_seeds", "references"}
+    fields = {f.name for f in dataclasses.fields(SweepSpec)}
+    assert fields - set(identity) - at_default == set(RUN_ONLY_FIELDS)
+    page = (Path(__file__).resolve().parents[3] / "docs" / "resume.md").read_text()
+    section = page[page.index("**What is the design.**"):]
+    named = re.findall(r"`(\w+)`", section[:section.index("fingerprint")])
+    assert set(named) == set(RUN_ONLY_FIELDS) | {"seeds_max"}
