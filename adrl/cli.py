@@ -217,6 +217,24 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-report", action="store_true", help="do not build the report after")
     sw.add_argument("--verbose", action="store_true", help="show Ray's own logs")
     sw.set_defaults(func=_sweep)
+
+    sg = sub.add_parser("suggest", help="suggest Δτ and a candidate set before any compute",
+                        description="Suggest an auxiliary delay Δτ and a candidate set for one "
+                        "task from the published rows and finished sweeps (docs/suggest.md); "
+                        "trains nothing.")
+    sg.add_argument("--env", required=True,
+                    help="env id: gymnasium id, adrl toy id, or module:EnvId")
+    sg.add_argument("--delay", required=True, help="the task's delay Δ >= 1")
+    sg.add_argument("--noise", type=float, default=0.0,
+                    help="action-noise probability p in [0, 1] (default 0)")
+    sg.add_argument("--algo", default=None,
+                    help="AD algorithm (default: the one adrl sweep --env would race)")
+    sg.add_argument("--env-kwargs", action="append", default=[], metavar="NAME=VALUE",
+                    help="env constructor argument, e.g. q=0.3 (repeatable)")
+    sg.add_argument("--library", nargs="+", default=[], metavar="DIR",
+                    help="finished sweep directories (race.json) to learn from, beside the "
+                    "published rows")
+    sg.set_defaults(func=_suggest)
     return parser
 
 
@@ -231,6 +249,36 @@ def _sweep(args: argparse.Namespace) -> int:
             print(f"adrl sweep: the report failed (exit {rc}); results are in {sweep_dir}",
                   file=sys.stderr)
     return code
+
+
+def _suggest(args: argparse.Namespace) -> int:
+    from adrl.config import parse_env_kwargs
+    from adrl.suggest import Task, load_library, suggest
+
+    try:
+        delay = int(args.delay)
+    except ValueError:
+        raise ConfigError(f"--delay {args.delay!r}: one delay Δ, an integer >= 1 (e.g. "
+                          "--delay 50)") from None
+    task = Task(args.env, delay, args.noise, args.algo or _default_algo(args.env),
+                parse_env_kwargs(args.env_kwargs))
+    answer = suggest(task, load_library(args.library or ()))
+    if answer is None:
+        print(f"adrl suggest: no usable library for {task.label}: no cell of {task.env}, nor "
+              f"of {task.algo} on another env, to learn from; give --library DIR (a finished "
+              "sweep of this env), or run adrl sweep on the task", file=sys.stderr)
+        return 2
+    print("\n".join(answer.lines()))
+    return 0
+
+
+def _default_algo(env: str) -> str:
+    """The algorithm ``adrl sweep --env ENV`` would race: its default spec's ``algo``."""
+    import yaml
+
+    from adrl.sweep.command import find_spec_file
+
+    return str(yaml.safe_load(find_spec_file(None, env).read_text())["algo"])
 
 
 def _report(args: argparse.Namespace) -> int:

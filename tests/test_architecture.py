@@ -25,7 +25,7 @@ ROOT = Path(adrl.__file__).resolve().parent
 # adrl/__init__) → floor.
 FLOORS: tuple[tuple[str, ...], ...] = (
     ("cli",),
-    ("report", "sweep"),
+    ("report", "suggest", "sweep"),
     ("results",),
     ("trial",),
     ("agents", "tabular"),
@@ -191,6 +191,15 @@ def test_sweep_imports_point_down_its_rooms() -> None:
 def test_sweep_and_report_never_import_each_other() -> None:
     bad = [e for e in GRAPH if {unit(e.source), unit(e.target)} == {"sweep", "report"}]
     assert not bad, offending(bad)
+
+
+def test_suggest_reads_results_and_the_ground_floor_only() -> None:
+    """``adrl suggest`` is pure: it reads sweep directories through results.py and imports
+    neither wing (nor, through them, Ray); only the CLI calls it."""
+    targets = {unit(e.target) for e in GRAPH if unit(e.source) == "suggest"}
+    assert targets <= {"results", *GROUND}, targets
+    callers = {unit(e.source) for e in GRAPH if unit(e.target) == "suggest"}
+    assert callers <= {"cli", "suggest"}, callers
 
 
 def test_nothing_imports_cli() -> None:

@@ -9,10 +9,13 @@ The rooms, each importing only from those below it (``tests/test_architecture.py
                  optuna_pruning (Optuna pruning inside a Ray Tune run), cluster, stop
     store/       the sweep directory and its files: layout, log (the write-ahead log), lock,
                  answers (race.json and the Optuna mirror of a finished race)
-    cost/        what a sweep costs before it runs: plan (the ETA probe), probe_cache,
-                 schedule (segment costs and a simulator of the rounds on N workers)
-    spec.py      the study design: YAML → validated, frozen groups of trial configs
-    decide/      the pure decisions: race (the default), confirm, pruners (the registry)
+    cost/        what a sweep costs before it runs: plan (the ETA), probe (unit costs measured)
+                 and probe_cache, model (segment costs, longest-first packing), simulator
+                 (the rounds on N workers, for --plan-only)
+    spec/        the study design: YAML → validated, frozen groups of trial configs (design,
+                 keys, parse), and each group resolved once for a run (resolved)
+    decide/      the pure decisions: settings and race (the default), answer, confirm,
+                 pruners (the registry)
     scale.py     a group's score scale: its random and delay-free references (the race's ε)
 
 This wing never imports :mod:`adrl.report`; both read and write only :mod:`adrl.results` and

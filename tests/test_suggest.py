@@ -1,0 +1,264 @@
+"""``adrl suggest`` and :mod:`adrl.suggest`: the rule on hand-built libraries (every expected
+value worked out by hand in the comments), leave-one-cell-out, the published rows, reading
+sweep directories, and the CLI's answers and one-line refusals."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pandas as pd
+import pytest
+
+from adrl.cli import main
+from adrl.errors import ConfigError
+from adrl.results import COLUMNS, race_path, write_table
+from adrl.suggest import (
+    HIT_RATE,
+    Cell,
+    Task,
+    baselines,
+    leave_one_out,
+    load_library,
+    published_cells,
+    scaled,
+    suggest,
+    sweep_cells,
+)
+
+
+def cell(env: str, delay: int, noise: float, best: int, plausible: tuple[int, ...],
+         algo: str = "ad-dqn", budget: int | None = 100_000, kwargs: str = "{}") -> Cell:
+    return Cell(env, delay, noise, algo, budget, best, plausible, "measured", "hand",
+                kwargs)
+
+
+# A: env E at Δ = 10 and 40 (p = 0.1) and Δ = 10 (p = 0), env F at Δ = 10 (p = 0.1).
+C1 = cell("E", 10, 0.1, 3, (3, 4))
+C2 = cell("E", 40, 0.1, 2, (1, 2))
+C3 = cell("E", 10, 0.0, 0, (0,))
+C4 = cell("F", 10, 0.1, 5, (5,))
+A = (C1, C2, C3, C4)
+
+
+@pytest.mark.parametrize(("aux", "frm", "to", "want"), [
+    (4, 50, 10, 1),  # 0.8 → 1
+    (2, 50, 10, 0),  # 0.4 → 0
+    (5, 50, 10, 1),  # 1.0
+    (1, 2, 3, 2),  # 1.5 rounds half up → 2
+    (3, 4, 2, 1),  # 1.5 → 2, but at most Δ − 1 = 1
+    (3, 5, 5, 3),  # the same Δ: itself
+    (1, 40, 20, 1),  # 0.5 → 1
+])
+def test_scaled_maps_by_the_ratio_of_delays_half_up_below_delta(aux, frm, to, want) -> None:
+    assert scaled(aux, frm, to) == want
+
+
+def test_the_cell_of_the_task_itself_answers() -> None:
+    s = suggest(Task("E", 10, 0.1, "ad-dqn"), A)
+    assert s is not None
+    assert (s.aux_delay, s.candidates, s.cells, s.pool) == (3, (0, 3, 4), (C1,),
+                                                           "same env and algorithm")
+
+
+def test_two_cells_equally_near_in_delta_both_count() -> None:
+    # Δ = 20 sits at ratio 2 from Δ = 10 and from Δ = 40. Mapped Δτ_best: C1 3·2 = 6,
+    # C2 2/2 = 1 → lower median of [1, 6] = 1. Plausible: C1 {3, 4} → {6, 8}; C2 {1, 2} →
+    # {0.5 → 1, 1}. With 0: {0, 1, 6, 8}.
+    s = suggest(Task("E", 20, 0.1, "ad-dqn"), A)
+    assert s is not None
+    assert (s.aux_delay, s.candidates, set(s.cells)) == (1, (0, 1, 6, 8), {C1, C2})
+
+
+def test_noise_is_matched_before_delay() -> None:
+    # p = 0.05: C1, C2, C3 are all 0.05 away in p; in Δ, C1 and C3 (Δ = 10) are nearer than
+    # C2 (ratio 4). Mapped bests [3, 0] → lower median 0; candidates {0} ∪ {3, 4} ∪ {0}.
+    s = suggest(Task("E", 10, 0.05, "ad-dqn"), A)
+    assert s is not None
+    assert (s.aux_delay, s.candidates, set(s.cells)) == (0, (0, 3, 4), {C1, C3})
+    # p = 0: C3 alone.
+    s = suggest(Task("E", 10, 0.0, "ad-dqn"), A)
+    assert s is not None and (s.aux_delay, s.candidates, s.cells) == (0, (0,), (C3,))
+
+
+def test_pools_same_env_first_then_other_envs_of_the_same_algorithm() -> None:
+    s = suggest(Task("E", 10, 0.1, "ad-ql"), A)  # E's cells, though of ad-dqn
+    assert s is not None and s.pool == "same env, another algorithm" and s.cells == (C1,)
+    # G has no cell: E and F's ad-dqn cells at Δ = 10, p = 0.1 (C1, C4) tie; bests [3, 5]
+    # → 3; candidates {0} ∪ {3, 4} ∪ {5}.
+    s = suggest(Task("G", 10, 0.1, "ad-dqn"), A)
+    assert s is not None and s.pool == "other envs, same algorithm"
+    assert (s.aux_delay, s.candidates, set(s.cells)) == (3, (0, 3, 4, 5), {C1, C4})
+    # Another env and another algorithm: nothing usable.
+    assert suggest(Task("G", 10, 0.1, "ad-sac"), A) is None
+    assert suggest(Task("E", 10, 0.1, "ad-dqn"), ()) is None
+
+
+def test_env_arguments_make_another_env() -> None:
+    q3 = cell("toy-tradeoff", 5, 0.0, 4, (3, 4), algo="ad-ql", kwargs='{"q": 0.3}')
+    q5 = cell("toy-tradeoff", 5, 0.0, 1, (1,), algo="ad-ql")
+    s = suggest(Task("toy-tradeoff", 5, 0.0, "ad-ql", {"q": 0.3}), (q3, q5))
+    assert s is not None and s.cells == (q3,) and s.candidates == (0, 3, 4)
+    s = suggest(Task("toy-tradeoff", 5, 0.0, "ad-ql"), (q3, q5))
+    assert s is not None and s.cells == (q5,)
+
+
+def test_the_answer_names_its_cells_and_claims_no_hit_rate() -> None:
+    s = suggest(Task("E", 20, 0.1, "ad-dqn"), A)
+    assert s is not None
+    text = "\n".join(s.lines())
+    assert "suggested Δτ = 1; candidate set {0, 1, 6, 8}" in text
+    assert "E Δ=10 p=0.1 ad-dqn, 100000 steps: Δτ_best = 3 (→ 6 at Δ=20)" in text
+    assert "measured (hand)" in text and "published" not in text
+    assert s.lines()[-1] == HIT_RATE and "not yet measured" in HIT_RATE
+    assert not any(ch.isdigit() for ch in HIT_RATE.replace("issue 32", ""))
+
+
+def test_baselines_by_hand() -> None:
+    # Δ = 20: middle of 0..min(5, 19) = 0..5 → 2; nearest cells C1, C2 unmapped [3, 2] → 2.
+    assert baselines(Task("E", 20, 0.1, "ad-dqn"), A) == {
+        "always 0": {0}, "middle of range": {2}, "nearest cell": {2}}
+    # Δ = 3: middle of 0..2 → 1; the nearest cell's 3 is at most Δ − 1 = 2.
+    assert baselines(Task("E", 3, 0.1, "ad-dqn"), [C1])["middle of range"] == {1}
+    assert baselines(Task("E", 3, 0.1, "ad-dqn"), [C1])["nearest cell"] == {2}
+
+
+def test_leave_one_cell_out_on_a_hand_built_library() -> None:
+    a = cell("E", 10, 0.1, 3, (3, 4))
+    b = cell("E", 20, 0.1, 6, (6,))
+    c = cell("E", 10, 0.0, 0, (0, 1))
+    d = cell("E", 10, 0.1, 4, (4,), budget=200_000)  # task a at another budget
+    # held a (d leaves with it): from b alone, 6·10/20 = 3 → set {0, 3}, Δτ 3; truth {3, 4}:
+    #   set hit, Δτ hit, 0 miss, middle 2 miss, nearest cell 6 miss.
+    # held d: the same prediction; truth {4}: all miss.
+    # held b: a and d tie (p = 0.1, Δ = 10): mapped [6, 8] → 6; set {0, 6, 8}; truth {6}:
+    #   set hit, Δτ hit, 0 miss, middle 2 miss, nearest cell lower median [3, 4] = 3 miss.
+    # held c: p = 0.1 for all; Δ = 10: a, d → mapped [3, 4] → 3; set {0, 3, 4}; truth {0, 1}:
+    #   set hit, Δτ miss, 0 hit, middle 2 miss, nearest cell 3 miss.
+    scores = {s.name: s for s in leave_one_out([a, b, c, d])}
+    got = {k: (s.hits, s.n) for k, s in scores.items()}
+    assert got == {"rule: candidate set": (3, 4), "rule: suggested Δτ": (2, 4),
+                   "always 0": (1, 4), "middle of range": (0, 4), "nearest cell": (0, 4)}
+    assert scores["rule: candidate set"].mean_size == pytest.approx((2 + 2 + 3 + 3) / 4)
+    assert scores["rule: candidate set"].rate == pytest.approx(0.75)
+    assert all(s.mean_size == 1 for k, s in scores.items() if k != "rule: candidate set")
+    assert math.isnan(leave_one_out([a])[0].rate)  # nothing left to learn from: not counted
+
+
+def test_the_published_rows_are_the_papers_table() -> None:
+    cells = {c.env: c for c in published_cells()}
+    # The paper's table::stochastic_delay, Δτ_best per env (AD-SAC, Δ = 50, p = 0.1, 1M).
+    assert {e: c.best for e, c in cells.items()} == {
+        "Ant-v4": 4, "HalfCheetah-v4": 2, "Hopper-v4": 5, "Humanoid-v4": 0,
+        "HumanoidStandup-v4": 1, "Pusher-v4": 3, "Reacher-v4": 1, "Swimmer-v4": 0,
+        "Walker2d-v4": 0}
+    assert all((c.delay, c.noise, c.algo, c.budget, c.source, c.plausible)
+               == (50, 0.1, "ad-sac", 1_000_000, "published", (c.best,))
+               for c in cells.values())
+    text = "# a comment\nenv,delay,noise,algo,total_steps,aux_delay_best\nX,5,0,ad-ql,10,2\n"
+    assert [(c.env, c.best) for c in published_cells(text)] == [("X", 2)]
+
+
+def _sweep_dir(path, answers, rows=()):
+    path.mkdir(parents=True)
+    race_path(path).write_text(json.dumps(answers))
+    if rows:
+        base = {c: None for c in COLUMNS}
+        df = pd.DataFrame([{**base, "sweep": "s", "aux_delay": 0, "seed": 0, "trial_id": "t",
+                            "step": r["total_steps"], "return_mean": 1.0, "return_std": 0.0,
+                            "return_count": 1, "trial_state": "COMPLETE", "wall_s": 1.0,
+                            "hparams": "{}", "adrl_version": "x", "git_commit": "", **r}
+                           for r in rows])
+        write_table(df, path / "results.parquet")
+    return path
+
+
+def _answer(env, delay, noise, algo, best, plausible):
+    return {"env": env, "delay": delay, "noise": noise, "algo": algo, "best": best,
+            "plausible": plausible}
+
+
+def test_a_sweep_directory_gives_its_finished_groups_as_measured_cells(tmp_path) -> None:
+    d = _sweep_dir(tmp_path / "s", {
+        "Acrobot-v1_d10_p0.1_ad-dqn": _answer("Acrobot-v1", 10, 0.1, "ad-dqn", 3, [2, 3]),
+        "Acrobot-v1_d10_p0.1_dqn": _answer("Acrobot-v1", 10, 0.1, "dqn", None, [None])},
+        rows=[{"env": "Acrobot-v1", "delay": 10, "noise": 0.1, "algo": "ad-dqn",
+               "total_steps": 300_000, "env_kwargs": '{"x": 1}'}])
+    (c,) = sweep_cells(d)
+    assert (c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible, c.source,
+            c.env_kwargs) == ("Acrobot-v1", 10, 0.1, "ad-dqn", 300_000, 3, (2, 3), "measured",
+                              '{"x": 1}')
+    bare = _sweep_dir(tmp_path / "bare", {"k": _answer("E", 4, 0.0, "ad-ql", 1, [1])})
+    assert [x.budget for x in sweep_cells(bare)] == [None]
+    assert len(load_library([d, bare])) == len(published_cells()) + 2
+
+
+@pytest.mark.parametrize("case", ["missing", "no race", "not json", "malformed"])
+def test_an_unusable_library_directory_is_refused_with_its_cure(tmp_path, case) -> None:
+    d = tmp_path / "s"
+    if case != "missing":
+        d.mkdir()
+    if case == "not json":
+        race_path(d).write_text("{cut")
+    if case == "malformed":
+        race_path(d).write_text(json.dumps({"k": {"best": 2}}))
+    with pytest.raises(ConfigError) as err:
+        sweep_cells(d)
+    msg = str(err.value)
+    assert msg.startswith(f"--library {d}") and "\n" not in msg
+    assert any(cure in msg for cure in ("give finished sweep", "finish the sweep",
+                                        "adrl sweep --check"))
+
+
+# ----------------------------------------------------------------------------- the CLI
+def test_cli_answers_ant_from_the_published_row(capsys) -> None:
+    assert main(["suggest", "--env", "Ant-v4", "--delay", "50", "--noise", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "Ant-v4 Δ=50 p=0.1 ad-sac: suggested Δτ = 4; candidate set {0, 4}" in out
+    assert "learned from 1 cell" in out and "published (Wu et al. ICML 2024" in out
+    assert "not measured by adrl" in out and "hit rate: not yet measured" in out
+
+
+def test_cli_learns_from_a_library_and_says_measured(tmp_path, capsys) -> None:
+    d = _sweep_dir(tmp_path / "s", {
+        "k": _answer("Acrobot-v1", 10, 0.1, "ad-dqn", 3, [2, 3])})
+    assert main(["suggest", "--env", "Acrobot-v1", "--delay", "20", "--noise", "0.1",
+                 "--algo", "ad-dqn", "--library", str(d)]) == 0
+    out = capsys.readouterr().out
+    # 3·20/10 = 6; plausible {2, 3} → {4, 6}; with 0: {0, 4, 6}.
+    assert "suggested Δτ = 6; candidate set {0, 4, 6}" in out
+    assert f"measured ({d})" in out and "from measured cells" in out
+
+
+def test_cli_says_no_usable_library_in_one_line(capsys) -> None:
+    code = main(["suggest", "--env", "toy-tradeoff", "--delay", "5", "--env-kwargs", "q=0.3"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    (line,) = captured.err.strip().splitlines()
+    assert line.startswith("adrl suggest: no usable library for toy-tradeoff Δ=5 ad-ql")
+    assert "--library DIR" in line
+
+
+@pytest.mark.parametrize(("argv", "cure"), [
+    (["--delay", "0"], "--delay >= 1"),
+    (["--delay", "x"], "an integer >= 1"),
+    (["--delay", "5", "--noise", "2"], "in [0, 1]"),
+    (["--delay", "5", "--algo", "sac"], "give an AD algorithm"),
+    (["--delay", "5", "--algo", "nope"], "give an AD algorithm"),
+    (["--delay", "5", "--env-kwargs", "q"], "NAME=VALUE"),
+    (["--delay", "5", "--library", "/no/such/dir"], "give finished sweep directories"),
+])
+def test_cli_refusals_are_one_line_naming_the_cure(argv, cure, capsys) -> None:
+    assert main(["suggest", "--env", "toy-tradeoff", "--algo", "ad-ql", *argv]) == 2
+    captured = capsys.readouterr()
+    (line,) = captured.err.strip().splitlines()
+    assert line.startswith("adrl: error: ") and cure in line and captured.out == ""
+
+
+def test_the_docs_example_is_what_the_cli_prints(capsys) -> None:
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "suggest.md").read_text()
+    shown = page.split("```text\n", 1)[1].split("```", 1)[0]
+    assert main(["suggest", "--env", "Ant-v4", "--delay", "50", "--noise", "0.1"]) == 0
+    assert capsys.readouterr().out == shown
