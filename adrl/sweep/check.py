@@ -11,6 +11,7 @@ cannot fix it: the line says what to do). The exit code is 0 when every finding 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping
@@ -71,6 +72,10 @@ class Facts:
     log_files: int = 0
     log_rows: int = 0
     torn: list[str] = field(default_factory=list)
+    # Each hole of the log (adrl.sweep.store.log.holes), named, and what a resume does with
+    # it: "table" (keeps the table's copy), "retrain", "covered" (its rows are elsewhere in
+    # the log) or "lost" (an Optuna-pruned trial without a table copy).
+    holes: list[tuple[str, str]] = field(default_factory=list)
     only_in_log: int = 0
     only_in_table: int = 0
     stale_in_table: int = 0
@@ -126,10 +131,17 @@ def decide(f: Facts) -> list[Finding]:
             out.append(Finding("problem", f"{table} is {f.table} and log/ holds no rows to "
                                "rebuild it from; the returns are also in tb/ (TensorBoard), "
                                "else re-run into a new directory"))
-    if f.torn:
-        out.append(Finding("repair", f"{len(f.torn)} cut line(s) in log/ ({', '.join(f.torn[:3])}"
-                           f"{', …' if len(f.torn) > 3 else ''}): skipped on resume, that "
-                           "work is re-trained"))
+    for text, action in f.holes:
+        if action == "lost":
+            out.append(Finding("problem", f"hole in log/, {text}: an Optuna-pruned trial "
+                               f"cannot be re-trained to the same values and {table} has no "
+                               "copy of it; its returns are also in tb/"))
+            continue
+        what = {"table": f"keeps {table}'s copy of it and logs it again",
+                "covered": "sets the line aside (.damaged): its rows are elsewhere in log/",
+                }.get(action, "re-trains it from the latest checkpoint before it (same "
+                              "values)")
+        out.append(Finding("repair", f"hole in log/, {text}: a resume {what}"))
     if f.table == "ok":
         if f.only_in_log:
             out.append(Finding("repair", f"{table} lacks {f.only_in_log} row(s) the log has "
@@ -240,6 +252,19 @@ def gather(sweep_dir: Path) -> Facts:
     logged = log.read_log(sweep_dir)
     compacted = log.compact_log(logged)
     facts.log_files, facts.log_rows = len(logged.files), len(compacted.rows)
+    from adrl.sweep.decide.settings import seed_blocks
+
+    blocks = seed_blocks(spec.race, spec.seeds) if spec.race is not None else []
+    for hole in log.holes(logged, sweep_dir, resolve_steps(spec)):
+        if hole.seeds is None and hole.block is not None and hole.block < len(blocks):
+            hole = dataclasses.replace(hole, seeds=tuple(blocks[hole.block]))
+        keys = hole.keys()
+        missing = [k for k in keys if k not in compacted.rows]
+        action = ("covered" if keys and not missing
+                  else "table" if facts.table == "ok" and keys
+                  and all(k in table_rows for k in missing)
+                  else "retrain" if spec.race is not None else "lost")
+        facts.holes.append((hole.describe(), action))
     facts.torn = [f"{p.relative_to(sweep_dir).as_posix()}:{n}" for p, n in logged.torn]
     log_rows = {k: e for k, (_, e) in compacted.rows.items()}
     if facts.table == "ok":
@@ -290,6 +315,13 @@ def gather(sweep_dir: Path) -> Facts:
                 if frm is not None:
                     g.missing_checkpoints.append((w.aux, list(w.seeds), w.start, frm))
     return facts
+
+
+def resolve_steps(spec: Any) -> tuple[int, ...]:
+    """Every trial's evaluation steps (the budget's)."""
+    from adrl.results import eval_steps
+
+    return tuple(eval_steps(spec.budget.total_steps, spec.budget.eval_interval))
 
 
 def run_check(sweep_dir: Path) -> tuple[int, list[str]]:

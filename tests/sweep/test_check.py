@@ -127,3 +127,26 @@ def test_storage_problem_finds_a_full_disk_inside_wrapped_errors():
 @pytest.mark.parametrize("code", [errno.EDQUOT, errno.EROFS, errno.EFBIG])
 def test_quota_and_read_only_filesystems_count_as_storage_problems(code):
     assert storage_problem(OSError(code, "x")) is not None
+
+
+def test_each_hole_in_the_log_is_named_with_what_a_resume_does():
+    holes = [("cut line: g dt2 block 0 seeds [0] step 200 (log/g/dt2-b0s0-0.jsonl:1)",
+              "retrain"),
+             ("missing step: g dt2 seeds [1] steps 200..400", "table"),
+             ("checksum: g dt0 block 0 seeds [0] step 600 (log/g/dt0-b0s0-400.jsonl:1)",
+              "covered"),
+             ("missing step: g abc_00001 seeds [0] step 200", "lost")]
+    got = decide(Facts("d", table_rows=12, log_rows=11, holes=holes))
+    assert [(f.level, f.text) for f in got] == [
+        ("repair", "hole in log/, cut line: g dt2 block 0 seeds [0] step 200 "
+                   "(log/g/dt2-b0s0-0.jsonl:1): a resume re-trains it from the latest "
+                   "checkpoint before it (same values)"),
+        ("repair", "hole in log/, missing step: g dt2 seeds [1] steps 200..400: a resume "
+                   "keeps results.parquet's copy of it and logs it again"),
+        ("repair", "hole in log/, checksum: g dt0 block 0 seeds [0] step 600 "
+                   "(log/g/dt0-b0s0-400.jsonl:1): a resume sets the line aside (.damaged): "
+                   "its rows are elsewhere in log/"),
+        ("problem", "hole in log/, missing step: g abc_00001 seeds [0] step 200: an "
+                    "Optuna-pruned trial cannot be re-trained to the same values and "
+                    "results.parquet has no copy of it; its returns are also in tb/")]
+    assert exit_code(got) == 1

@@ -108,6 +108,7 @@ class SweepMonitor:
         self.readonly = readonly
         self.lost: dict[RowKey, dict[Any, Any]] = {}
         self.log_read: log.LogRead | None = None
+        self.holes: list[log.Hole] = []  # what the log lacks or holds damaged, named
         self.table_problem: str | None = None
         self._load()
         if not readonly:
@@ -139,11 +140,15 @@ class SweepMonitor:
                     row["trial_id"] = row_trial_id(gk, tid, int(row["seed"]))
                     old[(gk, tid, int(row["seed"]), int(row["step"]))] = row
         logged = self.log_read = log.read_log(self.sweep_dir)
-        if logged.torn:
-            files = sorted({p.relative_to(self.sweep_dir).as_posix() for p, _ in logged.torn})
-            self.notices.append(f"skipped {len(logged.torn)} unreadable log line(s) in "
-                                f"{', '.join(files)} (writes cut by a crash or a full disk; "
-                                "that work is re-trained)")
+        self.holes = log.holes(logged, self.sweep_dir, self.resolved.steps)
+        if self.holes:
+            named = "; ".join(h.describe() for h in self.holes[:4])
+            self.notices.append(f"log/ has {len(self.holes)} hole(s) ({named}"
+                                f"{'; …' if len(self.holes) > 4 else ''}): the table's copy "
+                                "is kept where it has one, else a race re-trains that work "
+                                "from the latest checkpoint before it (same values)")
+            if not self.readonly:  # the damaged lines are set aside (.damaged copies)
+                log.drop_damaged_lines(logged)
         compacted = log.compact_log(logged)
         unknown = 0
         for key, (record, entry) in compacted.rows.items():
@@ -175,7 +180,8 @@ class SweepMonitor:
             self.states[key[:2]] = str(row["trial_state"])
 
     def _relog(self, rows: dict[RowKey, dict[Any, Any]], compacted: Any) -> None:
-        """Log table rows the log lacks, after the last record of their series (or first)."""
+        """Log table rows the log lacks, after the last record of their series (or first), as
+        fills (``"fill": true``): a fill never replaces the series' later steps."""
         for (gk, tid, seed, step), row in sorted(rows.items()):
             aux = None if pd.isna(row["aux_delay"]) else int(row["aux_delay"])
             entry = {"seed": seed, "return_mean": float(row["return_mean"]),
@@ -192,6 +198,7 @@ class SweepMonitor:
                 group=gk, candidate=tid, aux_delay=aux, extra=extra, block=None, step=step,
                 seeds=[entry], adrl_version=str(row["adrl_version"]),
                 git_commit=str(row["git_commit"]))
+            record["fill"] = True
             target = compacted.last_file.get((gk, tid, seed)) or \
                 log.log_root(self.sweep_dir) / gk / f"{log.TABLE_PREFIX}{tid}.jsonl"
             log.append(target, record)

@@ -154,15 +154,17 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
             nodes = cluster.preflight(spec, checks)  # SweepPreflightError: one line
             print(f"[sweep] pre-flight: {len(nodes)} node(s) build every env as the driver "
                   f"does ({time.perf_counter() - t_pre:.1f} s)", file=stream, flush=True)
+            marked = [g for g in spec.groups if done_mark(sweep_dir, g).exists()]
+            for line in repair_finished(resolved, marked, sweep_dir, monitor):
+                print(f"[sweep] {line}", file=stream, flush=True)
+            # After the repair, which un-marks a group its table cannot finish (a hole in
+            # the log): that group is raced on, never kept with a row missing.
             todo = []
             for group in spec.groups:
                 if done_mark(sweep_dir, group).exists():
                     print(f"[sweep] {group.key}: already finished, kept", file=stream)
                 else:
                     todo.append(group)
-            for line in repair_finished(resolved, [g for g in spec.groups if g not in todo],
-                                        sweep_dir, monitor):
-                print(f"[sweep] {line}", file=stream, flush=True)
             if spec.race is not None:
                 answers.update(run_races(resolved, todo, sweep_dir, n_workers, monitor,
                                          verbose))

@@ -196,10 +196,10 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
         if step == stop and not final:
             trial.save(segment_checkpoint(root, aux, block, stop, alone))
         metrics = _metrics(step, records, seeds)
-        record = log.make_record(group=group.key, candidate=candidate_id(aux), aux_delay=aux,
-                                 extra={}, block=block, step=step,
-                                 seeds=json.loads(metrics["seeds"]), adrl_version=version,
-                                 git_commit=commit)
+        record = log.sealed(log.make_record(  # with its checksum, as on disk
+            group=group.key, candidate=candidate_id(aux), aux_delay=aux, extra={},
+            block=block, step=step, seeds=json.loads(metrics["seeds"]), adrl_version=version,
+            git_commit=commit))
         # Durable before it counts: a report the driver never received (killed) is on disk.
         log.append(log_file, record)
         metrics.update(group=group.key, candidate=candidate_id(aux), aux_delay=aux,

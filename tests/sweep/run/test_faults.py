@@ -251,6 +251,97 @@ def test_the_log_is_the_table(reference):
     assert code == 0 and lines[0].startswith("[check] ok: table (12 rows)")
 
 
+# ------------------------------------------------ holes in the log of a finished sweep (default)
+def _log_file(sweep_dir: Path, cand: str, start: int) -> Path:
+    """Seed 0's log file of a segment (a tabular learner trains each seed on its own)."""
+    return log.segment_log(sweep_dir, GROUP, cand, 0, start, seed=0)
+
+
+def _hole_lines(lines: list[str]) -> list[str]:
+    return [ln for ln in lines if "hole in log/" in ln]
+
+
+def test_a_cut_line_mid_file_with_the_table_deleted_is_retrained(reference, tmp_path):
+    """The issue's silent hole: once, 11 of 12 rows and exit 0. Now re-trained."""
+    out = _copy(reference[0], tmp_path / "sweep")
+    path = _log_file(out, "dt2", 0)  # steps 200, 400: the first line is mid-file
+    lines = path.read_text().splitlines()
+    assert len(lines) == 2
+    path.write_text(lines[0][: len(lines[0]) // 2] + "\n" + lines[1] + "\n")
+    results_path(out).unlink()
+    code, found = run_check(out)
+    rel = path.relative_to(out).as_posix()
+    assert code == 1 and _hole_lines(found) == [
+        f"[check] repair: hole in log/, cut line: {GROUP} dt2 block 0 seeds [0] step 200 "
+        f"({rel}:1): a resume re-trains it from the latest checkpoint before it (same values)",
+        f"[check] repair: hole in log/, missing step: {GROUP} dt2 seeds [0] step 200: a resume "
+        "re-trains it from the latest checkpoint before it (same values)"]
+    printed = _sweep(out)
+    assert f"{GROUP}: marked finished but its race is not: racing on" in printed
+    _same_as(reference[1], out)
+    assert run_check(out)[0] == 0  # whole again; the cut line is kept aside (.damaged)
+    assert path.with_name(path.name + ".damaged").exists()
+
+
+def test_a_missing_step_with_the_table_deleted_is_retrained(reference, tmp_path):
+    out = _copy(reference[0], tmp_path / "sweep")
+    path = _log_file(out, "dt0", 0)
+    path.write_text(path.read_text().splitlines()[1] + "\n")  # step 200's line removed
+    results_path(out).unlink()
+    code, found = run_check(out)
+    assert code == 1 and [ln.split(": a resume")[0] for ln in _hole_lines(found)] == [
+        f"[check] repair: hole in log/, missing step: {GROUP} dt0 seeds [0] step 200"]
+    _sweep(out)
+    _same_as(reference[1], out)
+    assert run_check(out)[0] == 0
+
+
+def test_a_lost_log_file_with_the_table_intact_keeps_every_row(reference, tmp_path):
+    """Re-logged rows never replace later steps: the second resume keeps them all too."""
+    out = _copy(reference[0], tmp_path / "sweep")
+    _log_file(out, "dt2", 0).unlink()  # seed 0's steps 200, 400; 600 is in dt2-b0s0-400
+    code, found = run_check(out)
+    assert code == 1 and _hole_lines(found) == [
+        f"[check] repair: hole in log/, missing step: {GROUP} dt2 seeds [0] steps 200..400: "
+        "a resume keeps results.parquet's copy of it and logs it again"]
+    assert "the log lacked 2 row(s) of results.parquet" in _sweep(out)
+    _same_as(reference[1], out)
+    assert run_check(out)[0] == 0
+    _sweep(out)  # once, the re-logged rows superseded step 600 here
+    _same_as(reference[1], out)
+    assert run_check(out)[0] == 0
+
+
+def _flip_a_digit(path: Path, line: int) -> None:
+    """Change one digit of the first seed's return_mean on a line; the line still parses."""
+    lines = path.read_text().splitlines()
+    head, sep, tail = lines[line].partition('"return_mean": ')
+    i = next(k for k, ch in enumerate(tail) if ch.isdigit())
+    lines[line] = head + sep + tail[:i] + str((int(tail[i]) + 1) % 10) + tail[i + 1:]
+    assert json.loads(lines[line])["seeds"][0]["return_mean"] != \
+        json.loads(path.read_text().splitlines()[line])["seeds"][0]["return_mean"]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_flipped_digit_that_still_parses_is_detected_and_never_taken(reference, tmp_path):
+    for table in ("intact", "deleted"):
+        out = _copy(reference[0], tmp_path / table)
+        path = _log_file(out, "dt2", 400)  # step 600
+        _flip_a_digit(path, 0)
+        if table == "deleted":
+            results_path(out).unlink()
+        code, found = run_check(out)
+        rel = path.relative_to(out).as_posix()
+        action = ("keeps results.parquet's copy of it and logs it again" if table == "intact"
+                  else "re-trains it from the latest checkpoint before it (same values)")
+        assert code == 1 and _hole_lines(found) == [
+            f"[check] repair: hole in log/, checksum: {GROUP} dt2 block 0 seeds [0] step "
+            f"600 ({rel}:1): a resume {action}"]
+        _sweep(out)
+        _same_as(reference[1], out)
+        assert run_check(out)[0] == 0
+
+
 # ---------------------------------------------------------------- processes that die (slow)
 def _cli(spec_file: Path, out: Path, log_file: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "adrl.cli", "sweep", "--spec", str(spec_file), "--out",
