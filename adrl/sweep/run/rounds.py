@@ -20,12 +20,12 @@ and "this segment ended" events, which the Tune searcher forwards (and tests for
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from adrl.sweep.cost.model import segments
+from adrl.sweep.cost.model import per_seed_segments, segments
 from adrl.sweep.run.monitor import MonitorProxy, SweepMonitor
 from adrl.sweep.spec import Group, ResolvedSweep
 from adrl.sweep.store import answers, layout
@@ -150,6 +150,22 @@ class RaceRounds:
         while self.due:
             self._advance(self.groups[self.due.pop(0)])
 
+    def _parts(self, group: Group, works: Sequence[Any], curves: Any) -> list[Any]:
+        """The segments that train ``works``, less a per-seed part whose rows are all in.
+
+        A block is pending while any of its seeds is; when one seed's checkpoint was lost and
+        is being rebuilt, its mate already has its rows, and running it again would only
+        repeat them (and look like a round that never reported)."""
+        parts = [p for w in works for p in segments(group, w)]
+        if not per_seed_segments(group.algo):
+            return parts
+
+        def has_rows(p: Any) -> bool:
+            got = curves.get(p.aux, {}).get(p.seeds[0], {})
+            return all(s in got for s in self.steps if p.start < s <= p.stop)
+
+        return [p for p in parts if not has_rows(p)]
+
     def _advance(self, st: _Group) -> None:
         """Replay one group's race on the table: queue its next round, or write its answer."""
         from adrl.sweep.decide.confirm import confirm_work
@@ -167,7 +183,7 @@ class RaceRounds:
         if st.launched:
             # Every segment of the round just run ended without an error, so none of them
             # can still be pending; if one is, its rows never arrived (Tune stopped early).
-            due = {p for w in (*res.pending, *confirm) for p in segments(group, w)}
+            due = set(self._parts(group, (*res.pending, *confirm), curves))
             if due & {w for w in st.launched if w.aux not in st.failed}:
                 raise SweepInterrupted(interrupted_line(self.sweep_dir))
             layout.prune_checkpoints(self._root(group))  # a round completed: older rungs done
@@ -175,8 +191,8 @@ class RaceRounds:
         st.launched = set()
         if not res.finished or confirm:
             works = [from_checkpoint(self.sweep_dir, group, p, self.stream)
-                     for w in res.pending for p in segments(group, w)] or \
-                [p for w in confirm for p in segments(group, w)]
+                     for p in self._parts(group, res.pending, curves)] or \
+                self._parts(group, confirm, curves)
             st.launched, st.running = set(works), len(works)
             st.rounds += 1
             self._queue([(st.order, i, group, w) for i, w in enumerate(works)])

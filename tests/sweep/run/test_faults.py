@@ -4,7 +4,8 @@ fault is refused in one line with nothing lost.
 
 One uninterrupted reference race (in-process, the session's 2-CPU Ray) is shared by the
 module, and one *stopped* directory: the same race stopped by a full disk at a fixed point
-(its Δτ=2 segment of round 1 logs to ``/dev/full``), from which the mid-sweep faults start.
+(ad-ql trains each seed as its own segment: seed 0's segment of Δτ=2 in round 1 logs to
+``/dev/full``), from which the mid-sweep faults start.
 The damage to a finished sweep's files is the default tier (seconds each after the
 reference); the mid-sweep faults and those that need a real process to die (kill -9 of a
 worker, SIGINT twice, two terminals; the CLI in subprocesses) are the slow tier. The full
@@ -34,8 +35,10 @@ from adrl.errors import ConfigError
 from adrl.results import COLUMNS, race_path, read_table, results_path
 from adrl.sweep.check import run_check
 from adrl.sweep.run.runner import SweepStorageError, run_sweep
+from adrl.sweep.run.trainable import segment_checkpoint, segment_seed
 from adrl.sweep.spec import parse_spec
 from adrl.sweep.store import log
+from adrl.sweep.store.layout import candidate_id, race_root
 from adrl.sweep.store.lock import HOLDER_FILE, SweepLocked
 from tests.sweep.conftest import check_race_storage_agrees_with_table
 
@@ -53,8 +56,22 @@ SPEC = parse_spec(RAW)
 GROUP = SPEC.groups[0].key
 VALUES = [c for c in COLUMNS if c not in ("wall_s", "git_commit")]  # not timing / checkout
 KEY = ["env", "delay", "noise", "algo", "aux_delay", "tune_trial_id", "seed", "step"]
-# Where the stopped directory's disk "fills up": the log of Δτ=2's segment 400..600.
-FULL = ("dt2", 0, 400)
+# Where the stopped directory's disk "fills up": Δτ=2, block 0, seed 0's segment 400..600 (a
+# per-seed learner: its block mate, seed 1, is a segment of its own that reaches 600).
+FULL_AUX, FULL_BLOCK, FULL_START = 2, 0, 400
+FULL_SEED = segment_seed(SPEC.groups[0].algo, (0,))  # 0: ad-ql trains each seed on its own
+
+
+def _full_log(sweep_dir: Path) -> Path:
+    """The log file the stopped directory's full disk is put at (the trainable's own name)."""
+    return log.segment_log(sweep_dir, GROUP, candidate_id(FULL_AUX), FULL_BLOCK, FULL_START,
+                           FULL_SEED)
+
+
+def _full_checkpoint(sweep_dir: Path) -> Path:
+    """The rung checkpoint the full-disk segment restores (step 400 of Δτ=2's seed 0)."""
+    return segment_checkpoint(race_root(sweep_dir) / GROUP, FULL_AUX, FULL_BLOCK, FULL_START,
+                              FULL_SEED)
 
 
 def _values(sweep_dir: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -91,9 +108,10 @@ def reference(ray_local, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def stopped(ray_local, tmp_path_factory):
-    """The race stopped by a full disk when Δτ=2's round-1 segment reports (600)."""
+    """The race stopped by a full disk when Δτ=2 seed 0's round-1 segment reports (600)."""
+    assert FULL_SEED == 0, "these tests are written for a per-seed learner's segments"
     out = tmp_path_factory.mktemp("faults") / "stopped"
-    full = log.segment_log(out, GROUP, *FULL)
+    full = _full_log(out)
     full.parent.mkdir(parents=True)
     os.symlink("/dev/full", full)
     stream = io.StringIO()
@@ -103,7 +121,7 @@ def stopped(ray_local, tmp_path_factory):
 
 
 def _unfill(sweep_dir: Path) -> None:
-    log.segment_log(sweep_dir, GROUP, *FULL).unlink()
+    _full_log(sweep_dir).unlink()
 
 
 pytestmark = pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
@@ -119,8 +137,12 @@ def test_a_full_disk_stops_the_sweep_in_one_line_and_it_resumes(reference, stopp
     assert "re-run the same command to resume" in message
     table = read_table(src)  # everything before the full disk is kept
     assert not race_path(src).exists()
-    assert set(table[table["aux_delay"] == 2]["step"]) == {200, 400}
-    assert set(table[table["aux_delay"] == 0]["step"]) == {200, 400, 600}
+    steps = {(aux, seed): set(rows["step"])
+             for (aux, seed), rows in table.groupby(["aux_delay", "seed"])}
+    # only the full segment's row (Δτ=2 seed 0 at 600) is missing; its block mate's is kept
+    assert steps == {(0, 0): {200, 400, 600}, (0, 1): {200, 400, 600},
+                     (FULL_AUX, FULL_SEED): {200, 400}, (FULL_AUX, 1): {200, 400, 600}}
+    assert len(table) == len(reference[1][0]) - 1
     assert not (src / "race" / GROUP / "failed.json").exists() or \
         json.loads((src / "race" / GROUP / "failed.json").read_text()) == []  # not "failed"
     out = _copy(src, tmp_path / "sweep")
@@ -133,13 +155,15 @@ def test_a_full_disk_stops_the_sweep_in_one_line_and_it_resumes(reference, stopp
 def test_a_deleted_rung_checkpoint_is_rebuilt_by_retraining(reference, stopped, tmp_path):
     out = _copy(stopped[0], tmp_path / "sweep")
     _unfill(out)
-    ckpt = out / "race" / GROUP / "dt2" / "block0" / "step400"
+    ckpt = _full_checkpoint(out)  # the one the unfinished segment restores
     assert (ckpt / "trial.pt").exists()
     shutil.rmtree(ckpt)
     code, lines = run_check(out)
-    assert code == 1 and any("checkpoint at step 400, which is missing" in ln for ln in lines)
+    assert code == 1 and any(f"Δτ={FULL_AUX} seeds [{FULL_SEED}] resume from the checkpoint "
+                             "at step 400, which is missing" in ln for ln in lines), lines
     printed = _sweep(out)
-    assert "the checkpoint at step 400 is missing; re-training steps 0..400" in printed
+    assert (f"Δτ={FULL_AUX} seeds [{FULL_SEED}]: the checkpoint at step 400 is missing; "
+            "re-training steps 0..400") in printed, printed
     _same_as(reference[1], out)
 
 
@@ -152,7 +176,8 @@ def test_a_truncated_table_mid_sweep_is_rebuilt_from_the_log(reference, stopped,
     assert code == 1 and "results.parquet is damaged" in lines[0]
     printed = _sweep(out)
     notices = [ln for ln in printed.splitlines() if "results.parquet was damaged" in ln]
-    assert len(notices) == 1 and "rebuilt 10 row(s) from log/" in notices[0]
+    rows = len(reference[1][0]) - 1  # every row but the full segment's (Δτ=2 seed 0 at 600)
+    assert len(notices) == 1 and f"rebuilt {rows} row(s) from log/" in notices[0], printed
     _same_as(reference[1], out)
 
 
