@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: install demo test test-slow lint bench report dashboard sweep sync-data clean
+.PHONY: install demo test test-slow lint bench report dashboard sweep sync-data clean atlas atlas-page
 
 $(BIN)/adrl: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -75,3 +75,12 @@ clean:
 
 readme-figure: install sync-data ## redraw README's figure (docs/img/toy-curves.png) from a toy quick sweep: make readme-figure [SWEEP=dir]
 	$(BIN)/python benchmarks/readme_figure.py $(SWEEP)
+
+# The atlas (docs/atlas.md): the sweeps of atlas/cells.yaml, one at a time, each into
+# atlas/sweeps/<cell>/; a finished cell trains nothing. Never part of `make test`.
+atlas: install sync-data ## run or resume every atlas cell, then write docs/atlas.md: make atlas [WORKERS=1]
+	$(BIN)/python benchmarks/atlas.py run --workers $(or $(WORKERS),1)
+	$(BIN)/python benchmarks/atlas.py page
+
+atlas-page: install ## write docs/atlas.md and docs/img/atlas-*.png from the stored atlas results
+	$(BIN)/python benchmarks/atlas.py page

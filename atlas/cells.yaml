@@ -1,0 +1,24 @@
+# The atlas's cells: one `adrl sweep` per cell, each into atlas/sweeps/<name>/.
+# `make atlas` runs (or resumes) every cell of `cells` in this order, one at a time; a cell
+# whose race.json holds its finished answer is skipped without starting Ray.
+# `make atlas-page` writes docs/atlas.md from what the cells' directories hold.
+# Keys: name (its directory), env, delay (Δ), noise (p), algo, spec (a path or a shipped
+# spec's name), profile. The race's settings and confirm_seeds come from the spec; the
+# budget from its profile.
+cells:
+  - {name: toy-tradeoff-d5-p0, env: toy-tradeoff, delay: 5, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-stochastic-d4-p0, env: toy-stochastic, delay: 4, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d3-p0, env: toy-tradeoff, delay: 3, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-stochastic-d2-p0, env: toy-stochastic, delay: 2, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d4-p0, env: toy-tradeoff, delay: 4, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d5-p0.1, env: toy-tradeoff, delay: 5, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d6-p0, env: toy-tradeoff, delay: 6, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d4-p0.1, env: toy-tradeoff, delay: 4, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+# Still to run (issue 32): the costly cells, after the trial-layer change of the issue
+# "Trials kept, decisions replayed". Each becomes an entry of `cells` once its spec and budget
+# (one where the agent learns) are chosen; docs/atlas.md lists them as still to run.
+planned:
+  - {env: Acrobot-v1, delays: [5, 10, 20], noises: [0.0, 0.1], algo: ad-dqn}
+  - {env: CartPole-v1, delays: [4, 8], noises: [0.1], algo: ad-dqn}
+  - {env: Pendulum-v1, delays: [5], noises: [0.1], algo: ad-sac}
+  - {env: InvertedPendulum-v4, delays: [5], noises: [0.1], algo: ad-sac}
