@@ -14,6 +14,10 @@ cells:
   - {name: toy-tradeoff-d5-p0.1, env: toy-tradeoff, delay: 5, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
   - {name: toy-tradeoff-d6-p0, env: toy-tradeoff, delay: 6, noise: 0.0, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
   - {name: toy-tradeoff-d4-p0.1, env: toy-tradeoff, delay: 4, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d3-p0.1, env: toy-tradeoff, delay: 3, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-stochastic-d4-p0.1, env: toy-stochastic, delay: 4, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-stochastic-d2-p0.1, env: toy-stochastic, delay: 2, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: toy-tradeoff-d6-p0.1, env: toy-tradeoff, delay: 6, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
 # Still to run (issue 32): the costly cells, after the trial-layer change of the issue
 # "Trials kept, decisions replayed". Each becomes an entry of `cells` once its spec and budget
 # (one where the agent learns) are chosen; docs/atlas.md lists them as still to run.
