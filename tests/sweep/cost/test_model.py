@@ -78,8 +78,9 @@ def test_the_plans_rates_per_group_win_over_its_algorithms():
     assert rates[("a-ql", "toy-tradeoff", 5)] == 2000.0  # the algorithm's, spread (here × 1)
 
 
-def test_the_module_imports_without_ray_or_the_runner():
-    code = ("import sys, adrl.sweep.cost.model; "
+@pytest.mark.parametrize("module", ["model", "simulator"])
+def test_the_cost_modules_import_without_ray_or_the_runner(module: str):
+    code = (f"import sys, adrl.sweep.cost.{module}; "
             "bad = [m for m in ('ray', 'adrl.sweep.run.runner', 'adrl.sweep.run.monitor', "
             "'adrl.sweep.run.trainable', 'adrl.trial') if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

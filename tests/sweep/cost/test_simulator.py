@@ -4,8 +4,6 @@ utilization, ties, determinism, a stored table, and the plan's lines."""
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
@@ -270,11 +268,3 @@ def test_plan_only_prints_the_simulation(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert code == 0 and "simulated on 3 worker(s)" in out and "critical path" in out
 
-
-def test_the_module_imports_without_ray_or_the_runner():
-    code = ("import sys, adrl.sweep.cost.simulator; "
-            "bad = [m for m in ('ray', 'adrl.sweep.run.runner', 'adrl.sweep.run.monitor', "
-            "'adrl.sweep.run.trainable', 'adrl.trial') if m in sys.modules]; print(bad)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
-    assert out.strip() == "[]"
