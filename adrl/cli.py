@@ -177,6 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--algo", default=None, help="algorithm (default: the spec's)")
     sw.add_argument("--aux-delays", default=None, help="Δτ candidates: 0,2,4 or 0..5 or auto")
     sw.add_argument("--seeds", default=None, help="seeds per candidate: a count or a list")
+    sw.add_argument("--seeds-cap", type=int, default=None, metavar="N",
+                    help="plan the race for up to N seeds (spec key pruner.seeds_cap): a run "
+                    "of fewer spends less than α, and a later --seeds up to N continues the "
+                    "same plan with its error rate kept (docs/race.md)")
     sw.add_argument("--profile", choices=("smoke", "quick", "paper"), default=None)
     sw.add_argument("--pruner", default=None,
                     help="the pruner's type (the spec's arguments are kept when it is the "

@@ -198,6 +198,12 @@ class TrajectoryReplay:
         else:
             total[0], ep_t[0] = n + 1, t + 1
 
+    @property
+    def in_episode(self) -> np.ndarray:
+        """(K,) bool: whether each seed's episode in progress has a row yet (False right after
+        an episode ended or was cut)."""
+        return self._ep_t > 0
+
     def cut_episode(self) -> None:
         """Forget that episodes are in progress (the next ``add`` starts new ones).
 

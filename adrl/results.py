@@ -341,6 +341,50 @@ def about_seeds(n: int) -> str:
     return f"more than {MAX_SEEDS_ESTIMATE}" if n > MAX_SEEDS_ESTIMATE else f"about {n}"
 
 
+def continuation_text(cont: Mapping[str, Any] | None) -> str:
+    """The answer's offer to settle its open comparisons in the same directory (``continue``
+    of a race's record: :func:`adrl.sweep.decide.answer.continuation`), or "" where more
+    seeds would not: e.g. "To settle them: the same command with --seeds 36 (about 6.6M env
+    steps, ≈ 12 min of one worker); within this race's cap of 40 seeds: the same plan, its
+    error rate kept"."""
+    if not cont:
+        return ""
+    n, steps = int(cont["seeds"]), int(cont["env_steps"])
+    cost = f"about {_count(steps)} env steps"
+    if cont.get("eta_s") is not None:
+        cost += f", ≈ {_duration(float(cont['eta_s']))} of one worker"
+    cap = int(cont["cap"])
+    plan = (f"within this race's cap of {cap} seeds: the same plan, its error rate kept"
+            if cont.get("within_cap") else
+            f"past this race's cap of {cap} seeds, that re-plans the race (each design then "
+            "holds at its own confidence: docs/race.md, Extending a race)")
+    which = (f"Δτ = {_fmt_dt(cont['vs'])} against {_fmt_dt(cont['best'])}"
+             if "vs" in cont else "it")
+    return f"To settle {which}: the same command with --seeds {n} ({cost}); {plan}"
+
+
+def _duration(seconds: float) -> str:
+    """Seconds as read: 40 s, 12 min, 3.5 h."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _fmt_dt(c: Any) -> str:
+    return "-" if c is None else str(c)
+
+
+def _count(n: int) -> str:
+    """A count of env steps as read: 800, 12k, 2.8M."""
+    if n < 10_000:
+        return f"{n:,}"
+    if n < 1_000_000:
+        return f"{n / 1000:.0f}k"
+    return f"{n / 1e6:.1f}M"
+
+
 def answer_text(label: str, record: Mapping[str, Any]) -> str:
     """The answer sentence of one group: the recommendation first, then what it rests on.
 
@@ -377,7 +421,9 @@ would decide it); Δτ = 0 is worse. 50 % of the full grid's env steps.'
 
     def sentences(*xs: str) -> str:
         end = [_upper("; ".join(tail))] if tail else []
-        return f"{label}: " + " ".join(f"{x}." for x in (*xs, *end) if x)
+        return f"{label}: " + " ".join(f"{x}." for x in (*xs, *end, more) if x)
+
+    more = continuation_text(record.get("continue"))
 
     if len(keys) == 1:  # a lone configuration: nothing was compared, nothing tested
         (k,) = keys

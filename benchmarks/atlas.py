@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -33,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from adrl.sweep.spec.design import TRIAL_VALUES
 
 REPO = Path(__file__).resolve().parents[1]
 CELLS_FILE = REPO / "atlas" / "cells.yaml"
@@ -134,7 +137,20 @@ def finished(cell: Cell, root: Path = SWEEPS) -> bool:
         identity = json.loads((d / "sweep.json").read_text()).get("identity", {})
     except (OSError, ValueError):
         return False
+    if identity.get("trial_values", 1) != TRIAL_VALUES:
+        return False  # trained by an adrl whose trials computed other values: re-run
     return not identity.get("confirm_seeds") or "confirm" in a
+
+
+def outdated(cell: Cell, root: Path = SWEEPS) -> int | None:
+    """The trial values a cell's directory was made under, when not this adrl's (None: the
+    same, or no directory)."""
+    try:
+        identity = json.loads((cell.directory(root) / "sweep.json").read_text())["identity"]
+    except (OSError, ValueError, KeyError):
+        return None
+    made = int(identity.get("trial_values", 1))
+    return None if made == TRIAL_VALUES else made
 
 
 def cpu_seconds(table: Any) -> float:
@@ -456,6 +472,11 @@ def run(cells: Sequence[Cell], workers: int) -> int:
         if finished(cell):
             print(f"[atlas] {cell.name}: finished (race.json holds its answer); trains nothing")
             continue
+        made = outdated(cell)
+        if made is not None:  # the sweep would refuse it; the atlas is ours to re-measure
+            shutil.rmtree(cell.directory())
+            print(f"[atlas] {cell.name}: made under trial values v{made}, this adrl computes "
+                  f"v{TRIAL_VALUES}: its directory removed, the cell re-run", flush=True)
         args = cell.command(workers)
         print(f"[atlas] {cell.name}: adrl {' '.join(args)}", flush=True)
         t0 = time.perf_counter()

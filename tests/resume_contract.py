@@ -3,19 +3,16 @@ helper that every registered algorithm's test reuses (``tests/test_trial.py``).
 
 The contract: a checkpoint holds the whole block — the agent's networks, optimisers, every
 random stream and counter, the replay, the records — and restoring it gives that state back
-exactly. The episodes in progress at the save are cut: training continues from each seed's
-next episode (its reset seed is the next episode's, so nothing is drawn afresh). Hence:
+exactly. Every evaluation step cuts the episodes in progress (the trial layer's cut grid), run
+on or stopped there; training continues from each seed's next episode (its reset seed is the
+next episode's, so nothing is drawn afresh). Hence, for a save at an evaluation step:
 
 1. the records up to the save are the uninterrupted run's;
 2. the restored block's state is the saved one, tensor for tensor;
-3. resuming is deterministic: every restore of one checkpoint continues to the same records.
-   The sweep's race relies on this (it saves and restores at the same rungs on every run),
-   and it is what makes a results table a pure function of (spec, seeds) whatever the
-   interruptions.
-
-It is not "a restored run equals one never interrupted": that needs every env's internal
-state in the checkpoint (a MuJoCo simulator's, each wrapper's buffers and generators), and
-the records after a resume differ from an uninterrupted run's by design.
+3. resuming is deterministic: every restore of one checkpoint continues to the same records;
+4. the resumed run is the uninterrupted run, value for value: a trial's values do not depend
+   on where it was cut (a race's rungs, a resume). The sweep relies on this to replay a new
+   design over stored trials and continue any of them.
 """
 
 from __future__ import annotations
@@ -78,7 +75,7 @@ def check_resume(config: TrialConfig, seeds: Sequence[int] | None, at: int,
 
     back = Trial.restore(config, directory, seeds=seeds)
     assert back.step == at
-    assert back.episodes == [e + 1 for e in first.episodes]  # the episodes in progress: cut
+    assert back.episodes == first.episodes  # cut at the evaluation step, before the save
     assert values(back.records) == values(first.records)
     assert same_state(back.agent.state_dict(), saved) == []
     assert same_state(back.replay.state_dict(), first.replay.state_dict()) == []
@@ -89,4 +86,6 @@ def check_resume(config: TrialConfig, seeds: Sequence[int] | None, at: int,
     # Up to the save, a run that is stopped there is the uninterrupted run: nothing in
     # the loop looks ahead to ``stop_at`` (tests/test_trial.py checks it against run_trial).
     assert [m[: len(first.records[0])] for m in resumed] == values(first.records)
+    uncut = values(Trial(config, seeds=seeds).run())
+    assert resumed == uncut, "the resumed run is not the uninterrupted one"
     return resumed

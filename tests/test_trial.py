@@ -43,7 +43,9 @@ def test_replay_holds_the_raw_trajectory() -> None:
         rows = np.arange(replay.oldest[k], replay.total[k])
         steps = int((~replay.is_end[k, rows % replay.capacity]).sum())
         assert steps == 300  # one row per env step, plus one end row per finished episode
-        assert int(replay.is_end[k].sum()) == trial.episodes[k]
+        # Episodes ended by the env have an end row; the one cut at the evaluation step 200
+        # (the cut grid) has none, and the counter counts it.
+        assert int(replay.is_end[k].sum()) == trial.episodes[k] - 1
     assert trial.episodes[0] != trial.episodes[1]  # the seeds' episodes are their own
 
 
@@ -340,7 +342,7 @@ def _save_restore_continue(cfg: TrialConfig, seeds, at: int, ckpt) -> tuple[list
     first.save(ckpt)
     back = Trial.restore(cfg, ckpt, seeds=seeds)
     # The whole block's state came back: agent, replay, counters, records.
-    assert back.step == at and back.episodes == [e + 1 for e in first.episodes]  # cut episodes
+    assert back.step == at and back.episodes == first.episodes  # cut at the evaluation step
     assert [_same(m) for m in back.records] == [_same(m) for m in first.records]
     for name, array in first.replay.state_dict().items():
         np.testing.assert_array_equal(back.replay.state_dict()[name], array, err_msg=name)
@@ -356,15 +358,15 @@ def _save_restore_continue(cfg: TrialConfig, seeds, at: int, ckpt) -> tuple[list
 @pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
 def test_block_save_restore_round_trip(tmp_path) -> None:
     """Run a block of a-dqn to step 200, save, restore, continue to 400: the records before
-    the save are the uninterrupted run's; resuming is exact (two interrupted runs agree) and a
-    seed resumes in the block as it resumes alone. (Training after a resume starts fresh
-    episodes, so the later records differ from an uninterrupted run's by design.)"""
+    the save are the uninterrupted run's; resuming is exact (two interrupted runs agree), the
+    resumed run is the uninterrupted one (saved at an evaluation step, where the cut grid had
+    cut the episodes anyway), and a seed resumes in the block as it resumes alone."""
     cfg, seeds = _tiny_dqn(), (3, 4)
     uninterrupted = run_trial(cfg, seeds=seeds)
     resumed, back = _save_restore_continue(cfg, seeds, 200, tmp_path / "a")
     again, _ = _save_restore_continue(cfg, seeds, 200, tmp_path / "b")
     assert [[r.step for r in m] for m in resumed] == [[200, 400]] * 2
-    assert [_same(m[:1]) for m in resumed] == [_same(m[:1]) for m in uninterrupted]
+    assert [_same(m) for m in resumed] == [_same(m) for m in uninterrupted]
     assert [_same(m) for m in resumed] == [_same(m) for m in again]
     assert back.step == 400
     for k, seed in enumerate(seeds):

@@ -49,7 +49,7 @@ from adrl.agents.dqn_parts import (
     to_batch,
 )
 from adrl.agents.dqn_parts import work_schedule as work_schedule  # the plan's counts
-from adrl.agents.nets import init_generators, net_seed, per_seed, seed_rngs
+from adrl.agents.nets import init_generators, per_seed, schedule_coin, seed_rngs
 from adrl.config import TrialConfig
 from adrl.replay import TrajectoryReplay
 from adrl.spaces import EnvSpaces
@@ -63,10 +63,11 @@ class ADDQNAgent:
     """AD-DQN with delay Δ = ``config.delay`` and auxiliary delay Δτ = ``config.aux_delay``,
     for a block of K seeds.
 
-    The coin that picks Q or Q^τ is one draw per batch for the whole block (its own
-    generator, seeded by the block's seeds): all K seeds train the same network at a step, so
-    every stacked tensor's Adam step count stays exact per seed. Exploration and replay
-    samples come from each seed's own generator.
+    The coin that picks Q or Q^τ is one draw per batch for the whole block, from a schedule
+    shared by every seed (:func:`adrl.agents.nets.schedule_coin`): all K seeds train the same
+    network at a step, so every stacked tensor's Adam step count stays exact per seed, and a
+    seed trains the same alone or in any block. Exploration and replay samples come from each
+    seed's own generator.
 
     Args:
         config: validated trial config (``hparams`` is a :class:`Hyperparams`).
@@ -93,7 +94,7 @@ class ADDQNAgent:
         self._greedy = Actor(self.q.net)
         self._greedy_aux = Actor(self.q_aux.net)
         self.rngs = seed_rngs(self.seeds, 0xADD)  # per seed: ε and replay samples
-        self.coin = np.random.default_rng([net_seed(s, 0xC014) for s in self.seeds])
+        self.coin = schedule_coin(0xC014)  # one schedule for every seed
         self.step = 0  # env steps done (as last told by update)
         k = len(self.seeds)
         self.stats = RunningMean(k)
@@ -174,11 +175,12 @@ class ADDQNAgent:
         """Per seed: ε, lr, mean losses / Q values of both nets since the last read, and how
         the behaviour rule went: ``disagree`` (fraction of rule steps where the two greedy
         actions differ) and ``aux_taken`` (fraction where the rule took the auxiliary
-        action)."""
+        action; both 0 where the rule took no step, and present under the "paper" rule alone,
+        never by the block mates' steps: a seed's records are its own)."""
         out: dict[str, Any] = {"epsilon": epsilon_at(self.step, self.hp),
                                "lr": lr_at(self.step, self.total_steps, self.hp),
                                **self.stats.read()}
-        if self._greedy_steps.any():
+        if self.behavior == "paper":
             out["disagree"] = self._disagree / np.maximum(self._greedy_steps, 1)
             out["aux_taken"] = self._aux_taken / np.maximum(self._greedy_steps, 1)
             for counts in (self._greedy_steps, self._disagree, self._aux_taken):

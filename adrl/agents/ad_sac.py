@@ -30,9 +30,10 @@ ad-sac's default (``AlgoSpec.behavior``: the paper's rule biases π in stochasti
 A block of K seeds trains as one agent (networks stacked on a leading seed axis; every tensor
 below is (K, B, ...)). Each seed samples its replay rows, warm-up actions and Gaussian noise
 from its own generators (``rngs[k]``, ``gens[k]``). The coin that picks π^τ or π is one flip per
-policy step for the whole block (``coin``, seeded by all the block's seeds): all K seeds train
-the same actor at a step, so every stacked tensor's Adam step count stays exact per seed — and
-a seed's coin flips, unlike its other draws, depend on its block mates.
+policy step for the whole block (``coin``): a schedule shared by every seed
+(:func:`adrl.agents.nets.schedule_coin`), so all K seeds train the same actor at a step, every
+stacked tensor's Adam step count stays exact per seed, and a seed trains the same alone or in
+any block.
 """
 
 from __future__ import annotations
@@ -44,7 +45,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from adrl.agents.nets import as_tensor, init_generators, per_seed, seed_rngs, soft_update
+from adrl.agents.nets import (
+    as_tensor,
+    init_generators,
+    per_seed,
+    schedule_coin,
+    seed_rngs,
+    soft_update,
+)
 from adrl.agents.sac_parts import (
     SacHyperparams,
     TanhGaussianActor,
@@ -55,7 +63,6 @@ from adrl.agents.sac_parts import (
     adam_step,
     agent_state,
     batch_tensors,
-    coin_generator,
     critic_loss,
     detached,
     frozen,
@@ -104,7 +111,7 @@ class ADSAC:
         self.target_entropy = -float(spaces.action_dim)
         self.rngs = seed_rngs(self.seeds, _SEED_TAG)  # per seed: replay rows, warm-up
         self.gens = noise_generators(self.seeds, _SEED_TAG)  # per seed: action noise
-        self.coin = coin_generator(self.seeds, _COIN_TAG)  # the block's actor coin
+        self.coin = schedule_coin(_COIN_TAG)  # the actor coin: one schedule for every seed
         k, obs_dim, aux_dim = len(self.seeds), spaces.obs_dim(self.delay), spaces.obs_dim(
             self.aux_delay)
         self.actor = TanhGaussianActor(obs_dim, hp.hidden, self.low, self.high,
@@ -194,8 +201,8 @@ class ADSAC:
         adam_step(self.critic_opt, loss_q)
         self._metrics.update(detached(critic_loss=loss_q, q_mean=q1.mean(dim=-1)))
 
-        # Actors: a fair coin (one flip for the block) picks π^τ on x^τ_t or π on x_t; both
-        # are judged by min_i Q^τ_i(x^τ_t, ·).
+        # Actors: a fair coin (one flip for the block, from the shared schedule) picks π^τ on
+        # x^τ_t or π on x_t; both are judged by min_i Q^τ_i(x^τ_t, ·).
         if step % hp.actor_every == 0:
             for _ in range(hp.actor_every):
                 with frozen(self.critic):
@@ -223,9 +230,11 @@ class ADSAC:
     def metrics(self) -> list[dict[str, float]]:
         """Per seed: the latest critic / actor losses, mean Q(x^τ_t, a_t), α and α^τ, and,
         under the "paper" rule, ``aux_taken``: the fraction of the rule's steps since the
-        last read that executed π^τ's candidate (docs/sac.md, the behaviour rule's bias)."""
+        last read that executed π^τ's candidate (docs/sac.md, the behaviour rule's bias; 0
+        where the rule took no step). Its presence follows the behaviour alone, never the block
+        mates' steps: a seed's records are its own."""
         out: dict[str, np.ndarray | float] = dict(metrics_arrays(self._metrics))
-        if self._rule_steps.any():
+        if self.behavior == "paper":
             out["aux_taken"] = self._aux_taken / np.maximum(self._rule_steps, 1)
             self._rule_steps[:] = 0
             self._aux_taken[:] = 0

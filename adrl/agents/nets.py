@@ -111,6 +111,19 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
+def schedule_coin(tag: int) -> np.random.Generator:
+    """The coin of a choice every seed of a block makes together (which network an AD agent's
+    batch trains): a fixed pseudo-random schedule of the batch index, seeded by ``tag`` alone.
+
+    It is the same sequence for every seed, alone or in any block, so a block can train one
+    stacked network per step (each stacked tensor's Adam step count exact per seed) while a
+    seed's values depend on its own seed only (docs/adding-an-algorithm.md, "A trial's values").
+    Seeds share the schedule, not their draws: each still explores, samples and initialises
+    from its own generators.
+    """
+    return np.random.default_rng([0x5C4E, tag])
+
+
 def seed_rngs(seeds: Sequence[int], tag: int) -> list[np.random.Generator]:
     """One numpy generator per seed (exploration, coin flips, replay samples)."""
     return [np.random.default_rng([seed, tag]) for seed in seeds]

@@ -55,6 +55,12 @@ class PerSeed:
         for k, agent in enumerate(self.agents):
             agent.update(replay.seed(k), step)
 
+    def cut_episodes(self) -> None:
+        """The trial cut every seed's episode (its cut grid): each learner forgets the step it
+        had not completed, as a restored one does."""
+        for agent in self.agents:
+            agent.cut_episode()
+
     def metrics(self) -> list[dict[str, float]]:
         return [agent.metrics() for agent in self.agents]
 

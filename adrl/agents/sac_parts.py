@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from adrl.agents.nets import StackedLinear, as_tensor, init_generators, mlp, net_seed
+from adrl.agents.nets import StackedLinear, as_tensor, init_generators, mlp
 from adrl.errors import ConfigError, int_at_least
 from adrl.work import Work, split_warmup
 
@@ -420,12 +420,6 @@ def noise_generators(seeds: Sequence[int], tag: int) -> list[torch.Generator]:
         generator.manual_seed(int(np.random.SeedSequence([seed, tag, 1]).generate_state(1)[0]))
         out.append(generator)
     return out
-
-
-def coin_generator(seeds: Sequence[int], tag: int) -> np.random.Generator:
-    """One generator for a decision the whole block shares (AD-SAC's actor coin), seeded by
-    all the block's seeds."""
-    return np.random.default_rng([net_seed(s, tag) for s in seeds])
 
 
 def uniform_actions(rngs: Sequence[np.random.Generator], low: np.ndarray, high: np.ndarray

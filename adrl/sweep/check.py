@@ -197,6 +197,7 @@ def spec_from_identity(name: str, identity: Mapping[str, Any]) -> Any:
     from adrl.sweep.spec import Budget, Group, SearchParam, SweepSpec
 
     d = dict(identity)
+    d.pop("trial_values", None)  # the code's version of a trial's values (checked on resume)
     groups = tuple(Group(env=g["env"], delay=int(g["delay"]), noise=float(g["noise"]),
                          algo=g["algo"], aux_delays=tuple(g["aux_delays"]))
                    for g in d.pop("groups"))
@@ -305,7 +306,7 @@ def gather(sweep_dir: Path) -> Facts:
             monitor.set_race_states(group, res, failed)
             want = race_files.group_answer(resolved, group, res, monitor.curves(group))
             g.answer = ("missing" if group.key not in answers
-                        else "ok" if answers[group.key] == want else "stale")
+                        else "ok" if race_files.same_answer(answers[group.key], want) else "stale")
             if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res,
                                                  resolved):
                 g.study = "stale"

@@ -83,6 +83,8 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
             getattr(args, "py_modules", None)) or []] or None,
     }
     pruner_args = parse_pruner_args(getattr(args, "pruner_arg", None) or [])
+    if getattr(args, "seeds_cap", None) is not None:
+        pruner_args["seeds_cap"] = args.seeds_cap
     if args.pruner or pruner_args:  # merged over the spec's pruner (spec.merge_pruner)
         out["pruner"] = {**({"type": args.pruner} if args.pruner else {}), **pruner_args}
     if getattr(args, "env_kwargs", None):

@@ -83,6 +83,11 @@ class AQLAgent:
         self._td_sum += abs(td)
         self._td_count += 1
 
+    def cut_episode(self) -> None:
+        """The trial cut the episode in progress: its unfinished step is not learnt (as after
+        a restore)."""
+        self.tracker.reset()
+
     def metrics(self) -> dict[str, float]:
         out = {
             "td_abs": self._td_sum / max(self._td_count, 1),

@@ -115,6 +115,11 @@ class ADQLAgent:
         self._td_aux_sum += abs(td_aux)
         self._td_count += 1
 
+    def cut_episode(self) -> None:
+        """The trial cut the episode in progress: its unfinished step is not learnt (as after
+        a restore)."""
+        self.tracker.reset()
+
     def metrics(self) -> dict[str, float]:
         n = max(self._td_count, 1)
         out = {

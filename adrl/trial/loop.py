@@ -183,10 +183,7 @@ class Trial:
         t0 = time.perf_counter()
         last_eval_time, last_eval_step = t0, self.step
         self.replay.cut_episode()  # fresh episodes start; no view may bridge into them
-        # Per-seed learners (the tabular ones) step each seed on its own: stacking buys them
-        # nothing and its array plumbing cost a lone toy seed 1.7x its time (issue 23).
-        train_step = (self._per_seed_stepper() if isinstance(self.agent, PerSeed)
-                      else self._stacked_stepper())
+        train_step = self._stepper()
         end = cfg.total_steps if stop_at is None else min(stop_at, cfg.total_steps)
         while self.step < end:
             train_step(self.step + 1)
@@ -197,6 +194,13 @@ class Trial:
                 block = self._evaluate(self._wall_before + now - t0, rate)
                 for mine, record in zip(self.records, block, strict=True):
                     mine.append(record)
+                if self.step < cfg.total_steps:
+                    # The cut grid (the trial layer's): every evaluation step ends each seed's
+                    # episode, run on or stopped there, so a run cut and restored at any
+                    # evaluation step (a race's rung) continues exactly as an uncut one.
+                    self._cut_episodes()
+                    if self.step < end:
+                        train_step = self._stepper()
                 if on_eval is not None:
                     on_eval(block, self)
                 last_eval_time, last_eval_step = time.perf_counter(), self.step
@@ -206,6 +210,24 @@ class Trial:
         if progress is not None:
             progress.close()
         return self.records
+
+    def _stepper(self) -> Callable[[int], None]:
+        """The step function of the next episodes (each seed's reset with its next seed).
+        Per-seed learners (the tabular ones) step each seed on its own: stacking buys them
+        nothing and its array plumbing cost a lone toy seed 1.7x its time (issue 23)."""
+        return (self._per_seed_stepper() if isinstance(self.agent, PerSeed)
+                else self._stacked_stepper())
+
+    def _cut_episodes(self) -> None:
+        """End every seed's episode in progress (its rows stay in the replay; no view bridges
+        past them); each seed's next episode resets with its next episode seed. A seed whose
+        episode ended at this very step has none in progress: it goes on with the episode it
+        had just reset to (an evaluation grid on the episodes' ends changes nothing)."""
+        started = self.replay.in_episode
+        self.episodes = [e + int(s) for e, s in zip(self.episodes, started, strict=True)]
+        self.replay.cut_episode()
+        if isinstance(self.agent, PerSeed):  # online learners hold the step in progress
+            self.agent.cut_episodes()
 
     def _stacked_stepper(self) -> Callable[[int], None]:
         """One env step of every seed in lockstep, as (K, ·) arrays (the batched agents).
@@ -376,10 +398,11 @@ class Trial:
         the same for every agent (checked for each by ``tests/resume_contract.py``):
         :meth:`restore` gives this state back exactly, the episodes in progress are cut
         (their rows stay in the replay; each seed continues from its next episode's seeded
-        reset), so every restore of one checkpoint continues to the same records. A resumed
-        run is not an uninterrupted one after the save (that would need every env's internal
-        state here); the race saves and restores at the same rungs on every run, which keeps
-        its results a pure function of (spec, seeds).
+        reset), so every restore of one checkpoint continues to the same records. At an
+        evaluation step the episodes were already cut (the cut grid, :meth:`run`), so a run
+        saved and restored there is the uninterrupted run, value for value: a trial's values
+        do not depend on where it was cut. Elsewhere (an ``adrl train`` stopped mid-interval)
+        the cut is the restore's, and the run after it is not the uninterrupted one.
         """
         def write(tmp: Path) -> None:
             np.savez(tmp / "replay.npz", **self.replay.state_dict())
@@ -388,6 +411,7 @@ class Trial:
                 "agent": self.agent.state_dict(),
                 "step": self.step,
                 "episodes": list(self.episodes),
+                "at_cut": self._at_cut(),
                 "records": [[asdict(r) for r in mine] for mine in self.records],
                 "wall_s": self._wall_before,
             }, ALGOS[self.config.algo].tabular)
@@ -408,10 +432,18 @@ class Trial:
             trial.replay.load_state_dict(dict(arrays))
         trial.agent.load_state_dict(blob["agent"])
         trial.step = int(blob["step"])
-        trial.episodes = [int(e) + 1 for e in blob["episodes"]]  # cut episodes: not continued
+        # Episodes in progress at the save are cut (not continued); at a grid cut they were.
+        cut = 0 if blob.get("at_cut") else 1
+        trial.episodes = [int(e) + cut for e in blob["episodes"]]
         trial.records = [[EvalRecord(**r) for r in mine] for mine in blob["records"]]
         trial._wall_before = float(blob["wall_s"])
         return trial
+
+    def _at_cut(self) -> bool:
+        """Whether the episodes were just cut by the grid (an evaluation step before the end)."""
+        cfg = self.config
+        return 0 < self.step < cfg.total_steps and is_eval_step(self.step, cfg.eval_interval,
+                                                               cfg.total_steps)
 
     def close(self) -> None:
         for env in [*self.envs, *self.eval_envs, *(self.random_eval_envs or [])]:

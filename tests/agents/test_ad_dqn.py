@@ -76,7 +76,9 @@ def test_behaviour_paper_rule_vs_delayed_vs_evaluation() -> None:
     assert _tied_agent("delayed").act(x, x_aux, explore=False).tolist() == [2]
     (m,) = paper.metrics()
     assert m["disagree"] == 1.0 and m["aux_taken"] == 1.0  # one rule step, counted once
-    assert "disagree" not in paper.metrics()[0]  # counts reset per read
+    again = paper.metrics()[0]  # counts reset per read: no rule step since, 0
+    assert again["disagree"] == 0.0 and again["aux_taken"] == 0.0
+    assert "disagree" not in _tied_agent("delayed").metrics()[0]  # no rule, no count
 
 
 def test_paper_rule_falls_back_to_q_for_a_seed_whose_aux_view_has_not_arrived() -> None:
@@ -335,3 +337,31 @@ def test_a_seed_explores_the_same_alone_or_in_a_block() -> None:
     got = [int(block.act(x, None, explore=True)[1]) for _ in range(200)]
     want = [int(alone.act(x[1:], None, explore=True)[0]) for _ in range(200)]
     assert got == want
+
+
+@pytest.mark.smoke  # ≳ 0.5 s: `make test` runs it, the inner loop `make test-fast` does not
+def test_a_seeds_values_are_its_own_whatever_its_block_mates_and_cuts(tmp_path) -> None:
+    """The trial layer (issue 31): seed 6 trained alone, in the block (5, 6, 7), in the block
+    (6, 9), and in (6, 9) cut and restored at two evaluation steps gets the very same records,
+    value for value (every loss and Q statistic too); its block mates' differ. This needs the
+    coin to be a schedule every seed shares: seeded by the block's seeds, seed 6's updates
+    would follow its mates' coin."""
+    from adrl.trial import Trial
+    from tests.resume_contract import values
+
+    cfg = TrialConfig(algo="ad-dqn", env="CartPole-v1", delay=4, aux_delay=1, seed=0,
+                      total_steps=600, eval_interval=150, eval_episodes=2,
+                      hparams={**SMALL, "learning_starts": 50, "train_freq": 1})
+    alone = values(run_trial(cfg, seeds=(6,)))
+    three = values(run_trial(cfg, seeds=(5, 6, 7)))
+    two = values(run_trial(cfg, seeds=(6, 9)))
+    trial = Trial(cfg, (6, 9))
+    for i, at in enumerate((150, 450)):  # a rung's cut, then another
+        trial.run(stop_at=at)
+        trial.save(tmp_path / f"ck{i}")
+        trial = Trial.restore(cfg, tmp_path / f"ck{i}", (6, 9))
+    cut = values(trial.run())
+    assert three[1] == alone[0] and two[0] == alone[0] and cut[0] == alone[0]
+    assert cut[1] == two[1]
+    assert three[0] != alone[0] and two[1] != alone[0]
+    assert any(r[4] for r in alone[0])  # the records carry the agent's metrics

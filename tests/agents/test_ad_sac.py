@@ -273,7 +273,7 @@ def test_aux_taken_counts_the_rule_steps_that_executed_pi_tau_per_seed():
     m = agent.metrics()
     assert m[0]["aux_taken"] == pytest.approx(2 / 3)  # 2 of seed 5's 3 rule steps took π^τ
     assert m[1]["aux_taken"] == pytest.approx(1 / 2)  # seed 6: 1 of its 2 rule steps
-    assert "aux_taken" not in agent.metrics()[0]  # counts reset per read
+    assert agent.metrics()[0]["aux_taken"] == 0.0  # counts reset per read: no rule step
     delayed = ad_sac.build(tiny_config("ad-sac", delay=3, aux_delay=1).replace(
         behavior="delayed"), env_spaces("Pendulum-v1"))
     delayed.step = 100

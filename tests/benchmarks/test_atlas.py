@@ -94,13 +94,17 @@ def test_finished_needs_the_groups_answer_and_its_confirmation(atlas, tmp_path):
     d.mkdir()
     assert not atlas.finished(cell, tmp_path)
     (d / "results.parquet").write_bytes(b"")
-    (d / "sweep.json").write_text(json.dumps({"identity": {"confirm_seeds": 3}}))
+    (d / "sweep.json").write_text(json.dumps({"identity": {"confirm_seeds": 3,
+                                                          "trial_values": 2}}))
     (d / "race.json").write_text(json.dumps({"toy-tradeoff_d5_p0_ad-ql": {"best": 3}}))
     assert not atlas.finished(cell, tmp_path)  # another group's answer
     (d / "race.json").write_text(json.dumps({cell.group: {"best": 2}}))
     assert not atlas.finished(cell, tmp_path)  # the confirmation on fresh seeds is missing
     (d / "race.json").write_text(json.dumps({cell.group: {"best": 2, "confirm": {}}}))
-    assert atlas.finished(cell, tmp_path)
+    assert atlas.finished(cell, tmp_path) and atlas.outdated(cell, tmp_path) is None
+    # made under older trial values (no version in its identity): not finished, re-run
+    (d / "sweep.json").write_text(json.dumps({"identity": {"confirm_seeds": 3}}))
+    assert not atlas.finished(cell, tmp_path) and atlas.outdated(cell, tmp_path) == 1
     (d / "sweep.json").write_text(json.dumps({"identity": {}}))
     (d / "race.json").write_text(json.dumps({cell.group: {"best": None}}))
     assert not atlas.finished(cell, tmp_path)

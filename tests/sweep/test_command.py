@@ -17,6 +17,7 @@ from adrl.sweep.command import (
     resolve,
     shipped_specs,
 )
+from adrl.sweep.store.layout import design_changes
 
 
 def sweep_args(*argv: str):
@@ -171,8 +172,9 @@ def test_a_sweep_started_with_pruner_race_resumes_without_the_flag(tmp_path):
     assert check_or_write_spec(Path(out), again) is True  # a resume, not a refusal
     changed, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--out", out,
                                     "--pruner-arg", "epsilon=3"))
-    with pytest.raises(ConfigError, match="different design"):
-        check_or_write_spec(Path(out), changed)
+    # A changed argument is a new design of the race: taken, and listed.
+    assert check_or_write_spec(Path(out), changed) is True
+    assert design_changes(Path(out)) == [["pruner_args", "race"]]
 
 
 def test_the_resume_check_catches_a_flag_that_drops_the_specs_arguments(tmp_path, monkeypatch):
@@ -187,8 +189,8 @@ def test_the_resume_check_catches_a_flag_that_drops_the_specs_arguments(tmp_path
     monkeypatch.setattr(spec_parse, "merge_pruner", lambda data, override: override)
     dropped, _ = resolve(sweep_args("--spec", "toy", "--profile", "smoke", "--pruner", "race"))
     assert dropped.race.epsilon == 0.0  # the race's defaults, not toy.yaml's ε = 2
-    with pytest.raises(ConfigError, match="different design"):
-        check_or_write_spec(out, dropped)
+    check_or_write_spec(out, dropped)  # taken as a new design of the race, and said so
+    assert design_changes(out) == [["pruner_args", "race"]]
 
 
 # Two local-Ray sweeps, ~50 s here (the first trains, the second finds it finished): the slow

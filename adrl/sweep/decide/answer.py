@@ -76,7 +76,30 @@ def answer_record(res: RaceResult, settings: RaceSettings) -> dict[str, Any]:
         "seeds_needed": res.seeds_needed,
         "seeds_needed_by": {key(c): n for c, n in res.seeds_needed_by.items()},
         "evidence": evidence,
+        **({"continue": cont} if (cont := continuation(res, settings)) else {}),
     }
+
+
+def continuation(res: RaceResult, settings: RaceSettings) -> dict[str, Any] | None:
+    """What would settle a finished race's nearest open comparison, by the rule an extension
+    runs: ``seeds`` paired seeds in all (the fewest any open comparison, ``vs`` against
+    ``best``, needs at its current difference and spread, tested at the plan's last look), the
+    ``env_steps`` the best and the open candidates would train to get them (every contested
+    candidate gets the new seeds), the race's ``cap`` and whether the extension stays
+    ``within_cap`` (the same plan, α kept). None where the race was decisive or no number of
+    seeds would decide an open comparison."""
+    needs = {c: n for c, n in res.seeds_needed_by.items() if n is not None}
+    if not res.finished or res.decisive or not needs or not res.env_steps:
+        return None
+    vs = min(needs, key=lambda c: (needs[c], c is None, c or 0))
+    n = needs[vs]
+    total = res.full_grid_steps // max(len(res.env_steps) * settings.seeds_max, 1)
+    todo = [c for c in (res.best, *res.open) if c is not None]
+    more = sum(max(0, n - len(res.seeds_used.get(c, ()))) for c in todo)
+    if more == 0:
+        return None
+    return {"seeds": n, "best": res.best, "vs": vs, "env_steps": more * total,
+            "cap": settings.cap, "within_cap": n <= settings.cap}
 
 
 def _num(x: float) -> float | None:

@@ -17,7 +17,7 @@ How a race proceeds (:class:`~adrl.sweep.decide.settings.RaceSettings` holds the
     stage j ≥ 1: the leader and the contested candidates get block j (``seeds_step`` more
       seeds), trained straight to the end of the budget, and are looked at there again
     stop: when no candidate is contested (decisive), one candidate is left, no contested
-      comparison could close within ``seeds_max`` seeds at its current estimates (futility),
+      comparison could close within ``seeds_cap`` seeds at its current estimates (futility),
       or the seed blocks are spent (not decisive: the answer says how many seeds would do)
 
 Why later blocks skip the early rungs: after stage 0 every contested candidate has been seen
@@ -358,7 +358,7 @@ class _Race:
         if settings.futility:
             # More seeds only where they can help: a comparison whose estimated paired-seed
             # need (at its current difference and spread, tested where it would close: the
-            # last look) exceeds seeds_max stays open, and its candidate stays plausible, but
+            # last look) exceeds the cap stays open, and its candidate stays plausible, but
             # gets no more compute. A spread seen on few seeds is rough: the need is judged at
             # its 90 % lower bound (futility_spread: lower), so a clear loser keeps its seeds.
             final_looks = {x.aux: x for x in self.looks if x.stage == stage
@@ -367,7 +367,7 @@ class _Race:
                 final_looks[c].n < settings.min_seeds_for_futility
                 or ((n := _needed(final_looks[c], settings.epsilon, self.last_level,
                                   optimistic=settings.futility_spread == "lower")) is not None
-                    and n <= settings.seeds_max))]
+                    and n <= settings.cap))]
             if not hopeful:
                 return []
         return [c for c in self.cands if c in hopeful or c == self.leader]

@@ -39,7 +39,13 @@ class RaceSettings:
             leader counts as just as good.
         seeds_min: seeds in the first block (≥ 2: a paired test needs two differences).
         seeds_step: seeds in every later block (≥ 1).
-        seeds_max: seeds a candidate may get in all (≥ seeds_min).
+        seeds_max: seeds a candidate may get in this run (≥ seeds_min).
+        seeds_cap: the seeds the race is planned for (≥ seeds_max; None: ``seeds_max``). α is
+            spent over the information up to the cap, so a run that stops at ``seeds_max``
+            below it spends less than α, and an extension to more seeds (up to the cap)
+            continues the same plan: every earlier look keeps its level and its decisions, and
+            the whole path errs at most α (docs/race.md, "Extending a race"). Futility and the
+            seeds an open comparison needs are judged against the cap.
         window: evaluations averaged into a seed's score (None: those in the last 10 % of
             the budget, at least 1).
         protect: the candidate never dropped before the last rung (the report's reference).
@@ -84,6 +90,7 @@ class RaceSettings:
     pool: bool = True
     epsilon_fraction: float | None = None
     futility_spread: str = "lower"
+    seeds_cap: int | None = None
 
     def __post_init__(self) -> None:
         r = self.rungs
@@ -103,6 +110,10 @@ class RaceSettings:
         if self.seeds_max < self.seeds_min:
             raise ConfigError(f"pruner.seeds_max={self.seeds_max} must be >= "
                               f"seeds_min={self.seeds_min}")
+        if self.seeds_cap is not None and self.seeds_cap < self.seeds_max:
+            raise ConfigError(f"pruner.seeds_cap={self.seeds_cap} must be >= the seeds of "
+                              f"this run (seeds_max={self.seeds_max}); to plan for more "
+                              "seeds, raise the cap")
         if self.window is not None and self.window < 1:
             raise ConfigError(f"score.window={self.window} must be >= 1")
         if self.spending not in SPENDING:
@@ -112,19 +123,26 @@ class RaceSettings:
             raise ConfigError(f"pruner.futility_spread={self.futility_spread!r} must be "
                               "'lower' or 'point'")
         if self.futility_min_seeds is not None and not \
-                2 <= self.futility_min_seeds <= self.seeds_max:
+                2 <= self.futility_min_seeds <= self.cap:
             raise ConfigError(f"pruner.futility_min_seeds={self.futility_min_seeds} must be "
-                              f"in [2, seeds_max={self.seeds_max}]")
+                              f"in [2, seeds_cap={self.cap}]")
+
+    @property
+    def cap(self) -> int:
+        """The seeds the race is planned for: ``seeds_cap``, else ``seeds_max``."""
+        return self.seeds_cap if self.seeds_cap is not None else self.seeds_max
 
     @property
     def n_stages(self) -> int:
-        """Seed blocks a candidate can get: the first, then ``seeds_step`` at a time."""
+        """Seed blocks a candidate can get in this run: the first, then ``seeds_step`` at a
+        time, up to ``seeds_max``."""
         return 1 + math.ceil((self.seeds_max - self.seeds_min) / self.seeds_step)
 
     @property
     def n_looks(self) -> int:
-        """Every look the race can take: each rung of stage 0, the last rung of later stages."""
-        return len(self.rungs) + self.n_stages - 1
+        """Every look the race is planned for (up to the cap): each rung of stage 0, the last
+        rung of later stages."""
+        return len(self.rungs) + math.ceil((self.cap - self.seeds_min) / self.seeds_step)
 
     @property
     def alpha(self) -> float:
@@ -137,12 +155,19 @@ class RaceSettings:
             self.seeds_min
 
     def look_plan(self, blocks: Sequence[Sequence[int]]) -> tuple[LookPlan, ...]:
-        """Every look the race can take on these seed blocks, with its information fraction.
+        """Every look the race is planned for, with its information fraction: these seed
+        blocks, then (below the cap) blocks of ``seeds_step`` up to ``seeds_cap``.
 
-        Stage 0 looks at each rung (information: its seeds / all seeds × the rung's budget
-        fraction); stage j ≥ 1 at the full budget only (its cumulative seeds / all seeds).
+        Stage 0 looks at each rung (information: its seeds / the cap × the rung's budget
+        fraction); stage j ≥ 1 at the full budget only (its cumulative seeds / the cap). A
+        run's looks are a prefix of its cap's plan, whatever its ``seeds_max``.
         """
-        sizes = np.cumsum([len(b) for b in blocks])
+        lengths = [len(b) for b in blocks]
+        total = sum(lengths)
+        while total < self.cap:
+            lengths.append(min(self.seeds_step, self.cap - total))
+            total += lengths[-1]
+        sizes = np.cumsum(lengths)
         n_all = float(sizes[-1])
         plan = [LookPlan(sizes[0] / n_all * f, f == self.rungs[-1]) for f in self.rungs]
         plan += [LookPlan(n / n_all, True) for n in sizes[1:]]
@@ -168,7 +193,8 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
         ConfigError: naming ``pruner.<key>``.
     """
     allowed = {"rungs", "confidence", "epsilon", "seeds_min", "seeds_step", "seeds_max",
-               "futility", "futility_min_seeds", "futility_spread", "spending", "holm", "pool"}
+               "seeds_cap", "futility", "futility_min_seeds", "futility_spread", "spending",
+               "holm", "pool"}
     bad = sorted(set(args) - allowed)
     if bad:
         raise ConfigError(f"spec key 'pruner.{bad[0]}' is unknown for the race; "
@@ -196,12 +222,16 @@ def parse_race(args: Mapping[str, Any], n_seeds: int, window: int | None = None)
     if seeds_max > n_seeds:
         raise ConfigError(f"spec key 'pruner.seeds_max'={seeds_max} must be <= the profile's "
                           f"seeds ({n_seeds})")
-    seeds_min = integer("seeds_min", min(3, seeds_max))
+    # The plan's shape (first block, later blocks) follows the cap, so a run of fewer seeds
+    # under one cap is a prefix of the same plan (an extension continues it).
+    cap = integer("seeds_cap", seeds_max) if args.get("seeds_cap") is not None else seeds_max
+    seeds_min = integer("seeds_min", min(3, cap))
     return RaceSettings(
         rungs=tuple(float(f) for f in rungs), confidence=number("confidence", 0.95),
         epsilon=number("epsilon", 0.0), seeds_min=seeds_min,
-        seeds_step=integer("seeds_step", max(1, min(seeds_min, seeds_max - seeds_min) or 1)),
-        seeds_max=seeds_max, window=window, futility=_flag("futility", args),
+        seeds_step=integer("seeds_step", max(1, min(seeds_min, cap - seeds_min) or 1)),
+        seeds_max=seeds_max, seeds_cap=None if args.get("seeds_cap") is None else cap,
+        window=window, futility=_flag("futility", args),
         futility_min_seeds=(None if args.get("futility_min_seeds") is None
                             else integer("futility_min_seeds", 0)),
         spending=str(args.get("spending", "pocock")), holm=_flag("holm", args),

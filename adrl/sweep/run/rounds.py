@@ -25,13 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from adrl.sweep.cost.model import per_seed_segments, segments
+from adrl.sweep.cost.model import segments
 from adrl.sweep.run.monitor import MonitorProxy, SweepMonitor
 from adrl.sweep.spec import Group, ResolvedSweep
 from adrl.sweep.store import answers, layout
 
 __all__ = ["RaceFeeder", "RaceRounds", "SweepFailed", "SweepInterrupted", "SweepStorageError",
-           "checkpoint_gap", "done_mark", "run_races", "storage_line"]
+           "chain_parts", "checkpoint_gap", "done_mark", "run_races", "storage_line"]
 
 
 class SweepInterrupted(RuntimeError):
@@ -151,20 +151,26 @@ class RaceRounds:
             self._advance(self.groups[self.due.pop(0)])
 
     def _parts(self, group: Group, works: Sequence[Any], curves: Any) -> list[Any]:
-        """The segments that train ``works``, less a per-seed part whose rows are all in.
+        """The segments that train ``works``: only the seeds whose rows in the segment's steps
+        are not all in, each set of them that has a checkpoint at the segment's start as its
+        own part (:func:`chain_parts`).
 
-        A block is pending while any of its seeds is; when one seed's checkpoint was lost and
-        is being rebuilt, its mate already has its rows, and running it again would only
-        repeat them (and look like a round that never reported)."""
-        parts = [p for w in works for p in segments(group, w)]
-        if not per_seed_segments(group.algo):
-            return parts
+        A trial's values depend on its own seed only, so a seed trained in another block — by
+        an earlier design of this directory, or alone while its checkpoint was rebuilt — is
+        not trained again: a new design replayed on the stored trials trains only what it is
+        missing."""
+        def has_rows(aux: Any, seed: int, start: int, stop: int) -> bool:
+            got = curves.get(aux, {}).get(seed, {})
+            return all(s in got for s in self.steps if start < s <= stop)
 
-        def has_rows(p: Any) -> bool:
-            got = curves.get(p.aux, {}).get(p.seeds[0], {})
-            return all(s in got for s in self.steps if p.start < s <= p.stop)
-
-        return [p for p in parts if not has_rows(p)]
+        out = []
+        for w in works:
+            for p in segments(group, w):
+                need = tuple(s for s in p.seeds if not has_rows(p.aux, s, p.start, p.stop))
+                if need:
+                    out.extend(chain_parts(self._root(group),
+                                           dataclasses.replace(p, seeds=need)))
+        return out
 
     def _advance(self, st: _Group) -> None:
         """Replay one group's race on the table: queue its next round, or write its answer."""
@@ -206,7 +212,12 @@ class RaceRounds:
         answers.write_answer(self.sweep_dir, group.key, answer)
         self.monitor.flush()
         answers.write_race_study(self.sweep_dir, group, self.monitor.table(), res, resolved)
-        layout.drop_checkpoints(self._root(group))  # decided: no segment will start again
+        # Decided: the chains whose seeds reached the budget go; a dropped candidate's keep
+        # their latest rung, where an extended design would continue them.
+        ids = {layout.candidate_id(c): c for c in group.aux_delays}
+        total = self.steps[-1]
+        layout.drop_checkpoints(self._root(group), lambda cand, seeds: cand in ids and not all(
+            total in curves.get(ids[cand], {}).get(s, {}) for s in seeds))
         mark = done_mark(self.sweep_dir, group)
         mark.parent.mkdir(parents=True, exist_ok=True)
         mark.write_text("done\n")
@@ -377,18 +388,39 @@ def from_checkpoint(sweep_dir: Path, group: Group, work: Any, stream: TextIO) ->
 
 def checkpoint_gap(sweep_dir: Path, group: Group, work: Any) -> int | None:
     """None if ``work`` (a segment: :func:`adrl.sweep.cost.model.segments`) can start (from
-    0, or its rung checkpoint is there); else the step of the latest earlier checkpoint of its
-    block or seed (0: none) to re-train from."""
-    from adrl.sweep.run.trainable import segment_checkpoint, segment_seed
+    0, or its seeds' checkpoint at its start is there); else the step of the latest earlier
+    checkpoint of its seeds (0: none) to re-train from."""
+    from adrl.sweep.run.trainable import segment_checkpoint
 
     if work.start == 0:
         return None
     root = layout.race_root(sweep_dir) / group.key
-    seed = segment_seed(group.algo, work.seeds)
-    if (segment_checkpoint(root, work.aux, work.block, work.start, seed) / "trial.pt").exists():
+    ckpt = segment_checkpoint(root, work.aux, work.seeds, work.start)
+    if (ckpt / "trial.pt").exists():
         return None
-    chain = segment_checkpoint(root, work.aux, work.block, 0, seed).parent
-    earlier = [int(p.parent.name[4:]) for p in chain.glob("step*/trial.pt")
-               if p.parent.name[4:].isdigit() and int(p.parent.name[4:]) < work.start]
-    return max(earlier, default=0)
+    return max((s for s in layout.chain_steps(ckpt.parent) if s < work.start), default=0)
 
+
+def chain_parts(root: Path, work: Any) -> list[Any]:
+    """``work`` split along the checkpoint chains it can start from: each chain of its
+    candidate with a checkpoint at ``work.start`` whose seeds are all in ``work`` (largest
+    first) is a part; the seeds left are one part (rebuilt from their latest checkpoint,
+    :func:`from_checkpoint`). At step 0, or when its own seeds have a chain, ``work`` itself."""
+    from adrl.sweep.run.trainable import segment_checkpoint
+
+    if work.start == 0 or (segment_checkpoint(root, work.aux, work.seeds, work.start)
+                           / "trial.pt").exists():
+        return [work]
+    cand = layout.candidate_id(work.aux)
+    chains = sorted((seeds for c, seeds, chain in layout.checkpoint_chains(root)
+                     if c == cand and work.start in layout.chain_steps(chain)
+                     and set(seeds) <= set(work.seeds)), key=lambda t: (-len(t), t))
+    left, parts = list(work.seeds), []
+    for seeds in chains:
+        if set(seeds) <= set(left):
+            parts.append(dataclasses.replace(work, seeds=tuple(s for s in work.seeds
+                                                               if s in seeds)))
+            left = [s for s in left if s not in seeds]
+    if left:
+        parts.append(dataclasses.replace(work, seeds=tuple(left)))
+    return parts

@@ -28,7 +28,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -52,6 +52,7 @@ from adrl.sweep.run.rounds import (
 from adrl.sweep.spec import Group, ResolvedSweep, SweepSpec, driver_sys_path, resolve_sweep
 from adrl.sweep.store import answers as race_files
 from adrl.sweep.store import layout
+from adrl.work import hms
 
 __all__ = ["SweepFailed", "SweepInterrupted", "SweepOutcome", "SweepPreflightError",
            "SweepStorageError", "all_failed", "ray_session", "repair_finished", "run_sweep"]
@@ -128,7 +129,9 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
 
     driver_sys_path(spec.py_modules)
     checks = cluster.env_checks(spec)  # the driver's: spaces, fingerprints (ConfigError)
+    designs = len(layout.design_changes(sweep_dir))
     layout.check_or_write_spec(sweep_dir, spec, checks)
+    changed = layout.design_changes(sweep_dir)[designs:]
     from adrl.sweep.cost.model import model_rates
     from adrl.sweep.scale import write_references
 
@@ -144,6 +147,9 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
     print(plan.describe(spec, resolved), file=stream, flush=True)
     t0 = time.perf_counter()
     monitor = SweepMonitor(resolved, sweep_dir, plan, stream, progress_every_s)
+    if changed:
+        print(f"[sweep] {reuse_line(resolved, monitor, changed[-1], plan.eta_s)}", file=stream,
+              flush=True)
     for line in monitor.notices:  # what the resume found damaged or missing, and rebuilt
         print(f"[sweep] {line}", file=stream, flush=True)
     answers: dict[str, dict[str, Any]] = {}
@@ -155,7 +161,8 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
             print(f"[sweep] pre-flight: {len(nodes)} node(s) build every env as the driver "
                   f"does ({time.perf_counter() - t_pre:.1f} s)", file=stream, flush=True)
             marked = [g for g in spec.groups if done_mark(sweep_dir, g).exists()]
-            for line in repair_finished(resolved, marked, sweep_dir, monitor):
+            for line in repair_finished(resolved, marked, sweep_dir, monitor,
+                                        redesigned=bool(changed)):
                 print(f"[sweep] {line}", file=stream, flush=True)
             # After the repair, which un-marks a group its table cannot finish (a hole in
             # the log): that group is raced on, never kept with a row missing.
@@ -191,7 +198,7 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
         answers = race_files.read_answers(sweep_dir)
         best = {key: a["best"] for key, a in answers.items()}
         for a in answers.values():
-            print(f"[sweep] {a['line']}", file=stream)
+            print(f"[sweep] {line_with_eta(a, resolved.rates)}", file=stream)
     else:
         for key, value in best.items():
             what = "no Δτ (one configuration)" if value is None else f"best Δτ = {value}"
@@ -200,6 +207,47 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, workers: int | None, address: 
           f"{layout.journal_path(sweep_dir)}", file=stream, flush=True)
     return SweepOutcome(sweep_dir, table, best, plan, time.perf_counter() - t0,
                         dict(monitor.trial_stats), answers)
+
+
+def line_with_eta(answer: Mapping[str, Any], rates: Mapping[Any, float]) -> str:
+    """A stored answer's sentence, its offer to continue timed at ``rates`` (the plan's, of
+    this run: timings are not stored in ``race.json``, which holds only what the trials
+    decide)."""
+    from adrl.results import answer_label, answer_text
+    from adrl.sweep.cost.model import rate_for
+
+    cont = answer.get("continue")
+    if not cont:
+        return str(answer["line"])
+    try:
+        rate = rate_for(rates, answer["algo"], answer["env"], answer["delay"])
+    except (KeyError, ValueError):
+        return str(answer["line"])
+    label = answer_label(answer["env"], answer["delay"], answer["noise"], answer["algo"])
+    return answer_text(label, {**answer, "continue": {**cont,
+                                                      "eta_s": cont["env_steps"] / rate}})
+
+
+def reuse_line(resolved: ResolvedSweep, monitor: SweepMonitor, changed: list[str],
+               eta_s: float | None = None) -> str:
+    """What a new design of a race sweep reuses and what it may still train: the env steps
+    its candidates and seeds hold in the log, against the new design's full grid (an upper
+    bound: the race trains less), and that share of the plan's full-grid ETA (``eta_s``)."""
+    stored = grid = 0
+    for g in resolved.spec.groups:
+        settings = resolved[g.key].race
+        seeds = resolved.spec.seeds[: settings.seeds_max if settings is not None else None]
+        curves = monitor.curves(g)
+        total = resolved.steps[-1]
+        grid += len(g.aux_delays) * len(seeds) * total
+        stored += sum(max(curves.get(c, {}).get(s, {}) or [0]) for c in g.aux_delays
+                      for s in seeds)
+    left = max(grid - stored, 0)
+    eta = f", ETA ≤ {hms(eta_s * left / grid)}" if eta_s and grid else ""
+    return (f"a new design (changed: {', '.join(changed)}): it is replayed on the stored "
+            f"trials, {stored:,} of its {grid:,} env steps at most are stored and reused; "
+            f"at most {left:,} are left to train{eta} (the race trains only what its looks "
+            "need)")
 
 
 def all_failed(spec: SweepSpec, sweep_dir: Path, table: pd.DataFrame) -> bool:
@@ -398,7 +446,7 @@ def _run_group(resolved: ResolvedSweep, group: Group, sweep_dir: Path, workers: 
 
 
 def repair_finished(resolved: ResolvedSweep, groups: list[Group], sweep_dir: Path,
-                    monitor: SweepMonitor) -> list[str]:
+                    monitor: SweepMonitor, redesigned: bool = False) -> list[str]:
     """Bring a finished group's derived files back in line with the table (on resume).
 
     A race is a pure function of the table, so each finished race is replayed: its rows take
@@ -406,6 +454,10 @@ def repair_finished(resolved: ResolvedSweep, groups: list[Group], sweep_dir: Pat
     is rewritten if missing, damaged or different, and its Optuna study (a mirror of the
     table) is rewritten if it does not mirror it (e.g. a truncated journal). An
     Optuna-pruned group's states come from its study.
+
+    With ``redesigned`` (the spec is a new design of the race), a finished group is replayed
+    the same way: its new answer is written (the old one kept in its ``history``), or, where
+    the new design needs more training, the group races on.
 
     Returns:
         One line per repair made.
@@ -440,18 +492,24 @@ def repair_finished(resolved: ResolvedSweep, groups: list[Group], sweep_dir: Pat
         answer = (race_files.group_answer(resolved, group, res, monitor.curves(group))
                   if res.finished else None)
         if answer is None:  # marked done, yet the table cannot finish its race (or confirm)
-            notes.append(f"{group.key}: marked finished but its race is not: racing on")
+            notes.append(f"{group.key}: the new design needs more training: racing on"
+                         if redesigned else
+                         f"{group.key}: marked finished but its race is not: racing on")
             done_mark(sweep_dir, group).unlink(missing_ok=True)
             continue
         monitor.set_race_states(group, res, failed)
-        if stored is None or stored.get(group.key) != answer:
+        if stored is None or not race_files.same_answer(stored.get(group.key), answer):
             race_files.write_answer(sweep_dir, group.key, answer, base=stored or {})
             stored = race_files.read_answers(sweep_dir)
             fixed_answers.append(group.key)
         if not race_files.race_study_mirrors(sweep_dir, group, monitor.table(), res, resolved):
             race_files.write_race_study(sweep_dir, group, monitor.table(), res, resolved)
             fixed_studies.append(group.key)
-    if fixed_answers and not damaged:
+    if fixed_answers and redesigned:
+        notes.append(f"{race_path(sweep_dir).name}: the new design's answer of "
+                     f"{', '.join(fixed_answers)}, from the stored trials alone (the earlier "
+                     "answer kept under its history)")
+    elif fixed_answers and not damaged:
         notes.append(f"{race_path(sweep_dir).name}: rewrote the answer of "
                      f"{', '.join(fixed_answers)} from the table")
     if fixed_studies:

@@ -21,7 +21,7 @@ import json
 import shutil
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -142,13 +142,12 @@ def segment_seed(algo: str, seeds: tuple[int, ...] | list[int]) -> int | None:
     return int(seeds[0]) if len(seeds) == 1 and per_seed_segments(algo) else None
 
 
-def segment_checkpoint(root: Path, aux: int | None, block: int, step: int,
-                       seed: int | None = None) -> Path:
+def segment_checkpoint(root: Path, aux: int | None, seeds: Sequence[int], step: int) -> Path:
     """Where a race segment leaves its trial state at a rung (``root``: the group's):
-    ``dt<Δτ>/block<b>/step<n>`` for a seed block, ``dt<Δτ>/block<b>/seed<s>/step<n>`` for one
-    seed of it trained on its own (:func:`adrl.sweep.cost.model.per_seed_segments`)."""
-    part = Path(root) / candidate_id(aux) / f"block{block}"
-    return (part if seed is None else part / f"seed{seed}") / f"step{step}"
+    ``dt<Δτ>/seeds<ids>/step<n>`` (:func:`adrl.sweep.store.layout.seeds_dir`), keyed by the
+    seeds it holds, not by a design's block number: a trial's values depend on its seed alone,
+    so any design that needs those seeds continued from that step can restore it."""
+    return Path(root) / candidate_id(aux) / layout.seeds_dir(seeds) / f"step{step}"
 
 
 def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) -> None:
@@ -179,7 +178,7 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
         base = spec.trial_config(group, aux, seeds[0], extra)
     root = Path(ckpt_root)
     alone = segment_seed(group.algo, seeds)  # a per-seed segment's files are its own
-    resume = segment_checkpoint(root, aux, block, start, alone) if start > 0 else None
+    resume = segment_checkpoint(root, aux, seeds, start) if start > 0 else None
     if resume is not None and not (resume / "trial.pt").exists():
         raise FileNotFoundError(f"race checkpoint of Δτ={aux} block {block} (seeds "
                                 f"{list(seeds)}) at step {start} is missing: {resume}")
@@ -188,13 +187,14 @@ def train_segment(config: dict[str, Any], *, spec: SweepSpec, sweep_dir: str) ->
         trial = (Trial.restore(base, resume, seeds, spec.device) if resume is not None
                  else Trial(base, seeds, spec.device))
 
-    log_file = log.segment_log(sweep_dir, group.key, candidate_id(aux), block, start, alone)
+    log_file = log.segment_log(sweep_dir, group.key, candidate_id(aux), block, start, alone,
+                               seeds=None if alone is not None else seeds)
     version, commit = _provenance()
 
     def on_eval(records: list[Any], trial: Trial) -> None:
         step = records[0].step
         if step == stop and not final:
-            trial.save(segment_checkpoint(root, aux, block, stop, alone))
+            trial.save(segment_checkpoint(root, aux, seeds, stop))
         metrics = _metrics(step, records, seeds)
         record = log.sealed(log.make_record(  # with its checksum, as on disk
             group=group.key, candidate=candidate_id(aux), aux_delay=aux, extra={},

@@ -132,9 +132,9 @@ class SweepSpec:
 
     @property
     def confirm_seed_ids(self) -> tuple[int, ...]:
-        """The confirmation seeds: the ids right after the spec's largest seed, never raced."""
-        first = max(self.seeds) + 1
-        return tuple(range(first, first + self.confirm_seeds))
+        """The confirmation seeds: ids from :data:`CONFIRM_SEED_BASE` on, a range no raced
+        seed may use, so more raced seeds never pull a confirmation seed into the race."""
+        return tuple(range(CONFIRM_SEED_BASE, CONFIRM_SEED_BASE + self.confirm_seeds))
 
     @property
     def window(self) -> int:
@@ -242,14 +242,48 @@ class SweepSpec:
             rules = {a: ALGOS[a].behavior for a in self.algos}
             one = set(rules.values())
             out["behavior"] = one.pop() if len(one) == 1 else rules
+        out["trial_values"] = TRIAL_VALUES
         return json.loads(json.dumps(out, default=str))
 
+
+CONFIRM_SEED_BASE = 1_000_000
+"""The first confirmation seed id; raced seeds stay below it (spec key ``seeds``)."""
+
+TRIAL_VALUES = 2
+"""The version of a trial's values (the trial layer: what a (candidate, seed) computes). 2:
+episodes cut on the evaluation grid, AD agents' coins a schedule shared by every seed,
+confirmation seeds from :data:`CONFIRM_SEED_BASE`. A directory made under another version is
+refused (its trials would not be the ones this code computes)."""
 
 RUN_ONLY_FIELDS = ("name", "checkpoint_every", "resources", "py_modules", "device")
 """The spec's fields outside its identity (docs/resume.md, "What is the design"): they say
 where or how trials run, not what they compute. ``checkpoint_every`` moves when checkpoints
 are taken; ``resources`` and ``device`` where a trial runs; ``py_modules`` how the code
 reaches the workers (a user env's fingerprint is in the identity)."""
+
+
+DECISION_FIELDS = ("seeds", "num_samples", "pruner_args", "race", "score_window",
+                   "confirm_seeds", "references", "retries")
+"""The identity's decision layer (with each group's ``aux_delays``): what a race decides with,
+not what a trial computes. A race sweep's directory takes a new decision layer (more seeds,
+more Δτ candidates, another confidence or ε, ...): the new design is replayed over the stored
+trials and only missing work is trained (docs/resume.md, "Extending a sweep")."""
+
+
+def trial_layer(identity: Mapping[str, Any]) -> dict[str, Any]:
+    """The trial layer of an identity (:meth:`SweepSpec.identity`, or one stored in a sweep
+    directory): everything that decides a trial's values — the identity less
+    :data:`DECISION_FIELDS` and each group's Δτ candidates."""
+    out = {k: v for k, v in identity.items() if k not in DECISION_FIELDS}
+    out["groups"] = [{k: v for k, v in g.items() if k != "aux_delays"}
+                     for g in identity.get("groups", [])]
+    return out
+
+
+def replayable(identity: Mapping[str, Any]) -> bool:
+    """Whether a sweep's decisions can be replayed on its stored trials: a race over a Δτ
+    grid (an Optuna search's trials are its sampler's, not a design's)."""
+    return identity.get("pruner") == "race" and not identity.get("search")
 
 
 def hyperparam_names(algo: str) -> frozenset[str]:

@@ -152,9 +152,14 @@ def seeds(value: Any) -> tuple[int, ...]:
         if value < 1:
             raise ConfigError(f"spec key 'seeds'={value} must be >= 1 (or a list of seeds)")
         return tuple(range(value))
+    from adrl.sweep.spec.design import CONFIRM_SEED_BASE
+
     out = int_list("seeds", value, low=0)
     if len(set(out)) != len(out):
         raise ConfigError("spec key 'seeds' lists a seed twice")
+    if any(s >= CONFIRM_SEED_BASE for s in out):
+        raise ConfigError(f"spec key 'seeds' must list seeds below {CONFIRM_SEED_BASE:,} "
+                          "(the confirmation seeds' range)")
     return tuple(out)
 
 

@@ -78,8 +78,11 @@ class ResolvedGroup:
     def config(self, aux: int | None, extra: Mapping[str, Any] | None = None) -> TrialConfig:
         """The trial config of candidate ``aux`` on the spec's first seed, with a searched
         trial's values ``extra`` over the fixed hyper-parameters (what
-        :meth:`SweepSpec.trial_config` builds)."""
-        base = self.configs[aux]
+        :meth:`SweepSpec.trial_config` builds). A Δτ outside the candidates (a stored trial of
+        an earlier design of the directory) is the first candidate's config at that Δτ: the
+        trial layer is the directory's, the same for every design."""
+        base = self.configs.get(aux) or next(iter(self.configs.values())).replace(
+            aux_delay=aux)
         return base.replace(hparams={**self.hparams, **extra}) if extra else base
 
 

@@ -9,8 +9,10 @@ The Optuna journal's own repair (a record cut by a kill) lives here too.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +22,19 @@ from adrl.results import answer_label, race_path
 from adrl.sweep.spec import Group, ResolvedSweep, SweepSpec
 from adrl.sweep.store import layout
 
-__all__ = ["group_answer", "journal_torn", "race_answer", "race_study_mirrors", "race_trials",
-           "read_answers", "repair_journal", "study_attrs", "write_answer", "write_race_study"]
+__all__ = [
+    "group_answer",
+    "journal_torn",
+    "race_answer",
+    "race_study_mirrors",
+    "race_trials",
+    "read_answers",
+    "repair_journal",
+    "same_answer",
+    "study_attrs",
+    "write_answer",
+    "write_race_study",
+]
 
 
 def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
@@ -33,6 +46,24 @@ def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
             **answer_record(res, settings), "line": answer_line(label, res, settings)}
 
 
+def design_id(spec: SweepSpec, group: Group) -> str:
+    """A short name of the design a group's answer comes from (its Δτ candidates, seeds and
+    race settings: the spec's identity; the trial layer is the directory's, fixed)."""
+    text = json.dumps([spec.identity(), group.key], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+HISTORY_KEYS = ("design", "line", "best", "plausible", "decisive", "seeds", "spend",
+                "confidence", "epsilon")
+
+
+def same_answer(stored: Mapping[str, Any] | None, want: Mapping[str, Any] | None) -> bool:
+    """Whether a stored answer is ``want`` (the designs before it, ``history``, aside)."""
+    if stored is None or want is None:
+        return stored is want
+    return {k: v for k, v in stored.items() if k != "history"} == dict(want)
+
+
 def group_answer(resolved: ResolvedSweep, group: Group, res: Any, curves: Any
                  ) -> dict[str, Any] | None:
     """A finished group's whole answer: the race's, plus its confirmation on fresh seeds when
@@ -42,6 +73,7 @@ def group_answer(resolved: ResolvedSweep, group: Group, res: Any, curves: Any
     settings = resolved[group.key].race
     assert settings is not None  # an answer is a race's
     answer = race_answer(group, res, settings)
+    answer["design"] = design_id(resolved.spec, group)
     fresh = resolved.confirm_seeds
     if not fresh:
         return answer
@@ -63,7 +95,12 @@ def write_answer(sweep_dir: Path, key: str, answer: dict[str, Any],
     """Merge one group's answer into ``race.json`` (atomically); ``base``: the answers to
     merge into instead of the file's (when the file is damaged)."""
     answers = dict(base) if base is not None else read_answers(sweep_dir)
-    answers[key] = answer
+    old = answers.get(key)
+    history = list(old.get("history", [])) if old else []
+    if old and old.get("design") != answer.get("design"):
+        # Another design's answer (the sweep was extended): kept, oldest first.
+        history.append({k: old[k] for k in HISTORY_KEYS if k in old})
+    answers[key] = {**answer, "history": history} if history else answer
     path = race_path(sweep_dir)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text(json.dumps(answers, indent=2, sort_keys=True) + "\n")

@@ -18,13 +18,14 @@ import json
 import os
 import signal
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from adrl.errors import ConfigError
 from adrl.results import journal_path
 from adrl.sweep.spec import SweepSpec
+from adrl.sweep.spec.design import replayable, trial_layer
 
 SPEC_FILE = "sweep.json"
 DONE_MARK = ".adrl-done"
@@ -156,13 +157,26 @@ def check_or_write_spec(sweep_dir: Path, spec: SweepSpec,
                 f"{identity['env_code'][env]}: {users[env].code}); its results would mix two "
                 "envs — use a new --out directory, or restore the env's code")
         if stored != identity:
+            if stored.get("trial_values") != identity["trial_values"]:
+                made = json.loads(path.read_text()).get("provenance", {}).get(
+                    "versions", {}).get("adrl")
+                raise ConfigError(
+                    f"sweep directory {sweep_dir} was made by adrl {made or '(older)'}, whose "
+                    f"trials compute other values (trial values "
+                    f"v{stored.get('trial_values', 1)}, this adrl's v{identity['trial_values']}"
+                    "); mixing them would corrupt its results — use a new --out directory, "
+                    "or that adrl version to resume it")
             keys = sorted(k for k in set(stored) | set(identity)
                           if stored.get(k) != identity.get(k))
-            raise ConfigError(
-                f"sweep directory {sweep_dir} holds a sweep with a different design "
-                f"(differs in {keys}); mixing them would corrupt its results — "
-                "use another --out or the original spec"
-            )
+            trial_keys = sorted(k for k in set(stored) | set(identity)
+                                if trial_layer(stored).get(k) != trial_layer(identity).get(k))
+            if trial_keys or not (replayable(stored) and replayable(identity)):
+                raise ConfigError(
+                    f"sweep directory {sweep_dir} holds a sweep with a different design "
+                    f"(differs in {trial_keys or keys}); mixing them would corrupt its results "
+                    "— use another --out or the original spec" + (
+                        "" if trial_keys else " (only a race's decisions can change)"))
+            _record_design(path, identity, keys)
         return True
     sweep_dir.mkdir(parents=True, exist_ok=True)
     prov = provenance()
@@ -173,6 +187,27 @@ def check_or_write_spec(sweep_dir: Path, spec: SweepSpec,
     tmp.write_text(json.dumps(meta, indent=2) + "\n")
     os.replace(tmp, path)
     return False
+
+
+def _record_design(path: Path, identity: dict[str, Any], keys: list[str]) -> None:
+    """A race sweep's new design (its decision layer changed): the directory takes it, the
+    designs before it listed under ``designs`` (the stored trials are replayed, and only the
+    missing work trained: :func:`adrl.sweep.run.runner.repair_finished`)."""
+    meta = json.loads(path.read_text())
+    designs = list(meta.get("designs", []))
+    designs.append({"identity": meta["identity"], "changed": keys})
+    meta.update(identity=identity, designs=designs)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(meta, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def design_changes(sweep_dir: Path) -> list[list[str]]:
+    """The keys each earlier design of this directory changed, oldest first ([]: one design)."""
+    path = sweep_dir / SPEC_FILE
+    if not path.exists():
+        return []
+    return [d.get("changed", []) for d in json.loads(path.read_text()).get("designs", [])]
 
 
 def reap_stale_ray(temp_dir: Path, grace_s: float = 3.0) -> list[int]:
@@ -249,25 +284,75 @@ def write_failed(group_root: Path, failed: set[Any]) -> None:
     os.replace(tmp, path)
 
 
+def seeds_dir(seeds: Sequence[int]) -> str:
+    """A checkpoint chain's directory name: its seed ids, runs of consecutive ids as
+    ``a-b`` joined by ``_`` (``(0, 1, 2, 5)`` → ``seeds0-2_5``)."""
+    ids = sorted(int(s) for s in seeds)
+    runs: list[list[int]] = []
+    for s in ids:
+        if runs and s == runs[-1][1] + 1:
+            runs[-1][1] = s
+        else:
+            runs.append([s, s])
+    return "seeds" + "_".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs)
+
+
+def chain_seeds(name: str) -> tuple[int, ...] | None:
+    """The seeds of a chain directory named by :func:`seeds_dir` (None: another name)."""
+    if not name.startswith("seeds"):
+        return None
+    out: list[int] = []
+    try:
+        for part in name[5:].split("_"):
+            a, _, b = part.partition("-")
+            out.extend(range(int(a), int(b or a) + 1))
+    except ValueError:
+        return None
+    return tuple(out)
+
+
+def checkpoint_chains(group_root: Path) -> list[tuple[str, tuple[int, ...], Path]]:
+    """Every checkpoint chain of a group: (candidate id, its seeds, its directory)."""
+    out = []
+    for chain in sorted(group_root.glob("dt*/seeds*")):
+        seeds = chain_seeds(chain.name)
+        if seeds is not None and chain.is_dir():
+            out.append((chain.parent.name, seeds, chain))
+    return out
+
+
+def chain_steps(chain: Path) -> list[int]:
+    """The steps a chain holds a complete checkpoint at, ascending."""
+    return sorted(int(p.parent.name[4:]) for p in chain.glob("step*/trial.pt")
+                  if p.parent.name[4:].isdigit())
+
+
 def prune_checkpoints(group_root: Path) -> None:
-    """Keep only each seed block's latest rung checkpoint (the race never goes back a rung).
+    """Keep only each chain's latest rung checkpoint (the race never goes back a rung).
 
     Called only after a round finished completely, so every checkpoint the next round may
-    start from is the latest of its block.
+    start from is the latest of its chain.
     """
     import shutil
 
-    # A seed block's chain, or one seed's of a per-seed segment (dt*/block*/seed*).
-    for seed_dir in [*group_root.glob("dt*/block*"), *group_root.glob("dt*/block*/seed*")]:
-        steps = sorted((int(p.name[4:]), p) for p in seed_dir.glob("step*")
+    for _, _, chain in checkpoint_chains(group_root):
+        steps = sorted((int(p.name[4:]), p) for p in chain.glob("step*")
                        if p.name[4:].isdigit())
         for _, path in steps[:-1]:
             shutil.rmtree(path, ignore_errors=True)
 
 
-def drop_checkpoints(group_root: Path) -> None:
-    """Remove a finished race's rung checkpoints (a replay buffer each); keep its failures."""
+def drop_checkpoints(group_root: Path, keep: Callable[[str, tuple[int, ...]], bool]
+                     = lambda cand, seeds: False) -> None:
+    """A decided race's rung checkpoints (a replay buffer each) go, but for the chains
+    ``keep(candidate id, seeds)`` names: those whose seeds stopped short of the budget (a
+    dropped candidate), which an extended design may continue; each keeps its latest."""
     import shutil
 
-    for cand in group_root.glob("dt*"):
-        shutil.rmtree(cand, ignore_errors=True)
+    prune_checkpoints(group_root)
+    for cand, seeds, chain in checkpoint_chains(group_root):
+        if not keep(cand, seeds):
+            shutil.rmtree(chain, ignore_errors=True)
+    for cand_dir in group_root.glob("dt*"):
+        if cand_dir.is_dir() and not any(cand_dir.iterdir()):
+            cand_dir.rmdir()

@@ -60,10 +60,18 @@ def log_root(sweep_dir: str | Path) -> Path:
 
 
 def segment_log(sweep_dir: str | Path, group: str, candidate: str, block: int,
-                start: int, seed: int | None = None) -> Path:
-    """The log file of one race segment (a seed block of a candidate from ``start``;
-    ``<candidate>-b<block>s<seed>-<start>`` for one seed of it trained on its own)."""
-    part = f"{int(block)}" if seed is None else f"{int(block)}s{int(seed)}"
+                start: int, seed: int | None = None,
+                seeds: Iterable[int] | None = None) -> Path:
+    """The log file of one race segment of a candidate from ``start``:
+    ``<candidate>-b<block>s<seed>-<start>`` for one seed trained on its own,
+    ``<candidate>-b<block>k<s1>.<s2>…-<start>`` for the seeds of a block trained together
+    (``seeds``: two parts of one block never share a file), ``-b<block>-`` (older sweeps)."""
+    if seed is not None:
+        part = f"{int(block)}s{int(seed)}"
+    elif seeds is not None:
+        part = f"{int(block)}k" + ".".join(str(int(s)) for s in seeds)
+    else:
+        part = f"{int(block)}"
     return log_root(sweep_dir) / group / f"{candidate}-b{part}-{int(start)}.jsonl"
 
 
@@ -152,36 +160,55 @@ class LogRead:
 def file_identity(path: Path) -> tuple[str, str, int | None, int | None, int | None]:
     """What a log file's name says of its records: (group, candidate, block, seed, start
     step); block, seed and start are None where the name does not say (a Tune trial's file,
-    re-logged table rows)."""
+    re-logged table rows). A block part's seeds: :func:`file_seeds`."""
+    group, cand, block, seed, start, _ = _name_parts(path)
+    return group, cand, block, seed, start
+
+
+def file_seeds(path: Path) -> tuple[int, ...] | None:
+    """The seeds a log file's name holds (one seed, or a block part's); None: not said."""
+    _, _, _, seed, _, seeds = _name_parts(path)
+    return (seed,) if seed is not None else seeds
+
+
+def _name_parts(path: Path) -> tuple[str, str, int | None, int | None, int | None,
+                                     tuple[int, ...] | None]:
     stem, group = path.stem, path.parent.name
     if stem.startswith(TABLE_PREFIX):
-        return group, stem[len(TABLE_PREFIX):], None, None, None
+        return group, stem[len(TABLE_PREFIX):], None, None, None, None
     head, _, start = stem.rpartition("-")
     if head and start.isdigit() and "-b" in head:
         cand, _, part = head.rpartition("-b")
+        if "k" in part:
+            block, _, tag = part.partition("k")
+            ids = tag.split(".")
+            if block.isdigit() and all(i.isdigit() for i in ids):
+                return group, cand, int(block), None, int(start), tuple(int(i) for i in ids)
         block, _, seed = part.partition("s")
         if block.isdigit() and (not seed or seed.isdigit()):
-            return group, cand, int(block), int(seed) if seed else None, int(start)
-    return group, stem, None, None, None
+            return group, cand, int(block), int(seed) if seed else None, int(start), None
+    return group, stem, None, None, None, None
 
 
-def _file_order(path: Path) -> tuple[str, bool, str, int, int, int]:
+def _file_order(path: Path) -> tuple[str, bool, str, int, int, int, str]:
     """Per group: re-logged table rows first, then segment files of one candidate and block
     (blocks as numbers: ``b2`` before ``b10``) in order of their start step (``dt2-b0-1000``
     after ``dt2-b0-0``)."""
     group, cand, block, seed, start = file_identity(path)
     later = not path.stem.startswith(TABLE_PREFIX)
     return (group, later, cand, -1 if block is None else block, -1 if seed is None else seed,
-            start or 0)
+            start or 0, path.name)  # the name last: parts of one block in a fixed order
 
 
 def identity_problem(path: Path, record: Mapping[str, Any]) -> bool:
     """The record names another trial than its file does (group, candidate, block, seed)."""
-    group, cand, block, seed, _ = file_identity(path)
+    group, cand, block, seed, _, part = _name_parts(path)
     if str(record["group"]) != group or str(record["candidate"]) != cand:
         return True
     seeds = [s.get("seed") if isinstance(s, dict) else None for s in record["seeds"]]
     if seed is not None and seeds != [seed]:
+        return True
+    if part is not None and not record.get("fill") and seeds != list(part):
         return True
     # Rows re-logged from the table carry no block (fills; before fills, legacy ones too).
     return bool(block is not None and not record.get("fill")

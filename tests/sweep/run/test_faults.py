@@ -70,8 +70,7 @@ def _full_log(sweep_dir: Path) -> Path:
 
 def _full_checkpoint(sweep_dir: Path) -> Path:
     """The rung checkpoint the full-disk segment restores (step 400 of Δτ=2's seed 0)."""
-    return segment_checkpoint(race_root(sweep_dir) / GROUP, FULL_AUX, FULL_BLOCK, FULL_START,
-                              FULL_SEED)
+    return segment_checkpoint(race_root(sweep_dir) / GROUP, FULL_AUX, (FULL_SEED,), FULL_START)
 
 
 def _values(sweep_dir: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -253,12 +252,22 @@ def test_a_truncated_race_json_and_journal_are_rebuilt(reference, tmp_path):
     assert run_check(out)[0] == 0
 
 
-def test_a_spec_edited_between_runs_is_refused_and_nothing_changes(reference, tmp_path):
+@pytest.mark.parametrize("edit, key", [
+    ({"profiles": {"smoke": {"total_steps": 600, "eval_interval": 200, "eval_episodes": 2,
+                             "seeds": 2}}}, "budget"),
+    ({"envs": ["toy-stochastic"]}, "groups"),
+    ({"env_kwargs": {"q": 0.3}}, "env_kwargs")])
+def test_a_trial_layer_edited_between_runs_is_refused_and_nothing_changes(reference, tmp_path,
+                                                                         edit, key):
+    """What a trial computes (its budget, env, env arguments) is the directory's: another is
+    refused in one line naming the key, before anything is written. (A race's decisions —
+    Δτ candidates, seeds, confidence — may change: tests/sweep/run/test_extend.py.)"""
     out = _copy(reference[0], tmp_path / "sweep")
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    edited = parse_spec({**RAW, "aux_delays": [0, 1, 2]})
-    with pytest.raises(ConfigError, match=r"different design \(differs in \['groups'"):
+    edited = parse_spec({**RAW, **edit})
+    with pytest.raises(ConfigError, match=rf"different design \(differs in \['{key}'") as err:
         run_sweep(edited, out, workers=2, probe=False, stream=io.StringIO())
+    assert "\n" not in str(err.value)
     after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
 

@@ -171,7 +171,7 @@ def _segment(cfg: TrialConfig, seeds: tuple[int, ...], root: Path, start: int, s
              kill_at: int | None = None) -> tuple[list[list[float]], Any]:
     """What train_segment does for one seed block: restore at ``start``, train, save at
     ``stop``."""
-    resume = segment_checkpoint(root, cfg.aux_delay, 0, start) if start else None
+    resume = segment_checkpoint(root, cfg.aux_delay, seeds, start) if start else None
     final = stop >= cfg.total_steps
     out: dict[str, Any] = {}
 
@@ -180,7 +180,7 @@ def _segment(cfg: TrialConfig, seeds: tuple[int, ...], root: Path, start: int, s
         if step == kill_at:
             raise _Killed
         if step == stop and not final:
-            trial.save(segment_checkpoint(root, cfg.aux_delay, 0, stop))
+            trial.save(segment_checkpoint(root, cfg.aux_delay, seeds, stop))
         if step == stop:
             out["agent"] = copy.deepcopy(trial.agent.state_dict())
             out["replay"] = copy.deepcopy(trial.replay.state_dict())

@@ -17,7 +17,7 @@ import pytest
 from adrl.sweep.cost.model import segment_cost
 from adrl.sweep.decide.race import Segment
 from adrl.sweep.run.rounds import RaceRounds
-from adrl.sweep.run.trainable import segment_checkpoint, segment_seed
+from adrl.sweep.run.trainable import segment_checkpoint
 from adrl.sweep.spec import parse_spec, resolve_sweep
 from adrl.sweep.store import answers
 
@@ -84,9 +84,8 @@ def _end(rr: RaceRounds, fake: FakeMonitor, tmp: Path, tid: str,
     if not error:
         fake.add(work["group"], work, rr.spec.budget.eval_interval)
         if work["stop"] < rr.spec.budget.total_steps:
-            seed = segment_seed(rr.spec.group(work["group"]).algo, work["seeds"])
             ckpt = segment_checkpoint(tmp / "race" / work["group"], work["aux_delay"],
-                                      work["block"], work["stop"], seed)
+                                      work["seeds"], work["stop"])
             ckpt.mkdir(parents=True, exist_ok=True)
             (ckpt / "trial.pt").write_bytes(b"")
     rr.segment_ended(tid, error)
@@ -209,7 +208,8 @@ def test_confirmation_runs_after_the_race_on_fresh_seeds_and_joins_the_answer(tm
                                                                              no_study):
     raw = {**RAW, "confirm_seeds": 2}
     spec = parse_spec(raw)
-    assert spec.confirm_seed_ids == (4, 5)
+    c4, c5 = spec.confirm_seed_ids
+    assert (c4, c5) == (1_000_000, 1_000_001)  # a range raced seeds never reach
     fake = FakeMonitor()
     resolved = resolve_sweep(spec)
     rr = RaceRounds(resolved, list(spec.groups), tmp_path, fake)  # type: ignore[arg-type]
@@ -224,21 +224,22 @@ def test_confirmation_runs_after_the_race_on_fresh_seeds_and_joins_the_answer(tm
         if not live:
             break
         _end(rr, fake, tmp_path, next(iter(live)), live)
-    fresh = [w for w in handed if set(w["seeds"]) & {4, 5}]
+    fresh = [w for w in handed if set(w["seeds"]) & {c4, c5}]
     # per group: the answer and Δτ=0 on seeds 4, 5, one whole-budget block each, after the race
     key = spec.groups[1].key
     assert sorted((w["aux_delay"], w["seeds"], w["start"], w["stop"]) for w in fresh
-                  if w["group"] == key) == [(0, [4], 0, 400), (0, [5], 0, 400),
-                                            (1, [4], 0, 400), (1, [5], 0, 400)]
+                  if w["group"] == key) == [(0, [c4], 0, 400), (0, [c5], 0, 400),
+                                            (1, [c4], 0, 400), (1, [c5], 0, 400)]
     assert all(w["block"] >= 1000 for w in fresh)
     conf = rr.answers[key]["confirm"]
-    assert conf["best"] == 1 and conf["reference"] == 0 and conf["seeds"] == [4, 5]
+    assert conf["best"] == 1 and conf["reference"] == 0 and conf["seeds"] == [c4, c5]
     # _return: Δτ=1 − Δτ=0 = 20 plus the seed pattern (the same for both): gain exactly 20
     assert conf["gain"] == pytest.approx(20.0)
     assert "confirmation on fresh seeds — 4 segment(s)" in fake.stream.getvalue()
     # the race itself is the one without confirmation
     plain, _, _ = _drive(tmp_path / "plain", 1, no_study)
-    assert {k: v for k, v in rr.answers[key].items() if k != "confirm"} == plain.answers[key]
+    assert {k: v for k, v in rr.answers[key].items() if k not in ("confirm", "design")} == \
+        {k: v for k, v in plain.answers[key].items() if k != "design"}
 
 
 def test_confirm_seeds_needs_the_race():

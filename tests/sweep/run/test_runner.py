@@ -48,12 +48,13 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     key = spec.groups[0].key
     answer = two.answers[key]
     # Block 0 (seeds 0, 1) runs to the rung at 400 (0.34 of 600, rounded up to an
-    # evaluation); Δτ=4 trails the leader there and is dropped; at 600 Δτ=3 and Δτ=0 are (the
-    # reference only at the last rung); Δτ=1 and 2 get block 1 (seeds 2, 3), trained straight
-    # to 600, after which Δτ=1 is dropped: Δτ=2 alone is plausible (at this 60 % confidence).
+    # evaluation); Δτ=4 trails the leader there and is dropped; at 600 Δτ=1 and Δτ=0 are (the
+    # reference only at the last rung); Δτ=2 and 3 get block 1 (seeds 2, 3), trained straight
+    # to 600, after which Δτ=3 is dropped: Δτ=2 alone is plausible (at this 60 % confidence).
+    # (Trial values v2: block 0's restore at the rung no longer skips an episode seed.)
     assert answer["dropped_at"] == {"4": 400, "3": 600, "0": 600, "1": 600}
     assert answer["plausible"] == [2] and answer["best"] == 2 and answer["decisive"]
-    assert answer["env_steps"] == {"0": 1200, "1": 2400, "2": 2400, "3": 1200, "4": 800}
+    assert answer["env_steps"] == {"0": 1200, "1": 1200, "2": 2400, "3": 2400, "4": 800}
     assert answer["spend"] == pytest.approx(8000 / 12000)
     assert answer["confidence"] == 0.6 and answer["seeds_needed"] is None
     assert answer["line"] == (
@@ -64,7 +65,7 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     assert states == {0: {"COMPLETE"}, 1: {"COMPLETE"}, 2: {"COMPLETE"}, 3: {"COMPLETE"},
                       4: {"PRUNED"}}
     assert t2[t2["aux_delay"] == 4]["step"].max() == 400
-    assert sorted(t2[t2["aux_delay"] == 3]["seed"].unique()) == [0, 1]
+    assert sorted(t2[t2["aux_delay"] == 1]["seed"].unique()) == [0, 1]
     check_race_storage_agrees_with_table(tmp_path / "w2", t2, key, spec)
     assert (t2["env_kwargs"] == '{"q": 0.1}').all()
     # AD-QL's diagnostics are columns of the table, and TensorBoard runs per (Δτ, seed)
@@ -89,7 +90,7 @@ def test_toy_race_is_identical_on_one_and_two_workers_and_rerun_resumes(ray_loca
     assert "already finished" in log.getvalue() and answer["line"] in log.getvalue()
     assert again.table.equals(two.table)
 
-    changed = parse_spec({**TOY, "aux_delays": [0, 1]})
+    changed = parse_spec({**TOY, "eval_delay": "random"})  # what the trials compute
     with pytest.raises(ConfigError, match="different design"):
         run_sweep(changed, tmp_path / "w2", workers=2, probe=False, stream=io.StringIO())
 
@@ -198,8 +199,9 @@ def test_groups_racing_side_by_side_give_the_same_table_on_one_and_two_workers(r
     for group in spec.groups:
         check_race_storage_agrees_with_table(tmp_path / "w2", t2, group.key, spec)
         conf = two.answers[group.key]["confirm"]
-        rows = t2[(t2["delay"] == group.delay) & t2["seed"].isin([4, 5])]
-        assert conf["seeds"] == [4, 5] and {conf["best"], conf["reference"]} == {0, 1}
+        fresh = list(spec.confirm_seed_ids)
+        rows = t2[(t2["delay"] == group.delay) & t2["seed"].isin(fresh)]
+        assert conf["seeds"] == fresh and {conf["best"], conf["reference"]} == {0, 1}
         assert set(rows["trial_state"]) == {"CONFIRM"} and set(rows["aux_delay"]) == {0, 1}
         assert rows["step"].max() == 400 and len(rows) == 2 * 2 * 2  # 2 Δτ × 2 seeds × 2 evals
         final = rows[rows["step"] == 400].pivot(index="seed", columns="aux_delay",
@@ -207,7 +209,7 @@ def test_groups_racing_side_by_side_give_the_same_table_on_one_and_two_workers(r
         gain = (final[conf["best"]] - final[conf["reference"]]).mean()
         assert conf["gain"] == pytest.approx(gain)
     # the report's tables never mix the fresh seeds into the race's comparisons
-    assert not t2[t2["trial_state"] == "COMPLETE"]["seed"].isin([4, 5]).any()
+    assert not t2[t2["trial_state"] == "COMPLETE"]["seed"].isin(spec.confirm_seed_ids).any()
 
 
 def test_a_failing_group_leaves_the_others_racing_and_is_recorded(ray_local, tmp_path):
@@ -235,7 +237,9 @@ def test_a_failing_group_leaves_the_others_racing_and_is_recorded(ray_local, tmp
     assert json.loads((tmp_path / "s" / "race" / bad / "failed.json").read_text()) == [None]
     alone = run_sweep(parse_spec({**raw, "algos": ["ad-ql"], "algo_hparams": {}}),
                       tmp_path / "alone", workers=2, probe=False, stream=io.StringIO())
-    assert answers[good] == alone.answers[good]
+    # the same answer, of another spec (its design's name aside)
+    assert {k: v for k, v in answers[good].items() if k != "design"} == \
+        {k: v for k, v in alone.answers[good].items() if k != "design"}
 
 
 def test_tunes_pickles_from_before_the_rooms_load_while_restoring():

@@ -148,7 +148,8 @@ def test_a_segment_logs_each_evaluation_before_it_reports(tmp_path, monkeypatch)
     train_segment({"work": work}, spec=spec, sweep_dir=str(tmp_path))
     assert logged_at_report == [1, 2]  # record n is on disk when report n is made
     (path,) = log.log_files(tmp_path)
-    assert path == log.segment_log(tmp_path, group.key, "dt0", 0, 0)
+    assert path == log.segment_log(tmp_path, group.key, "dt0", 0, 0, seeds=(4, 9))
+    assert path.name == "dt0-b0k4.9-0.jsonl"  # the seeds trained together: their own file
     rows = log.compact(log.read_log(tmp_path).records)
     assert sorted(rows) == [(group.key, "dt0", s, t) for s in (4, 9) for t in (100, 200)]
 
@@ -168,7 +169,7 @@ def test_a_full_disk_fails_the_segment_before_it_reports(tmp_path, monkeypatch):
     group = spec.groups[0]
     cap = _Capture(tmp_path)
     monkeypatch.setattr(ray.tune, "report", cap.report)
-    full = log.segment_log(tmp_path, group.key, "dt0", 0, 0)
+    full = log.segment_log(tmp_path, group.key, "dt0", 0, 0, seeds=(4, 9))
     full.parent.mkdir(parents=True)
     os.symlink("/dev/full", full)
     work = {"group": group.key, "aux_delay": 0, "block": 0, "seeds": [4, 9], "start": 0,
@@ -205,9 +206,9 @@ def test_a_per_seed_segment_keeps_its_own_checkpoint_and_log_and_trains_as_in_it
             train_segment({"work": {**block, "seeds": [seed], "start": start, "stop": stop}},
                           spec=spec, sweep_dir=str(tmp_path / "alone"))
     root = tmp_path / "alone" / "race" / group.key
-    assert (segment_checkpoint(root, 1, 0, 200, 9) / "trial.pt").exists()
-    assert segment_checkpoint(root, 1, 0, 200, 9) == root / "dt1/block0/seed9/step200"
-    assert not segment_checkpoint(root, 1, 0, 200).exists()  # no block checkpoint
+    assert (segment_checkpoint(root, 1, (9,), 200) / "trial.pt").exists()
+    assert segment_checkpoint(root, 1, (9,), 200) == root / "dt1/seeds9/step200"
+    assert not segment_checkpoint(root, 1, (4, 9), 200).exists()  # no block checkpoint
     assert log.segment_log(tmp_path / "alone", group.key, "dt1", 0, 200, 9).name == \
         "dt1-b0s9-200.jsonl"
     assert sorted(p.name for p in log.log_files(tmp_path / "alone")) == [

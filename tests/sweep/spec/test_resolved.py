@@ -24,7 +24,7 @@ def test_each_group_holds_what_the_spec_methods_give():
     resolved = resolve_sweep(spec)
     assert [g.group for g in resolved.groups] == list(spec.groups)
     assert resolved.steps == (500, 1000, 1500, 2000) and resolved.window == spec.window
-    assert resolved.confirm_seeds == spec.confirm_seed_ids == (5, 6)
+    assert resolved.confirm_seeds == spec.confirm_seed_ids == (1_000_000, 1_000_001)
     for rg in resolved.groups:
         group = rg.group
         assert resolved[group.key] is rg and rg.key == group.key

@@ -47,11 +47,28 @@ def test_a_new_directory_records_the_spec_and_a_rerun_is_a_resume(tmp_path):
 
 
 def test_a_different_design_is_refused_naming_the_keys(tmp_path):
+    """Another trial layer (here the env) is refused naming its keys; a race's new decisions
+    (other Δτ candidates) are taken, the design before listed under ``designs``."""
     check_or_write_spec(tmp_path, parse_spec(RAW))
     before = (tmp_path / SPEC_FILE).read_text()
-    with pytest.raises(ConfigError, match=r"different design \(differs in \['groups'"):
-        check_or_write_spec(tmp_path, parse_spec({**RAW, "aux_delays": [0, 2]}))
+    with pytest.raises(ConfigError, match=r"different design \(differs in \['groups'\]\)"):
+        check_or_write_spec(tmp_path, parse_spec({**RAW, "envs": ["toy-stochastic"]}))
     assert (tmp_path / SPEC_FILE).read_text() == before
+    if parse_spec(RAW).race is not None:
+        assert check_or_write_spec(tmp_path, parse_spec({**RAW, "aux_delays": [0, 2]})) is True
+        meta = json.loads((tmp_path / SPEC_FILE).read_text())
+        assert meta["identity"] == parse_spec({**RAW, "aux_delays": [0, 2]}).identity()
+        assert [d["changed"] for d in meta["designs"]] == [["groups"]]
+
+
+def test_a_directory_of_older_trial_values_is_refused_in_one_line(tmp_path):
+    check_or_write_spec(tmp_path, parse_spec(RAW))
+    meta = json.loads((tmp_path / SPEC_FILE).read_text())
+    del meta["identity"]["trial_values"]  # as written before the version existed
+    (tmp_path / SPEC_FILE).write_text(json.dumps(meta))
+    with pytest.raises(ConfigError, match=r"trial values v1, this adrl's v2") as err:
+        check_or_write_spec(tmp_path, parse_spec(RAW))
+    assert "\n" not in str(err.value) and "new --out" in str(err.value)
 
 
 def test_open_storage_is_the_sweeps_journal_and_persists(tmp_path):
@@ -192,9 +209,9 @@ def test_a_user_envs_fingerprint_is_in_the_identity_and_its_code_in_the_provenan
     assert f"fingerprint {'ab' * 8}, now {'cd' * 8}" in text
     assert "use a new --out directory, or restore the env's code" in text
     # another design as well: the usual refusal, naming every key that differs
-    with pytest.raises(ConfigError, match=r"differs in \['env_code', 'groups', 'num_samples'\]"):
-        check_or_write_spec(tmp_path / "s", parse_spec({**USER, "aux_delays": [0]}),
-                            {"myrobot:MyChain-v0": _check("cd" * 8)})
+    with pytest.raises(ConfigError, match=r"differs in \['env_code', 'hparams'\]"):
+        check_or_write_spec(tmp_path / "s", parse_spec({**USER, "hparams": {
+            "learning_starts": 50}}), {"myrobot:MyChain-v0": _check("cd" * 8)})
 
 
 def _importable_myrobot(tmp_path: Path) -> None:
