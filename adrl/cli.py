@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from adrl.algos import ALGOS
 from adrl.errors import ConfigError
@@ -175,7 +176,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--delay", default=None, help="delay(s) Δ, comma-separated")
     sw.add_argument("--noise", default=None, help="action-noise probability p (list ok)")
     sw.add_argument("--algo", default=None, help="algorithm (default: the spec's)")
-    sw.add_argument("--aux-delays", default=None, help="Δτ candidates: 0,2,4 or 0..5 or auto")
+    sw.add_argument("--aux-delays", default=None,
+                    help="Δτ candidates: 0,2,4 or 0..5, auto, or suggest (adrl suggest's set "
+                    "for each task ∪ {0}, from the shipped library and --library)")
+    sw.add_argument("--library", action="append", default=[], metavar="DIR",
+                    help="with --aux-delays suggest: finished sweep directories to learn from "
+                    "too (repeatable; spec key library)")
     sw.add_argument("--seeds", default=None, help="seeds per candidate: a count or a list")
     sw.add_argument("--seeds-cap", type=int, default=None, metavar="N",
                     help="plan the race for up to N seeds (spec key pruner.seeds_cap): a run "
@@ -245,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _sweep(args: argparse.Namespace) -> int:
     from adrl.sweep.command import run
 
-    code, sweep_dir = run(args)
+    code, sweep_dir = run(args, sweep_suggester)
     # The sweep and report wings never import each other; the CLI chains them.
     if code == 0 and sweep_dir is not None and not args.no_report:
         rc = main(["report", str(sweep_dir)])
@@ -255,9 +261,22 @@ def _sweep(args: argparse.Namespace) -> int:
     return code
 
 
+def sweep_suggester(env: str, delay: int, noise: float, algo: str, env_kwargs: Any,
+                    library: Any) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """``aux_delays: suggest`` for one group (:data:`adrl.sweep.spec.parse.Suggester`):
+    ``adrl suggest``'s candidate set (0 included) and the cells it learned from."""
+    from adrl.suggest import Task, load_library, no_library_line, suggest
+
+    task = Task(env, delay, noise, algo, env_kwargs)
+    answer = suggest(task, load_library(library or ()))
+    if answer is None:
+        raise ConfigError(f"aux_delays: suggest: {no_library_line(task)}")
+    return tuple(sorted({0, *answer.candidates})), tuple(c.label for c in answer.cells)
+
+
 def _suggest(args: argparse.Namespace) -> int:
     from adrl.config import parse_env_kwargs
-    from adrl.suggest import Task, load_library, suggest
+    from adrl.suggest import Task, load_library, no_library_line, suggest
 
     try:
         delay = int(args.delay)
@@ -268,9 +287,7 @@ def _suggest(args: argparse.Namespace) -> int:
                 parse_env_kwargs(args.env_kwargs))
     answer = suggest(task, load_library(args.library or ()))
     if answer is None:
-        print(f"adrl suggest: no usable library for {task.label}: no cell of {task.env}, nor "
-              f"of {task.algo} on another env, to learn from; give --library DIR (a finished "
-              "sweep of this env), or run adrl sweep on the task", file=sys.stderr)
+        print(f"adrl suggest: {no_library_line(task)}", file=sys.stderr)
         return 2
     print("\n".join(answer.lines()))
     return 0

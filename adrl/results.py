@@ -421,9 +421,12 @@ would decide it); Δτ = 0 is worse. 50 % of the full grid's env steps.'
 
     def sentences(*xs: str) -> str:
         end = [_upper("; ".join(tail))] if tail else []
-        return f"{label}: " + " ".join(f"{x}." for x in (*xs, *end, more) if x)
+        return f"{label}: " + " ".join(f"{x}." for x in (*xs, *end, raced, more) if x)
 
     more = continuation_text(record.get("continue"))
+    cells = list(record.get("suggested_from") or [])
+    raced = (f"Raced a suggested Δτ set (adrl suggest, from {len(cells)} cell"
+             f"{'s' if len(cells) != 1 else ''}: {'; '.join(cells)})" if cells else "")
 
     if len(keys) == 1:  # a lone configuration: nothing was compared, nothing tested
         (k,) = keys

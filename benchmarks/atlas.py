@@ -35,12 +35,14 @@ from typing import Any
 
 import yaml
 
+from adrl.suggest import ATLAS_FILE, atlas_csv, sweep_cells
 from adrl.sweep.spec.design import TRIAL_VALUES
 
 REPO = Path(__file__).resolve().parents[1]
 CELLS_FILE = REPO / "atlas" / "cells.yaml"
 SWEEPS = REPO / "atlas" / "sweeps"
 PAGE = REPO / "docs" / "atlas.md"
+LIBRARY = REPO / "adrl" / "data" / ATLAS_FILE  # what `adrl suggest` ships (adrl.suggest)
 IMG = REPO / "docs" / "img"
 CELL_KEYS = ("name", "env", "delay", "noise", "algo", "spec", "profile")
 PLANNED_KEYS = ("env", "delays", "noises", "algo")
@@ -140,6 +142,15 @@ def finished(cell: Cell, root: Path = SWEEPS) -> bool:
     if identity.get("trial_values", 1) != TRIAL_VALUES:
         return False  # trained by an adrl whose trials computed other values: re-run
     return not identity.get("confirm_seeds") or "confirm" in a
+
+
+def library_csv(cells: Sequence[Cell], root: Path = SWEEPS) -> str:
+    """The finished cells as ``adrl suggest``'s shipped library (adrl/data/atlas_cells.csv),
+    read from their sweep directories by the reader ``--library DIR`` uses."""
+    found = [(c.name, sc) for c in cells if finished(c, root)
+             for sc in sweep_cells(c.directory(root)) if (sc.env, sc.delay, sc.noise, sc.algo)
+             == (c.env, c.delay, c.noise, c.algo)]
+    return atlas_csv(found)
 
 
 def outdated(cell: Cell, root: Path = SWEEPS) -> int | None:
@@ -517,6 +528,8 @@ def main(argv: list[str]) -> int:
         return 0
     rows = [r for r in (measured_row(c) for c in cells) if r is not None]
     PAGE.write_text(render_page(cells, planned))
+    LIBRARY.write_text(library_csv(cells))
+    print(f"wrote {LIBRARY.relative_to(REPO)}")
     for path in write_plots(rows):
         print(f"wrote {path.relative_to(REPO)}")
     print(f"wrote {PAGE.relative_to(REPO)}")

@@ -199,7 +199,8 @@ def spec_from_identity(name: str, identity: Mapping[str, Any]) -> Any:
     d = dict(identity)
     d.pop("trial_values", None)  # the code's version of a trial's values (checked on resume)
     groups = tuple(Group(env=g["env"], delay=int(g["delay"]), noise=float(g["noise"]),
-                         algo=g["algo"], aux_delays=tuple(g["aux_delays"]))
+                         algo=g["algo"], aux_delays=tuple(g["aux_delays"]),
+                         suggested_from=tuple(g.get("suggested_from", ())))
                    for g in d.pop("groups"))
     budget = Budget(**d.pop("budget"))
     search = tuple(SearchParam(**{**p, "values": tuple(p.get("values") or ())})

@@ -71,6 +71,7 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
         "algo": args.algo,
         "profile": args.profile,
         "aux_delays": parse_aux_delays(args.aux_delays) if args.aux_delays else None,
+        "library": list(getattr(args, "library", None) or []) or None,
         "seeds": _seeds(args.seeds) if args.seeds else None,
         "name": args.name,
         "behavior": getattr(args, "behavior", None),
@@ -133,15 +134,17 @@ def default_sweep_dir(spec: SweepSpec, args: argparse.Namespace) -> Path:
     return Path("runs") / "sweeps" / stem
 
 
-def resolve(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
-    """Spec (with overrides and ``--set`` hyper-parameters) and sweep directory."""
+def resolve(args: argparse.Namespace, suggester: Any = None) -> tuple[SweepSpec, Path]:
+    """Spec (with overrides and ``--set`` hyper-parameters) and sweep directory;
+    ``suggester``: where ``aux_delays: suggest`` gets its candidates
+    (:data:`adrl.sweep.spec.parse.Suggester`)."""
     if getattr(args, "py_modules", None):  # the env named below may live there
         driver_sys_path([str(Path(p).resolve()) for p in _split(args.py_modules) or []])
     path = find_spec_file(args.spec, args.env)
     overrides = overrides_from(args)
     if not args.spec:
         overrides = borrowed_epsilon(path, overrides)
-    spec = load_spec(path, overrides)
+    spec = load_spec(path, overrides, suggester)
     if args.set:  # command-line hyper-parameters win over the YAML's and the profile's
         import dataclasses
 
@@ -210,8 +213,9 @@ def _set_per_algo(spec: SweepSpec, items: list[str]) -> dict[str, dict[str, Any]
     return {algo: hp for algo, hp in out.items() if hp}
 
 
-def run(args: argparse.Namespace) -> tuple[int, Path | None]:
-    """Run ``adrl sweep``; returns (exit code, sweep dir when it finished)."""
+def run(args: argparse.Namespace, suggester: Any = None) -> tuple[int, Path | None]:
+    """Run ``adrl sweep``; returns (exit code, sweep dir when it finished). ``suggester``: as
+    :func:`resolve`'s."""
     from adrl.sweep.cost.plan import make_plan
 
     if getattr(args, "check", None):
@@ -220,8 +224,13 @@ def run(args: argparse.Namespace) -> tuple[int, Path | None]:
         code, lines = run_check(Path(args.check))
         print("\n".join(lines))
         return code, None
-    spec, sweep_dir = resolve(args)
+    spec, sweep_dir = resolve(args, suggester)
     print_env_warnings(spec)
+    for g in spec.groups:
+        if g.suggested_from:
+            print(f"[sweep] {g.key}: racing the suggested Δτ set {list(g.aux_delays)} (adrl "
+                  f"suggest, from {len(g.suggested_from)} cell(s): "
+                  f"{'; '.join(g.suggested_from)})", flush=True)
     if args.plan_only:
         plan = make_plan(spec, args.workers or _cpus(), probe=not args.no_probe)
         print(plan.describe(spec))

@@ -44,6 +44,8 @@ class Group:
     Attributes:
         env, delay, noise, algo: the task and algorithm.
         aux_delays: Δτ candidates, ascending ((None,) for algorithms without Δτ).
+        suggested_from: with ``aux_delays: suggest``, the library cells the candidates were
+            suggested from (``adrl suggest``'s rule; their labels), else ().
     """
 
     env: str
@@ -51,6 +53,7 @@ class Group:
     noise: float
     algo: str
     aux_delays: tuple[int | None, ...]
+    suggested_from: tuple[str, ...] = ()
 
     @property
     def key(self) -> str:
@@ -242,6 +245,9 @@ class SweepSpec:
             rules = {a: ALGOS[a].behavior for a in self.algos}
             one = set(rules.values())
             out["behavior"] = one.pop() if len(one) == 1 else rules
+        for g in out["groups"]:  # absent unless suggested, as in sweeps made before the key
+            if not g["suggested_from"]:
+                del g["suggested_from"]
         out["trial_values"] = TRIAL_VALUES
         return json.loads(json.dumps(out, default=str))
 
@@ -264,10 +270,11 @@ reaches the workers (a user env's fingerprint is in the identity)."""
 
 DECISION_FIELDS = ("seeds", "num_samples", "pruner_args", "race", "score_window",
                    "confirm_seeds", "references", "retries")
-"""The identity's decision layer (with each group's ``aux_delays``): what a race decides with,
-not what a trial computes. A race sweep's directory takes a new decision layer (more seeds,
-more Δτ candidates, another confidence or ε, ...): the new design is replayed over the stored
-trials and only missing work is trained (docs/resume.md, "Extending a sweep")."""
+"""The identity's decision layer (with each group's ``aux_delays`` and ``suggested_from``):
+what a race decides with, not what a trial computes. A race sweep's directory takes a new
+decision layer (more seeds, more Δτ candidates, another confidence or ε, ...): the new design
+is replayed over the stored trials and only missing work is trained (docs/resume.md,
+"Extending a sweep")."""
 
 
 def trial_layer(identity: Mapping[str, Any]) -> dict[str, Any]:
@@ -275,7 +282,7 @@ def trial_layer(identity: Mapping[str, Any]) -> dict[str, Any]:
     directory): everything that decides a trial's values — the identity less
     :data:`DECISION_FIELDS` and each group's Δτ candidates."""
     out = {k: v for k, v in identity.items() if k not in DECISION_FIELDS}
-    out["groups"] = [{k: v for k, v in g.items() if k != "aux_delays"}
+    out["groups"] = [{k: v for k, v in g.items() if k not in ("aux_delays", "suggested_from")}
                      for g in identity.get("groups", [])]
     return out
 

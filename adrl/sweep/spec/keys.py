@@ -35,7 +35,7 @@ TOP_KEYS = {
     "hparams", "search", "num_samples", "sampler", "pruner", "retries", "behavior",
     "checkpoint_every", "description", "score", "env_kwargs", "train_delay", "eval_delay",
     "device", "resources", "action_encoding", "algos", "algo_hparams", "confirm_seeds",
-    "py_modules", "references",
+    "py_modules", "references", "library",
 }
 REQUIRED = ("envs", "delays")
 

@@ -10,7 +10,7 @@ before any compute (or Ray) starts.
 from __future__ import annotations
 
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,8 @@ from adrl.sweep.spec import keys
 from adrl.sweep.spec.design import Budget, Group, SearchParam, SweepSpec, hyperparam_names
 
 
-def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepSpec:
+def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None,
+              suggester: Suggester | None = None) -> SweepSpec:
     """Read a YAML spec, apply command-line ``overrides`` (same keys as the YAML), validate.
 
     Raises:
@@ -41,11 +42,24 @@ def load_spec(path: str | Path, overrides: Mapping[str, Any] | None = None) -> S
         items = [raw["py_modules"]] if isinstance(raw["py_modules"], str) else raw["py_modules"]
         raw["py_modules"] = [str(path.resolve().parent / p) if isinstance(p, str) else p
                              for p in items]
-    return parse_spec(raw, overrides)
+    return parse_spec(raw, overrides, suggester)
 
 
-def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = None) -> SweepSpec:
+Suggester = Callable[[str, int, float, str, Mapping[str, Any], Sequence[str]],
+                     tuple[tuple[int, ...], tuple[str, ...]]]
+"""``aux_delays: suggest``'s source: (env, Δ, p, algo, env kwargs, library dirs) → (the
+candidates to race, the labels of the cells they came from); raises ConfigError where the
+library has nothing for the task. The CLI passes ``adrl suggest``'s rule
+(:func:`adrl.cli.sweep_suggester`): the sweep wing does not import that wing."""
+
+
+def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = None,
+               suggester: Suggester | None = None) -> SweepSpec:
     """Validate a spec mapping (as read from YAML) with optional overrides.
+
+    Args:
+        suggester: where ``aux_delays: suggest`` gets its candidates (:data:`Suggester`);
+            None refuses that value.
 
     Raises:
         ConfigError: naming the offending key.
@@ -62,7 +76,7 @@ def parse_spec(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None = Non
     hparams = _shared_hparams(data, budget, algos)
     algo_hparams = keys.algo_hparams(data.get("algo_hparams"), algos)
     search = _search(data, hparams, algos)
-    groups = _groups(data, envs, delays, noises, algos)
+    groups = _groups(data, envs, delays, noises, algos, suggester)
     sampler, sampler_seed = _sampler(data, search)
     num_samples = _num_samples(data, groups, search)
     pruner, pruner_args = _pruner(data, raw, search)
@@ -194,9 +208,33 @@ def _search(data: Mapping[str, Any], hparams: Mapping[str, Any], algos: Sequence
 
 
 def _groups(data: Mapping[str, Any], envs: Sequence[str], delays: Sequence[int],
-            noises: Sequence[float], algos: Sequence[str]) -> tuple[Group, ...]:
-    """envs × delays × noises × algos, in that order, each with its Δτ candidates."""
+            noises: Sequence[float], algos: Sequence[str],
+            suggester: Suggester | None = None) -> tuple[Group, ...]:
+    """envs × delays × noises × algos, in that order, each with its Δτ candidates (with
+    ``aux_delays: suggest``, the suggester's per group)."""
     from adrl.algos import ALGOS
+
+    library = keys.str_list("library", data["library"]) if data.get("library") else []
+    if data.get("aux_delays") == "suggest":
+        if suggester is None:
+            raise ConfigError("spec key 'aux_delays': suggest needs adrl's library of finished "
+                              "races: run it through `adrl sweep` (or list the candidates)")
+        kwargs = keys.env_kwargs(data.get("env_kwargs"))
+        groups = []
+        for env in envs:
+            for delay in delays:
+                for noise in noises:
+                    for algo in algos:
+                        if not ALGOS[algo].uses_aux_delay:
+                            groups.append(Group(env, delay, float(noise), algo, (None,)))
+                            continue
+                        sug, cells = suggester(env, delay, float(noise), algo, kwargs, library)
+                        groups.append(Group(env, delay, float(noise), algo,
+                                            keys.aux_delays(list(sug), delay, True),
+                                            tuple(cells)))
+        return tuple(groups)
+    if library:
+        raise ConfigError("spec key 'library' is read by aux_delays: suggest only")
 
     if not any(ALGOS[a].uses_aux_delay for a in algos) and data.get("aux_delays") not in (
             "auto", None):
@@ -334,14 +372,16 @@ def _check_pruner(spec: SweepSpec) -> None:
 
 # ---------------------------------------------------------------------------- the command line
 def parse_aux_delays(text: str) -> list[int] | str:
-    """Command-line Δτ list: ``"0,2,4"``, ``"0..5"`` (inclusive) or ``"auto"``."""
+    """Command-line Δτ list: ``"0,2,4"``, ``"0..5"`` (inclusive), ``"auto"`` or ``"suggest"``
+    (``adrl suggest``'s set for each group, ∪ {0})."""
     text = text.strip()
-    if text == "auto" or ".." in text:
+    if text in ("auto", "suggest") or ".." in text:
         return text
     try:
         return [int(v) for v in text.split(",") if v.strip()]
     except ValueError as err:
-        raise ConfigError(f"--aux-delays {text!r} must look like 0,1,2 or 0..5 or auto") from err
+        raise ConfigError(f"--aux-delays {text!r} must look like 0,1,2 or 0..5, auto or "
+                          "suggest") from err
 
 
 def driver_sys_path(py_modules: Sequence[str]) -> None:

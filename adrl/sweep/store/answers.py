@@ -39,11 +39,15 @@ __all__ = [
 
 def race_answer(group: Group, res: Any, settings: Any) -> dict[str, Any]:
     """The JSON-able answer of a finished race (what ``race.json`` holds per group)."""
-    from adrl.sweep.decide.answer import answer_line, answer_record
+    from adrl.results import answer_text
+    from adrl.sweep.decide.answer import answer_record
 
     label = answer_label(group.env, group.delay, group.noise, group.algo)
-    return {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
-            **answer_record(res, settings), "line": answer_line(label, res, settings)}
+    record = {"env": group.env, "delay": group.delay, "noise": group.noise, "algo": group.algo,
+              **answer_record(res, settings)}
+    if group.suggested_from:  # aux_delays: suggest — the card says where the set came from
+        record["suggested_from"] = list(group.suggested_from)
+    return {**record, "line": answer_text(label, record)}
 
 
 def design_id(spec: SweepSpec, group: Group) -> str:

@@ -272,3 +272,52 @@ def test_a_batched_learner_trains_its_seed_block_as_one_segment(tmp_path, no_stu
         handed.append(cfg["work"])
     assert [(w["aux_delay"], w["seeds"]) for w in handed] == [(0, [0]), (0, [1]), (1, [0]),
                                                               (1, [1])]
+
+
+# ------------------------------------------------- only missing work: seeds and their chains
+def _chain(root: Path, aux: int, seeds: tuple[int, ...], step: int) -> None:
+    ckpt = segment_checkpoint(root, aux, seeds, step)
+    ckpt.mkdir(parents=True, exist_ok=True)
+    (ckpt / "trial.pt").write_bytes(b"")
+
+
+def test_a_segment_splits_along_the_checkpoint_chains_it_can_continue(tmp_path):
+    """Seeds (0, 1, 2) from step 200: an earlier design left (0, 1) a chain at 200 and seed 2
+    none, so the work is (0, 1) from their checkpoint and (2) alone (rebuilt from its latest
+    earlier checkpoint or 0); with its own chain, the work as it is; from 0, as it is."""
+    from adrl.sweep.run.rounds import chain_parts
+
+    root = tmp_path / "race" / "g"
+    work = Segment(aux=1, block=0, seeds=(0, 1, 2), start=200, stop=400)
+    assert chain_parts(root, work) == [Segment(1, 0, (0, 1, 2), 200, 400)]  # nothing there
+    _chain(root, 1, (0, 1), 200)
+    _chain(root, 1, (0, 1), 100)  # an older rung of the chain: not this segment's start
+    _chain(root, 1, (5,), 200)  # another seed's chain
+    _chain(root, 2, (2,), 200)  # another candidate's
+    assert chain_parts(root, work) == [Segment(1, 0, (0, 1), 200, 400),
+                                       Segment(1, 0, (2,), 200, 400)]
+    _chain(root, 1, (0, 1, 2), 200)
+    assert chain_parts(root, work) == [work]
+    fresh = Segment(aux=1, block=0, seeds=(0, 1, 2), start=0, stop=200)
+    assert chain_parts(root, fresh) == [fresh]
+
+
+def test_a_batched_block_trains_only_its_seeds_missing_rows(tmp_path):
+    """AD-DQN (a batched learner): a block segment whose seed 0 already has its rows in the
+    segment's steps (trained by an earlier design) trains seeds 1 and 2 only; a block whose
+    rows are all in trains nothing."""
+    raw = {**RAW, "algo": "ad-dqn", "envs": ["CartPole-v1"], "delays": [3],
+           "aux_delays": [0, 1], "hparams": {"learning_starts": 50}}
+    spec = parse_spec(raw)
+    rr = RaceRounds(resolve_sweep(spec), list(spec.groups), tmp_path,  # type: ignore[arg-type]
+                    FakeMonitor())
+    group = spec.groups[0]
+    steps = rr.steps
+    half = steps[len(steps) // 2 - 1]
+    curves = {1: {0: dict.fromkeys(steps, 1.0), 1: {s: 1.0 for s in steps if s <= half}}}
+    block = Segment(aux=1, block=0, seeds=(0, 1, 2), start=0, stop=steps[-1])
+    assert rr._parts(group, [block], curves) == [Segment(1, 0, (1, 2), 0, steps[-1])]
+    done = Segment(aux=1, block=0, seeds=(0,), start=0, stop=steps[-1])
+    assert rr._parts(group, [done], curves) == []
+    first = Segment(aux=1, block=0, seeds=(0, 1), start=0, stop=half)
+    assert rr._parts(group, [first], curves) == []  # both have their rows up to the rung
