@@ -14,10 +14,12 @@ from adrl.cli import main
 from adrl.errors import ConfigError
 from adrl.results import COLUMNS, race_path, write_table
 from adrl.suggest import (
-    HIT_RATE,
     Cell,
     Task,
+    atlas_cells,
+    atlas_csv,
     baselines,
+    hit_rate_line,
     leave_one_out,
     load_library,
     published_cells,
@@ -103,15 +105,15 @@ def test_env_arguments_make_another_env() -> None:
     assert s is not None and s.cells == (q5,)
 
 
-def test_the_answer_names_its_cells_and_claims_no_hit_rate() -> None:
+def test_the_answer_names_its_cells_and_its_measured_hit_rate() -> None:
     s = suggest(Task("E", 20, 0.1, "ad-dqn"), A)
     assert s is not None
     text = "\n".join(s.lines())
     assert "suggested Δτ = 1; candidate set {0, 1, 6, 8}" in text
     assert "E Δ=10 p=0.1 ad-dqn, 100000 steps: Δτ_best = 3 (→ 6 at Δ=20)" in text
     assert "measured (hand)" in text and "published" not in text
-    assert s.lines()[-1] == HIT_RATE and "not yet measured" in HIT_RATE
-    assert not any(ch.isdigit() for ch in HIT_RATE.replace("issue 32", ""))
+    assert s.lines()[-1] == hit_rate_line() == hit_rate_line(load_library())
+    assert s.lines()[-1].startswith("hit rate, leave-one-cell-out on the shipped library")
 
 
 def test_baselines_by_hand() -> None:
@@ -143,6 +145,28 @@ def test_leave_one_cell_out_on_a_hand_built_library() -> None:
     assert scores["rule: candidate set"].rate == pytest.approx(0.75)
     assert all(s.mean_size == 1 for k, s in scores.items() if k != "rule: candidate set")
     assert math.isnan(leave_one_out([a])[0].rate)  # nothing left to learn from: not counted
+    # What every suggestion prints: the same counts, in one line.
+    assert hit_rate_line([a, b, c, d], "the hand library") == (
+        "hit rate, leave-one-cell-out on the hand library (4 cells, 4 predicted): rule: "
+        "candidate set 3/4 (mean size 2.5); rule: suggested Δτ 2/4; always 0 1/4; middle of "
+        "range 0/4; nearest cell 0/4")
+    assert "not measured" in hit_rate_line([a])
+
+
+def test_the_atlas_cells_round_trip_through_the_shipped_file() -> None:
+    a = cell("toy-tradeoff", 5, 0.0, 3, (3, 4), algo="ad-ql")
+    b = cell("toy-tradeoff", 5, 0.1, 4, (4,), algo="ad-ql", kwargs='{"q": 0.3}')
+    text = atlas_csv([("c-a", a), ("c-b", b)])
+    assert text.startswith("# Measured by adrl")
+    back = atlas_cells(text)
+    assert [(c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible, c.env_kwargs)
+            for c in back] == [(c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible,
+                                c.env_kwargs) for c in (a, b)]
+    assert [c.origin for c in back] == ["adrl atlas, cell c-a", "adrl atlas, cell c-b"]
+    assert all(c.source == "measured" for c in back)
+    shipped = atlas_cells()
+    assert set(shipped) <= set(load_library()) and not set(shipped) & set(
+        load_library(atlas=False))
 
 
 def test_the_published_rows_are_the_papers_table() -> None:
@@ -216,7 +240,7 @@ def test_cli_answers_ant_from_the_published_row(capsys) -> None:
     out = capsys.readouterr().out
     assert "Ant-v4 Δ=50 p=0.1 ad-sac: suggested Δτ = 4; candidate set {0, 4}" in out
     assert "learned from 1 cell" in out and "published (Wu et al. ICML 2024" in out
-    assert "not measured by adrl" in out and "hit rate: not yet measured" in out
+    assert "not measured by adrl" in out and "hit rate, leave-one-cell-out" in out
 
 
 def test_cli_learns_from_a_library_and_says_measured(tmp_path, capsys) -> None:
@@ -262,3 +286,75 @@ def test_the_docs_example_is_what_the_cli_prints(capsys) -> None:
     shown = page.split("```text\n", 1)[1].split("```", 1)[0]
     assert main(["suggest", "--env", "Ant-v4", "--delay", "50", "--noise", "0.1"]) == 0
     assert capsys.readouterr().out == shown
+
+
+# ----------------------------------------------------------------- aux_delays: suggest (sweep)
+RAW_SUGGEST = {"name": "s", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [5],
+               "aux_delays": "suggest", "profile": "smoke"}
+
+
+def test_a_spec_races_the_suggested_set_and_names_its_cells() -> None:
+    """``aux_delays: suggest``: each group gets the suggester's candidates and the cells they
+    came from (in the identity: the decision layer, not the trial layer)."""
+    from adrl.sweep.spec import parse_spec
+    from adrl.sweep.spec.design import trial_layer
+
+    asked = []
+
+    def fake(env, delay, noise, algo, kwargs, library):  # type: ignore[no-untyped-def]
+        asked.append((env, delay, noise, algo, dict(kwargs), tuple(library)))
+        return (0, 2, 3), ("cell A", "cell B")
+
+    spec = parse_spec({**RAW_SUGGEST, "library": ["runs/x"]}, suggester=fake)
+    (g,) = spec.groups
+    assert g.aux_delays == (0, 2, 3) and g.suggested_from == ("cell A", "cell B")
+    assert asked == [("toy-tradeoff", 5, 0.0, "ad-ql", {}, ("runs/x",))]
+    ident = spec.identity()
+    assert ident["groups"][0]["suggested_from"] == ["cell A", "cell B"]
+    assert "suggested_from" not in trial_layer(ident)["groups"][0]
+    plain = parse_spec({**RAW_SUGGEST, "aux_delays": [0, 2, 3]})
+    assert "suggested_from" not in plain.identity()["groups"][0]
+    assert trial_layer(plain.identity()) == trial_layer(ident)
+    with pytest.raises(ConfigError, match="aux_delays': suggest needs adrl's library"):
+        parse_spec(RAW_SUGGEST)
+    with pytest.raises(ConfigError, match="'library' is read by aux_delays: suggest only"):
+        parse_spec({**RAW_SUGGEST, "aux_delays": [0, 1], "library": ["runs/x"]})
+
+
+def test_the_cli_suggester_is_adrl_suggests_rule_with_zero() -> None:
+    from adrl.cli import sweep_suggester
+
+    task = Task("Ant-v4", 50, 0.1, "ad-sac")
+    want = suggest(task, load_library())
+    assert want is not None
+    cands, cells = sweep_suggester("Ant-v4", 50, 0.1, "ad-sac", {}, ())
+    assert cands == tuple(sorted({0, *want.candidates})) and 0 in cands
+    assert cells == tuple(c.label for c in want.cells) and cells
+    with pytest.raises(ConfigError, match=r"^aux_delays: suggest: no usable library for "
+                                          r"toy-tradeoff Δ=5 ad-ql \{\"q\": 0.3\}"):
+        sweep_suggester("toy-tradeoff", 5, 0.0, "ad-ql", {"q": 0.3}, ())
+
+
+def test_the_answer_says_it_raced_a_suggested_set() -> None:
+    from adrl.results import answer_text
+
+    rec = {"best": 3, "evidence": {"3": {"verdict": "best"}, "0": {"verdict": "worse",
+                                                                   "seeds": 3}},
+           "suggested_from": ["toy-tradeoff Δ=5 ad-ql, 100000 steps"]}
+    assert answer_text("g", rec) == (
+        "g: Use Δτ = 3. Δτ = 0 is worse. Raced a suggested Δτ set (adrl suggest, from 1 cell: "
+        "toy-tradeoff Δ=5 ad-ql, 100000 steps).")
+
+
+def test_sweep_aux_delays_suggest_plans_the_suggested_set(capsys, tmp_path) -> None:
+    """``adrl sweep --aux-delays suggest`` (plan only): the suggested set per group, and the
+    cells it came from, before any compute."""
+    assert main(["sweep", "--env", "Ant-v4", "--delay", "50", "--noise", "0.1",
+                 "--aux-delays", "suggest", "--plan-only", "--no-probe",
+                 "--out", str(tmp_path / "s")]) == 0
+    out = capsys.readouterr().out
+    cands, cells = __import__("adrl.cli").cli.sweep_suggester("Ant-v4", 50, 0.1, "ad-sac",
+                                                               {}, ())
+    assert f"racing the suggested Δτ set {list(cands)} (adrl suggest, from 1 cell(s): " \
+        f"{cells[0]})" in out
+    assert f"Δτ∈{list(cands)}" in out

@@ -131,3 +131,7 @@ def test_a_resume_of_an_extended_directory_changes_nothing(chain):
     _sweep(spec, out)
     assert _trained(out) == before
     assert race_path(out).read_text() == answers
+    from adrl.sweep.check import run_check
+
+    code, lines = run_check(out)  # --check reads the extended directory as a resume would
+    assert code == 0, lines
