@@ -214,7 +214,8 @@ def test_a_sweep_directory_gives_its_finished_groups_as_measured_cells(tmp_path)
                               '{"x": 1}')
     bare = _sweep_dir(tmp_path / "bare", {"k": _answer("E", 4, 0.0, "ad-ql", 1, [1])})
     assert [x.budget for x in sweep_cells(bare)] == [None]
-    assert len(load_library([d, bare])) == len(published_cells()) + 2
+    assert len(load_library([d, bare])) == len(published_cells()) + len(atlas_cells()) + 2
+    assert len(load_library([d, bare], atlas=False)) == len(published_cells()) + 2
 
 
 @pytest.mark.parametrize("case", ["missing", "no race", "not json", "malformed"])
@@ -255,11 +256,12 @@ def test_cli_learns_from_a_library_and_says_measured(tmp_path, capsys) -> None:
 
 
 def test_cli_says_no_usable_library_in_one_line(capsys) -> None:
-    code = main(["suggest", "--env", "toy-tradeoff", "--delay", "5", "--env-kwargs", "q=0.3"])
+    # No AD-DQN cell ships (the published rows are AD-SAC, the atlas's AD-QL ones).
+    code = main(["suggest", "--env", "CartPole-v1", "--delay", "4", "--algo", "ad-dqn"])
     captured = capsys.readouterr()
     assert code == 2 and captured.out == ""
     (line,) = captured.err.strip().splitlines()
-    assert line.startswith("adrl suggest: no usable library for toy-tradeoff Δ=5 ad-ql")
+    assert line.startswith("adrl suggest: no usable library for CartPole-v1 Δ=4 ad-dqn")
     assert "--library DIR" in line
 
 
@@ -331,8 +333,8 @@ def test_the_cli_suggester_is_adrl_suggests_rule_with_zero() -> None:
     assert cands == tuple(sorted({0, *want.candidates})) and 0 in cands
     assert cells == tuple(c.label for c in want.cells) and cells
     with pytest.raises(ConfigError, match=r"^aux_delays: suggest: no usable library for "
-                                          r"toy-tradeoff Δ=5 ad-ql \{\"q\": 0.3\}"):
-        sweep_suggester("toy-tradeoff", 5, 0.0, "ad-ql", {"q": 0.3}, ())
+                                          r"CartPole-v1 Δ=4 ad-dqn"):
+        sweep_suggester("CartPole-v1", 4, 0.0, "ad-dqn", {}, ())
 
 
 def test_the_answer_says_it_raced_a_suggested_set() -> None:
