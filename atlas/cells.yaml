@@ -18,11 +18,12 @@ cells:
   - {name: toy-stochastic-d4-p0.1, env: toy-stochastic, delay: 4, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
   - {name: toy-stochastic-d2-p0.1, env: toy-stochastic, delay: 2, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
   - {name: toy-tradeoff-d6-p0.1, env: toy-tradeoff, delay: 6, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
+  - {name: cartpole-d4-p0.1, env: CartPole-v1, delay: 4, noise: 0.1, algo: ad-dqn, spec: atlas/dqn.yaml, profile: quick}
 # Still to run (issue 32): the costly cells, after the trial-layer change of the issue
 # "Trials kept, decisions replayed". Each becomes an entry of `cells` once its spec and budget
 # (one where the agent learns) are chosen; docs/atlas.md lists them as still to run.
 planned:
   - {env: Acrobot-v1, delays: [5, 10, 20], noises: [0.0, 0.1], algo: ad-dqn}
-  - {env: CartPole-v1, delays: [4, 8], noises: [0.1], algo: ad-dqn}
+  - {env: CartPole-v1, delays: [8], noises: [0.1], algo: ad-dqn}
   - {env: Pendulum-v1, delays: [5], noises: [0.1], algo: ad-sac}
   - {env: InvertedPendulum-v4, delays: [5], noises: [0.1], algo: ad-sac}
