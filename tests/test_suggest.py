@@ -255,8 +255,11 @@ def test_cli_learns_from_a_library_and_says_measured(tmp_path, capsys) -> None:
     assert f"measured ({d})" in out and "from measured cells" in out
 
 
-def test_cli_says_no_usable_library_in_one_line(capsys) -> None:
-    # No AD-DQN cell ships (the published rows are AD-SAC, the atlas's AD-QL ones).
+def test_cli_says_no_usable_library_in_one_line(capsys, monkeypatch) -> None:
+    # Without the atlas's cells no AD-DQN cell is left (the published rows are AD-SAC).
+    import adrl.suggest
+
+    monkeypatch.setattr(adrl.suggest, "atlas_cells", lambda text=None: ())
     code = main(["suggest", "--env", "CartPole-v1", "--delay", "4", "--algo", "ad-dqn"])
     captured = capsys.readouterr()
     assert code == 2 and captured.out == ""
@@ -323,7 +326,8 @@ def test_a_spec_races_the_suggested_set_and_names_its_cells() -> None:
         parse_spec({**RAW_SUGGEST, "aux_delays": [0, 1], "library": ["runs/x"]})
 
 
-def test_the_cli_suggester_is_adrl_suggests_rule_with_zero() -> None:
+def test_the_cli_suggester_is_adrl_suggests_rule_with_zero(monkeypatch) -> None:
+    import adrl.suggest
     from adrl.cli import sweep_suggester
 
     task = Task("Ant-v4", 50, 0.1, "ad-sac")
@@ -332,6 +336,7 @@ def test_the_cli_suggester_is_adrl_suggests_rule_with_zero() -> None:
     cands, cells = sweep_suggester("Ant-v4", 50, 0.1, "ad-sac", {}, ())
     assert cands == tuple(sorted({0, *want.candidates})) and 0 in cands
     assert cells == tuple(c.label for c in want.cells) and cells
+    monkeypatch.setattr(adrl.suggest, "atlas_cells", lambda text=None: ())  # no AD-DQN cell
     with pytest.raises(ConfigError, match=r"^aux_delays: suggest: no usable library for "
                                           r"CartPole-v1 Δ=4 ad-dqn"):
         sweep_suggester("CartPole-v1", 4, 0.0, "ad-dqn", {}, ())
