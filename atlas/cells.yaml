@@ -19,11 +19,16 @@ cells:
   - {name: toy-stochastic-d2-p0.1, env: toy-stochastic, delay: 2, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
   - {name: toy-tradeoff-d6-p0.1, env: toy-tradeoff, delay: 6, noise: 0.1, algo: ad-ql, spec: atlas/toy.yaml, profile: quick}
   - {name: cartpole-d4-p0.1, env: CartPole-v1, delay: 4, noise: 0.1, algo: ad-dqn, spec: atlas/dqn.yaml, profile: quick}
+  - {name: cartpole-d8-p0.1, env: CartPole-v1, delay: 8, noise: 0.1, algo: ad-dqn, spec: atlas/dqn.yaml, profile: quick}
+  - {name: acrobot-d10-p0.1, env: Acrobot-v1, delay: 10, noise: 0.1, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
+  - {name: acrobot-d5-p0.1, env: Acrobot-v1, delay: 5, noise: 0.1, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
+  - {name: acrobot-d20-p0.1, env: Acrobot-v1, delay: 20, noise: 0.1, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
+  - {name: acrobot-d10-p0, env: Acrobot-v1, delay: 10, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
+  - {name: acrobot-d5-p0, env: Acrobot-v1, delay: 5, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
+  - {name: acrobot-d20-p0, env: Acrobot-v1, delay: 20, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
 # Still to run (issue 32): the costly cells, after the trial-layer change of the issue
 # "Trials kept, decisions replayed". Each becomes an entry of `cells` once its spec and budget
 # (one where the agent learns) are chosen; docs/atlas.md lists them as still to run.
 planned:
-  - {env: Acrobot-v1, delays: [5, 10, 20], noises: [0.0, 0.1], algo: ad-dqn}
-  - {env: CartPole-v1, delays: [8], noises: [0.1], algo: ad-dqn}
   - {env: Pendulum-v1, delays: [5], noises: [0.1], algo: ad-sac}
   - {env: InvertedPendulum-v4, delays: [5], noises: [0.1], algo: ad-sac}
