@@ -23,12 +23,11 @@ cells:
   - {name: acrobot-d10-p0.1, env: Acrobot-v1, delay: 10, noise: 0.1, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
   - {name: acrobot-d5-p0.1, env: Acrobot-v1, delay: 5, noise: 0.1, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
   - {name: acrobot-d20-p0.1, env: Acrobot-v1, delay: 20, noise: 0.1, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
+  - {name: pendulum-d5-p0.1, env: Pendulum-v1, delay: 5, noise: 0.1, algo: ad-sac, spec: atlas/sac.yaml, profile: quick}
   - {name: acrobot-d10-p0, env: Acrobot-v1, delay: 10, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
   - {name: acrobot-d5-p0, env: Acrobot-v1, delay: 5, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
   - {name: acrobot-d20-p0, env: Acrobot-v1, delay: 20, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
-# Still to run (issue 32): the costly cells, after the trial-layer change of the issue
-# "Trials kept, decisions replayed". Each becomes an entry of `cells` once its spec and budget
-# (one where the agent learns) are chosen; docs/atlas.md lists them as still to run.
-planned:
-  - {env: Pendulum-v1, delays: [5], noises: [0.1], algo: ad-sac}
-  - {env: InvertedPendulum-v4, delays: [5], noises: [0.1], algo: ad-sac}
+  - {name: invertedpendulum-d5-p0.1, env: InvertedPendulum-v4, delay: 5, noise: 0.1, algo: ad-sac, spec: atlas/sac.yaml, profile: quick}
+# Tasks planned but not yet given a spec and budget ({env, delays, noises, algo} each);
+# docs/atlas.md lists them, and the cells above that are not finished, as still to run.
+planned: []
