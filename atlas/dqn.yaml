@@ -25,5 +25,9 @@ profiles:
 sampler: {type: auto, seed: 0}
 pruner: {type: race, rungs: [0.25, 0.5, 1.0], confidence: 0.95, epsilon: 5.0}
 confirm_seeds: 3
+# The report's score scale (0 = random, 1 = delay-free): CartPole-v1's delay-free end is its
+# maximum return, 500 (every step of the 500-step limit pays 1); the random end is measured
+# by the sweep (the random policy over the spec's seeds × eval_episodes).
+references: {CartPole-v1: {delay_free: 500.0}}
 retries: 2
 behavior: delayed

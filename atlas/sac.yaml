@@ -9,7 +9,7 @@
 name: atlas-sac
 description: the atlas's AD-SAC cells
 algo: ad-sac
-envs: [Pendulum-v1]
+envs: [Pendulum-v1, InvertedPendulum-v4]
 delays: [5]
 noises: [0.1]
 aux_delays: auto
@@ -26,5 +26,10 @@ profiles:
 sampler: {type: auto, seed: 0}
 pruner: {type: race, rungs: [0.25, 0.5, 1.0], confidence: 0.95, epsilon: 20.0}
 confirm_seeds: 3
+# The report's score scale (0 = random, 1 = delay-free): Pendulum-v1's delay-free end is
+# delay-free SAC's return at 20k steps (−143.7, seeds 0-2, docs/evidence/sac-measurements.md),
+# InvertedPendulum-v4's its maximum, 1000 (every step of the 1000-step limit pays 1); the
+# random ends are measured by the sweep (the random policy over seeds × eval_episodes).
+references: {Pendulum-v1: {delay_free: -143.7}, InvertedPendulum-v4: {delay_free: 1000.0}}
 retries: 2
 behavior: delayed

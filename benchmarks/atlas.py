@@ -153,6 +153,33 @@ def library_csv(cells: Sequence[Cell], root: Path = SWEEPS) -> str:
     return atlas_csv(found)
 
 
+def current_identity(cell: Cell, root: Path = SWEEPS) -> dict[str, Any]:
+    """The identity the cell's ``adrl sweep`` command would record now, from its spec file as
+    it stands (parsed as the CLI parses it; no Ray, no training)."""
+    from adrl.cli import build_parser
+    from adrl.sweep.command import resolve
+    from adrl.sweep.store.layout import sweep_identity
+
+    args = build_parser().parse_args(cell.command(root=root))
+    if not Path(args.spec).is_absolute():
+        args.spec = str(REPO / args.spec)
+    spec, _ = resolve(args)
+    return json.loads(json.dumps(sweep_identity(spec, {})))  # as sweep.json stores it
+
+
+def redesigned(cell: Cell, root: Path = SWEEPS) -> list[str]:
+    """The identity keys the cell's spec changed since its directory's last run ([]: none, or
+    no directory). A finished cell whose spec changed only a race's decisions (its ε, its
+    references, its seeds, ...) is run again: the sweep replays the new design on the stored
+    trials and trains only what it lacks (docs/resume.md, "Extending a sweep")."""
+    try:
+        stored = json.loads((cell.directory(root) / "sweep.json").read_text())["identity"]
+    except (OSError, ValueError, KeyError):
+        return []
+    now = current_identity(cell, root)
+    return sorted(k for k in set(stored) | set(now) if stored.get(k) != now.get(k))
+
+
 def outdated(cell: Cell, root: Path = SWEEPS) -> int | None:
     """The trial values a cell's directory was made under, when not this adrl's (None: the
     same, or no directory)."""
@@ -480,9 +507,13 @@ def write_plots(rows: Sequence[Row], img: Path = IMG) -> list[Path]:
 def run(cells: Sequence[Cell], workers: int) -> int:
     exe = Path(sys.executable).with_name("adrl")
     for cell in cells:
-        if finished(cell):
+        changed = redesigned(cell)
+        if finished(cell) and not changed:
             print(f"[atlas] {cell.name}: finished (race.json holds its answer); trains nothing")
             continue
+        if changed and finished(cell):
+            print(f"[atlas] {cell.name}: finished, but its spec changed {changed}: run again "
+                  "(a race's decisions are replayed on its stored trials)", flush=True)
         made = outdated(cell)
         if made is not None:  # the sweep would refuse it; the atlas is ours to re-measure
             shutil.rmtree(cell.directory())

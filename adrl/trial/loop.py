@@ -155,8 +155,9 @@ class Trial:
         self.device = trial_device(device, ALGOS[config.algo].tabular)
         self.agent: Agent = build_agent(config, self.spaces, self.seeds, self.device)
         capacity = getattr(config.hparams, "buffer_size", 1024)
-        # A buffer larger than the run (+ one end row per episode) would only reserve memory.
-        capacity = max(2, min(capacity, 2 * config.total_steps + 2))
+        # A buffer larger than the run (+ one end row per episode) would only reserve memory;
+        # it still holds Δ+1 rows, what a delayed step reads back (a 1-step run at Δ = 8).
+        capacity = max(2, self.delay + 1, min(capacity, 2 * config.total_steps + 2))
         self.replay = TrajectoryReplay(capacity, self.spaces, max_delay=self.delay,
                                        n_seeds=k)
         self.step = 0

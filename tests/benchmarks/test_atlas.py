@@ -45,7 +45,13 @@ def test_the_cell_list_parses_and_each_cell_names_a_spec_that_parses(atlas):
         assert args[:3] == ["sweep", "--spec", c.spec]
         assert args[args.index("--out") + 1] == f"atlas/sweeps/{c.name}"
         assert "--no-report" in args and args[args.index("--workers") + 1] == "1"
-    assert {p["algo"] for p in planned} == {"ad-dqn", "ad-sac"}
+    # The atlas's minimum (issue 32): every one of these tasks has a cell of its own.
+    listed = {(c.env, c.delay, c.noise, c.algo) for c in cells}
+    need = ({("Acrobot-v1", d, p, "ad-dqn") for d in (5, 10, 20) for p in (0.0, 0.1)}
+            | {("CartPole-v1", d, 0.1, "ad-dqn") for d in (4, 8)}
+            | {(e, 5, 0.1, "ad-sac") for e in ("Pendulum-v1", "InvertedPendulum-v4")})
+    assert need <= listed, sorted(need - listed)
+    assert sum(c.algo == "ad-ql" for c in cells) >= 12 and planned == []
 
 
 def test_a_malformed_cell_list_is_refused_in_one_line(atlas, tmp_path):
@@ -146,3 +152,23 @@ def test_a_copied_cell_is_still_finished(atlas, tmp_path):
         (tmp_path / c.name).mkdir(exist_ok=True)
         shutil.copy(c.directory() / name, tmp_path / c.name / name)
     assert atlas.finished(c, tmp_path)
+
+
+def test_a_finished_cell_whose_spec_changed_its_decisions_is_run_again(atlas, tmp_path):
+    # `make atlas` skips a finished cell only while its spec would record the same identity;
+    # a changed decision layer (here the references the report normalizes by) runs the sweep
+    # again, which replays the stored trials and trains nothing they already hold.
+    cells, _ = atlas.load_cells()
+    done = [c for c in cells if atlas.finished(c) and c.spec == "atlas/toy.yaml"]
+    if not done:
+        pytest.skip("no finished toy cell committed yet")
+    c = done[0]
+    (tmp_path / c.name).mkdir()
+    for name in ("results.parquet", "race.json", "sweep.json"):
+        shutil.copy(c.directory() / name, tmp_path / c.name / name)
+    assert atlas.redesigned(c, tmp_path) == []
+    spec = tmp_path / "toy.yaml"
+    spec.write_text((REPO / c.spec).read_text() + "\nreferences: {random: 0.0, delay_free: 1.0}\n")
+    moved = atlas.Cell(c.name, c.env, c.delay, c.noise, c.algo, str(spec), c.profile)
+    assert atlas.finished(moved, tmp_path) and atlas.redesigned(moved, tmp_path) == ["references"]
+    assert atlas.redesigned(atlas.Cell("none", *list(vars(c).values())[1:]), tmp_path) == []

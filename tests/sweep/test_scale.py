@@ -154,6 +154,13 @@ def test_measured_random_is_a_pure_function_of_task_and_seeds():
     assert spec.race_for(spec.groups[0]).epsilon == pytest.approx(0.02 * abs(-10 - both))
 
 
+def test_measured_random_at_a_delay_longer_than_its_one_step_run():
+    # The measuring trial runs one env step; its replay still holds the Δ+1 rows a delayed
+    # step reads (it once refused Δ ≥ 4: "capacity=4 must be > max_delay=4").
+    at_8 = measured_random(POINT, 8, 0.1, {}, (0, 1), 2)
+    assert at_8 < 0.0 and at_8 == measured_random(POINT, 8, 0.1, {}, (1, 0), 2)
+
+
 # ---------------------------------------------------------------------------- no borrowed ε
 def _resolve(*argv: str):
     return resolve(build_parser().parse_args(["sweep", *argv]))[0]
