@@ -268,8 +268,10 @@ class SweepMonitor:
             "return_mean": rec["return_mean"], "return_std": rec["return_std"],
             "return_count": rec["return_count"], "total_steps": self.spec.budget.total_steps,
             "trial_state": "RUNNING", "wall_s": rec["wall_s"], "hparams": self._hparams[(gk, tid)],
-            "adrl_version": record.get("adrl_version") or self.version,
-            "git_commit": record.get("git_commit") or self.commit, "tune_trial_id": tid,
+            # What trained the row, as its record says ("" where that was not a git checkout);
+            # this run's version only for records written before the keys.
+            "adrl_version": record.get("adrl_version", self.version),
+            "git_commit": record.get("git_commit", self.commit), "tune_trial_id": tid,
             "env_kwargs": json.dumps(dict(self.spec.env_kwargs), sort_keys=True),
             "random_return_mean": _float(rec.get("random_return_mean")),
             "random_return_std": _float(rec.get("random_return_std")),

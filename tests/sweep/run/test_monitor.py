@@ -90,6 +90,9 @@ def test_race_candidates_of_different_groups_keep_their_own_rows(tmp_path):
     assert set(table["trial_id"]) == {f"{g1.key}/dt0-s0", f"{g2.key}/dt0-s0"}
     assert monitor.curves(g1) == {0: {0: {500: 1.0, 1000: 2.0}}}
     assert monitor.curves(g2) == {0: {0: {500: 10.0}}}
+    # A row says what trained it, as its record says: "" where that was not a git checkout,
+    # never the commit of the run that read the record back.
+    assert monitor.commit and set(table["git_commit"]) == {""}
     monitor.flush()
     old = read_table(results_path(tmp_path)).assign(trial_id="dt0-s0")  # a pre-fix table
     old.to_parquet(results_path(tmp_path))
