@@ -432,6 +432,8 @@ class SweepMonitor:
             in_flight = sum(max(0, trained.get(key, 0) - sum(res.env_steps.values()))
                             for key, (_, res) in self._races.items() if not res.finished)
             flight = f" ({in_flight:,} in running segments)" if in_flight else ""
+            # The full grid is the race's seeds: the fresh seeds' steps are counted apart.
+            fresh = self.trained_steps(fresh=True)
         if len(self._races) > 1:
             states = [res for _, res in self._races.values()]
             decided = sum(res.finished for res in states)
@@ -441,7 +443,9 @@ class SweepMonitor:
             return (f"[sweep] race: {decided} of {len(states)} groups decided; "
                     f"{sum(len(r.pending) for r in running)} segment(s) of {len(running)} "
                     f"group(s) in this round; {spent:,} env steps{flight} = "
-                    f"{spent / max(grid, 1):.0%} of the full grids so far; ETA ≤ {eta}")
+                    f"{spent / max(grid, 1):.0%} of the full grids so far"
+                    f"{_fresh_text(sum(fresh.get(key, 0) for key in self._races))}; "
+                    f"ETA ≤ {eta}")
         if self._races:
             ((group, res),) = self._races.values()
             dropped = ", ".join(str(c) for c in res.dropped) or "none"
@@ -449,7 +453,8 @@ class SweepMonitor:
             return (f"[sweep] race {group.key}: {len(res.plausible)} of "
                     f"{len(group.aux_delays)} candidates in (dropped: {dropped}), "
                     f"{spent:,} env steps{flight} = {spent / max(res.full_grid_steps, 1):.0%} "
-                    f"of the full grid so far; leader Δτ={res.best}; {len(res.pending)} "
+                    f"of the full grid so far{_fresh_text(fresh.get(group.key, 0))}; "
+                    f"leader Δτ={res.best}; {len(res.pending)} "
                     f"segment(s) in this round; ETA ≤ {eta}")
         best = best_aux_delays(self.table(), provisional=True, window=self.resolved.window)
         best_s = ", ".join(f"{k}: Δτ={v}" for k, v in best.items()) or "-"
@@ -458,11 +463,15 @@ class SweepMonitor:
                 f"pruned {counts['PRUNED']}, failed {counts['FAILED']}), running "
                 f"{counts['RUNNING']}; best so far {best_s}; ETA ≤ {eta}")
 
-    def trained_steps(self) -> dict[str, int]:
-        """Per group key: env steps trained so far, all seeds (each series' latest step)."""
+    def trained_steps(self, fresh: bool = False) -> dict[str, int]:
+        """Per group key: env steps trained so far (each series' latest step), on the race's
+        seeds, or with ``fresh`` on its confirmation seeds (ids from CONFIRM_SEED_BASE)."""
+        from adrl.sweep.spec.design import CONFIRM_SEED_BASE
+
         latest: dict[tuple[str, str, int], int] = {}
         for gk, tid, seed, step in self.rows:
-            latest[(gk, tid, seed)] = max(step, latest.get((gk, tid, seed), 0))
+            if (seed >= CONFIRM_SEED_BASE) == fresh:
+                latest[(gk, tid, seed)] = max(step, latest.get((gk, tid, seed), 0))
         out: dict[str, int] = {}
         for (gk, _, _), step in latest.items():
             out[gk] = out.get(gk, 0) + step
@@ -474,6 +483,11 @@ class SweepMonitor:
             if (gk, tid, seed) not in latest or step > latest[(gk, tid, seed)]["step"]:
                 latest[(gk, tid, seed)] = row
         return list(latest.values())
+
+
+def _fresh_text(steps: int) -> str:
+    """The progress line's words for the confirmation seeds' env steps ("" before any)."""
+    return f", and {steps:,} on fresh seeds" if steps else ""
 
 
 def best_aux_delays(table: pd.DataFrame, provisional: bool = False,

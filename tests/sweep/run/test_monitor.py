@@ -189,3 +189,35 @@ def test_the_table_is_compacted_from_the_log_and_each_survives_the_others_loss(t
     after = monitor().table()
     assert len(after) == 7  # dt2 seed 0 at 200 was replaced by the restart at 100
     assert not ((after["aux_delay"] == 2) & (after["seed"] == 0) & (after["step"] == 200)).any()
+
+
+def test_the_progress_line_counts_fresh_seeds_apart_from_the_grid(tmp_path):
+    # The full grid is the race's seeds × candidates × budget; the confirmation seeds' steps
+    # are named apart, so a race never reads "106 % of the full grid" while it confirms.
+    import io
+
+    from adrl.results import eval_steps
+    from adrl.sweep.cost.plan import make_plan
+    from adrl.sweep.decide.race import run_race
+    from adrl.sweep.run.monitor import SweepMonitor
+    from adrl.sweep.spec import parse_spec, resolve_sweep
+    from adrl.sweep.spec.design import CONFIRM_SEED_BASE
+
+    spec = parse_spec({"name": "m", "algo": "ad-ql", "envs": ["toy-tradeoff"], "delays": [3],
+                       "aux_delays": [0, 1], "profile": "smoke", "seeds": 2})
+    monitor = SweepMonitor(resolve_sweep(spec), tmp_path, make_plan(spec, 1, probe=False),
+                           io.StringIO(), 1e9)
+    (group,) = spec.groups
+    steps = eval_steps(spec.budget.total_steps, spec.budget.eval_interval)
+    monitor.set_race_states(group, run_race(spec.race, group.aux_delays, spec.seeds, steps, {}),
+                            frozenset())
+    budget = spec.budget.total_steps
+    for seed in (0, 1):
+        monitor.rows[(group.key, "dt0", seed, budget)] = {"step": budget}
+    monitor.rows[(group.key, "dt0", CONFIRM_SEED_BASE, budget)] = {"step": budget}
+    grid = 2 * 2 * budget
+    line = monitor.progress_line()
+    assert f"{2 * budget:,} env steps = {2 * budget / grid:.0%} of the full grid" in line
+    assert f"and {budget:,} on fresh seeds" in line
+    assert monitor.trained_steps() == {group.key: 2 * budget}
+    assert monitor.trained_steps(fresh=True) == {group.key: budget}
