@@ -217,7 +217,8 @@ def test_the_progress_line_counts_fresh_seeds_apart_from_the_grid(tmp_path):
     monitor.rows[(group.key, "dt0", CONFIRM_SEED_BASE, budget)] = {"step": budget}
     grid = 2 * 2 * budget
     line = monitor.progress_line()
-    assert f"{2 * budget:,} env steps = {2 * budget / grid:.0%} of the full grid" in line
+    assert f"{2 * budget:,} env steps ({2 * budget:,} in running segments) = " \
+        f"{2 * budget / grid:.0%} of the full grid so far, " in line
     assert f"and {budget:,} on fresh seeds" in line
     assert monitor.trained_steps() == {group.key: 2 * budget}
     assert monitor.trained_steps(fresh=True) == {group.key: budget}
