@@ -25,5 +25,9 @@ profiles:
 sampler: {type: auto, seed: 0}
 pruner: {type: race, rungs: [0.25, 0.5, 1.0], confidence: 0.95, epsilon: 5.0}
 confirm_seeds: 3
+# The report's score scale (0 = random, 1 = delay-free): delay-free DQN at this budget and
+# schedule, −84.5 at p = 0 (seeds 0-2, docs/evidence/dqn-measurements.md), used at both
+# noises as the paper's p = 0 rows are for MuJoCo; the random end is measured by the sweep.
+references: {Acrobot-v1: {delay_free: -84.5}}
 retries: 2
 behavior: delayed
