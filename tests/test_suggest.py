@@ -244,7 +244,11 @@ def test_cli_answers_ant_from_the_published_row(capsys) -> None:
     assert "not measured by adrl" in out and "hit rate, leave-one-cell-out" in out
 
 
-def test_cli_learns_from_a_library_and_says_measured(tmp_path, capsys) -> None:
+def test_cli_learns_from_a_library_and_says_measured(tmp_path, capsys, monkeypatch) -> None:
+    import adrl.suggest
+
+    # The user's library alone: the shipped atlas holds an Acrobot cell of its own.
+    monkeypatch.setattr(adrl.suggest, "atlas_cells", lambda text=None: ())
     d = _sweep_dir(tmp_path / "s", {
         "k": _answer("Acrobot-v1", 10, 0.1, "ad-dqn", 3, [2, 3])})
     assert main(["suggest", "--env", "Acrobot-v1", "--delay", "20", "--noise", "0.1",
