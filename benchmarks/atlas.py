@@ -378,7 +378,8 @@ def render_page(cells: Sequence[Cell], planned: Sequence[dict[str, Any]],
         "cells are listed in `atlas/cells.yaml`; each one's sweep directory, "
         "`atlas/sweeps/<cell>/`, holds its results table, `race.json`, `sweep.json` and the "
         "write-ahead log, so a reader needs no compute and `make atlas` resumes on another "
-        "machine (a finished cell trains nothing).",
+        "machine (a finished cell trains nothing; one whose spec changed only its race's "
+        "decisions, such as its ε or its score scale, is replayed on its stored trials).",
         "",
         "```bash",
         "make atlas          # run or resume every cell of atlas/cells.yaml, one at a time",
