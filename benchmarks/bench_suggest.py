@@ -246,7 +246,11 @@ def summary(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         race = [r["hits"][k]["race"] for r in predicted if k in r["hits"]]
         exact = [r["hits"][k]["exact"] for r in predicted
                  if k in r["hits"] and r["hits"][k]["exact"] is not None]
-        hits[k] = {"race": [sum(race), len(race)], "exact": [sum(exact), len(exact)]}
+        # A cell whose race kept every candidate plausible is hit by any set: counted apart.
+        narrow = [r["hits"][k]["race"] for r in predicted if k in r["hits"]
+                  and len(r["race_plausible"]) < len(r["candidates"])]
+        hits[k] = {"race": [sum(race), len(race)], "exact": [sum(exact), len(exact)],
+                   "narrowed": [sum(narrow), len(narrow)]}
     replayed = [r for r in records if r["status"] == "replayed"]
     saved = [r["compute_saved"] for r in replayed if r["compute_saved"] is not None]
     return {"cells": len(records), "predicted": len(predicted),
@@ -297,7 +301,9 @@ def render(records: Sequence[Mapping[str, Any]], skipped: Sequence[tuple[str, st
             f"{s['no_library']} with no usable library."]
     for k in PREDICTORS:
         race, exact = s["hits"][k]["race"], s["hits"][k]["exact"]
-        out.append(f"- {k}: hits the race's plausible set {race[0]}/{race[1]}, the exact "
+        narrow = s["hits"][k]["narrowed"]
+        out.append(f"- {k}: hits the race's plausible set {race[0]}/{race[1]} "
+                   f"({narrow[0]}/{narrow[1]} where the race narrowed the grid), the exact "
                    f"optimum {exact[0]}/{exact[1]}")
     ms = s["mean_compute_saved"]
     out.append(f"- replay: {s['replayed']} replayable, Δτ_best agrees in {s['agree']}/"

@@ -150,9 +150,15 @@ def test_render_and_summary_on_hand_made_records(bench):
     assert (s["predicted"], s["no_library"], s["replayed"], s["agree"],
             s["needs_training"]) == (2, 1, 1, 1, 1)
     assert s["mean_compute_saved"] == 0.25 and s["hits"]["always 0"]["race"] == [2, 2]
+    # "a" and "b" narrowed {0, 1} to {1}; a cell keeping its whole grid would not count there.
+    assert s["hits"]["always 0"]["narrowed"] == [2, 2]
+    wide = dict(recs[0], cell="w", race_plausible=[0, 1])
+    assert bench.summary([*recs, wide])["hits"]["always 0"]["narrowed"] == [2, 2]
+    assert bench.summary([*recs, wide])["hits"]["always 0"]["race"] == [3, 3]
     text = bench.render(recs, [("d", "not finished")])
     assert "needs training (150 seed-steps pending)" in text and "no usable library" in text
     assert "`d` (not finished)" in text and "| 25% |" in text
+    assert "hits the race's plausible set 2/2 (2/2 where the race narrowed the grid)" in text
 
 
 # ---------------------------------------------------------------------------- the atlas
