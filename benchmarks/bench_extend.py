@@ -48,10 +48,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_race
 from bench_race import (
     FIXTURES,
-    HERE,
     Fixture,
     grid_winner,
-    load_curves,
     seed_sets,
     spec_race,
 )
@@ -256,15 +254,10 @@ class FixtureRun(NamedTuple):
 def bench_fixture(fixture: Fixture, draws: int = DRAWS, cap: int = CAP, n0: int | None = None,
                   kinds: Sequence[str] = ("disjoint", "random")) -> FixtureRun | None:
     """The three policies on one stored fixture (None: not stored, or partly)."""
-    path = HERE / "fixtures" / fixture.file
-    if not path.exists():
-        print(f"{fixture.file}: not stored (see benchmarks/fixtures/specs/); skipped")
+    stored = bench_race.stored_curves(fixture)
+    if stored is None:
         return None
-    curves, steps, pool = load_curves(path)
-    if fixture.candidates and tuple(sorted(curves)) != fixture.candidates:
-        print(f"{fixture.file}: Δτ {sorted(curves)} of {list(fixture.candidates)} stored; "
-              "skipped")
-        return None
+    curves, steps, pool = stored
     if len(pool) < cap:
         print(f"{fixture.file}: {len(pool)} seeds, fewer than the cap {cap}; skipped")
         return None

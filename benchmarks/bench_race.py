@@ -402,11 +402,10 @@ def _fig_row(label: str, smax: int, kind: str, f: Figures) -> str:
             f"  |plausible| {f.plausible_size:.2f}  decisive {f.decisive:>4.0%}")
 
 
-def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
-    """Print today's race and the shipped one on one fixture; whether the targets hold
-    (None: the fixture is not stored)."""
-    from adrl.sweep.decide.settings import score_window
-
+def stored_curves(fixture: Fixture) -> tuple[dict[int, dict[int, dict[int, float]]],
+                                            list[int], list[int]] | None:
+    """The fixture's curves, steps and seed pool (:func:`load_curves`), or None, said in one
+    line, while it is not stored or holds only some of its candidates."""
     path = HERE / "fixtures" / fixture.file
     if not path.exists():
         print(f"{fixture.file}: not stored (see benchmarks/fixtures/specs/); skipped")
@@ -416,6 +415,18 @@ def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
         print(f"{fixture.file}: Δτ {sorted(curves)} of {list(fixture.candidates)} stored so far "
               "(see benchmarks/fixtures/specs/); skipped")
         return None
+    return curves, steps, pool
+
+
+def bench_fixture(fixture: Fixture, n_sets: int = 200) -> bool | None:
+    """Print today's race and the shipped one on one fixture; whether the targets hold
+    (None: the fixture is not stored)."""
+    from adrl.sweep.decide.settings import score_window
+
+    stored = stored_curves(fixture)
+    if stored is None:
+        return None
+    curves, steps, pool = stored
     base, quick = spec_race(fixture, min(SEEDS_MAX, len(pool)))
     window = score_window(base, steps)
     best = grid_winner(curves, sorted(curves), pool, steps, window)
