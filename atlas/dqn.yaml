@@ -22,6 +22,14 @@ profiles:
     eval_episodes: 5
     seeds: 5
     hparams: {learning_starts: 5000, eps_decay_steps: 50000}
+  # `paper` here: the atlas's longer AD-DQN budget, the Acrobot cells' 300k env steps
+  # (CartPole-v1 at Δ = 8 barely learns in 150k: normalized 0.05 at its best Δτ).
+  paper:
+    total_steps: 300000
+    eval_interval: 10000
+    eval_episodes: 5
+    seeds: 5
+    hparams: {learning_starts: 5000, eps_decay_steps: 50000}
 sampler: {type: auto, seed: 0}
 pruner: {type: race, rungs: [0.25, 0.5, 1.0], confidence: 0.95, epsilon: 5.0}
 confirm_seeds: 3
