@@ -29,7 +29,9 @@ The rule (:func:`suggest`), pure and checkable by hand:
 Its hit rate is judged by :func:`leave_one_out` (hit: the candidate set holds a member of the
 held-out cell's plausible set) beside three baselines: always Δτ = 0, the middle of the
 default range 0..min(5, Δ−1), and the nearest cell's Δτ_best unmapped; every suggestion
-prints it, measured on the shipped library (:func:`hit_rate_line`).
+prints it, measured on the shipped library (:func:`hit_rate_line`), also on the held-out cells
+where a hit is informative (:attr:`Cell.narrowed`: a race that kept its whole grid plausible
+is hit by any set).
 
 Reads the sweep directory through :mod:`adrl.results` only; imports neither wing.
 """
@@ -59,7 +61,7 @@ PUBLISHED_FILE = "published_best_aux_delays.csv"
 PUBLISHED_SOURCE = "Wu et al. ICML 2024, stochastic MuJoCo table, 'Table 4'"
 ATLAS_FILE = "atlas_cells.csv"
 ATLAS_COLUMNS = ("cell", "env", "env_kwargs", "delay", "noise", "algo", "total_steps",
-                 "aux_delay_best", "plausible")
+                 "aux_delay_best", "plausible", "candidates")
 POOLS = ("same env and algorithm", "same env, another algorithm",
          "other envs, same algorithm")
 _TOL = 1e-9
@@ -113,6 +115,7 @@ class Cell:
         budget: env steps per trial (``total_steps``); None when the sweep dir has no table.
         source: ``published`` (a paper's row) or ``measured`` (a finished race of a sweep).
         origin: where it comes from (the paper's table, or the sweep directory).
+        grid: the candidates the race compared; () where unknown (a published row).
     """
 
     env: str
@@ -125,6 +128,14 @@ class Cell:
     source: str
     origin: str
     env_kwargs: str = "{}"
+    grid: tuple[int, ...] = ()
+
+    @property
+    def narrowed(self) -> bool:
+        """Whether a hit on this cell says something: its plausible set is a strict part of
+        the grid it was raced on. A race that kept every candidate plausible is hit by any
+        set; a published row names one Δτ_best (its grid unknown), which counts as narrowed."""
+        return len(self.plausible) < len(self.grid) if self.grid else self.source == "published"
 
     @property
     def task(self) -> tuple[str, str, int, float, str]:
@@ -219,12 +230,16 @@ def suggest(task: Task, cells: Iterable[Cell]) -> Suggestion | None:
 # ---------------------------------------------------------------------------- judged
 @dataclass(frozen=True)
 class Score:
-    """How often a predictor's set held a member of the held-out cell's plausible set."""
+    """How often a predictor's set held a member of the held-out cell's plausible set:
+    ``hits`` of ``n`` predicted cells, ``narrowed_hits`` of the ``narrowed`` ones among them
+    (:attr:`Cell.narrowed`: where a hit is informative)."""
 
     name: str
     hits: int
     n: int
     mean_size: float
+    narrowed_hits: int = 0
+    narrowed: int = 0
 
     @property
     def rate(self) -> float:
@@ -246,13 +261,15 @@ def leave_one_out(cells: Sequence[Cell]) -> list[Score]:
     """Leave-one-cell-out: each cell is held out with every cell of its task (other budgets
     of it would give the answer away) and predicted from the rest; a hit is a predicted set
     holding a member of the held-out plausible set. Scores, in order: the rule's candidate
-    set, the rule's one Δτ, then the baselines of :func:`baselines`. Cells with nothing left
-    to learn from are not counted."""
+    set, the rule's one Δτ, then the baselines of :func:`baselines`, each also counted on the
+    held-out cells that are :attr:`Cell.narrowed`. Cells with nothing left to learn from are
+    not counted."""
     names = ["rule: candidate set", "rule: suggested Δτ", "always 0", "middle of range",
              "nearest cell"]
     hits = dict.fromkeys(names, 0)
+    narrow_hits = dict.fromkeys(names, 0)
     sizes = dict.fromkeys(names, 0)
-    n = 0
+    n = narrow = 0
     for held in cells:
         rest = [c for c in cells if c.task != held.task]
         task = Task(held.env, held.delay, held.noise, held.algo, held.env_kwargs)
@@ -260,12 +277,16 @@ def leave_one_out(cells: Sequence[Cell]) -> list[Score]:
         if s is None:
             continue
         n += 1
+        narrow += held.narrowed
         preds = {"rule: candidate set": set(s.candidates), "rule: suggested Δτ": {s.aux_delay},
                  **baselines(task, rest)}
         for k, pred in preds.items():
-            hits[k] += bool(pred & set(held.plausible))
+            hit = bool(pred & set(held.plausible))
+            hits[k] += hit
+            narrow_hits[k] += hit and held.narrowed
             sizes[k] += len(pred)
-    return [Score(k, hits[k], n, sizes[k] / n if n else math.nan) for k in names]
+    return [Score(k, hits[k], n, sizes[k] / n if n else math.nan, narrow_hits[k], narrow)
+            for k in names]
 
 
 # ---------------------------------------------------------------------------- the library
@@ -330,13 +351,15 @@ def sweep_cells(sweep_dir: str | Path) -> tuple[Cell, ...]:
             best = int(a["best"])
             plausible = tuple(sorted({int(x) for x in a.get("plausible") or [] if x is not None}
                                      | {best}))
+            # The raced candidates: every one has a verdict in the answer's evidence.
+            grid = tuple(sorted({int(x) for x in a.get("evidence") or {}} | set(plausible)))
         except (AttributeError, KeyError, TypeError, ValueError) as err:
             raise ConfigError(f"{flag}: {RACE_FILE} entry {key!r} is malformed ({err!r}); "
                               f"`adrl sweep --check {sweep_dir}` says what a resume would "
                               "repair") from None
         steps, kwargs = budgets.get((env, delay, noise, algo), (None, "{}"))
         out.append(Cell(env, delay, noise, algo, steps, best, plausible, "measured", str(d),
-                        _kwargs(kwargs)))
+                        _kwargs(kwargs), grid))
     return tuple(out)
 
 
@@ -353,7 +376,8 @@ def atlas_cells(text: str | None = None) -> tuple[Cell, ...]:
     return tuple(Cell(r["env"], int(r["delay"]), float(r["noise"]), r["algo"],
                       int(r["total_steps"]), int(r["aux_delay_best"]),
                       tuple(int(x) for x in r["plausible"].split()), "measured",
-                      f"adrl atlas, cell {r['cell']}", _kwargs(r["env_kwargs"]))
+                      f"adrl atlas, cell {r['cell']}", _kwargs(r["env_kwargs"]),
+                      tuple(int(x) for x in r["candidates"].split()))
                  for r in rows)
 
 
@@ -367,7 +391,7 @@ def atlas_csv(cells: Sequence[tuple[str, Cell]]) -> str:
     w.writerow(ATLAS_COLUMNS)
     for name, c in cells:
         w.writerow([name, c.env, c.env_kwargs, c.delay, c.noise, c.algo, c.budget, c.best,
-                    " ".join(map(str, c.plausible))])
+                    " ".join(map(str, c.plausible)), " ".join(map(str, c.grid))])
     return out.getvalue()
 
 
@@ -386,12 +410,17 @@ def hit_rate_line(cells: Sequence[Cell] | None = None, what: str = "the shipped 
     scores = leave_one_out(cells)
     if not scores or not scores[0].n:
         return "hit rate: not measured (no cell of the library has another to learn from)"
-    n = scores[0].n
+    n, narrow = scores[0].n, scores[0].narrowed
     parts = [f"{s.name} {s.hits}/{n}" + (f" (mean size {s.mean_size:.1f})"
                                            if s.name == "rule: candidate set" else "")
              for s in scores]
-    return (f"hit rate, leave-one-cell-out on {what} ({len(cells)} cells, {n} predicted): "
+    line = (f"hit rate, leave-one-cell-out on {what} ({len(cells)} cells, {n} predicted): "
             + "; ".join(parts))
+    if narrow < n:  # some held-out cells kept their whole grid plausible: any set hits them
+        line += (f"; on the {narrow} whose plausible set is narrower than the grid: "
+                 + ", ".join(f"{s.name.removeprefix('rule: ')} {s.narrowed_hits}/{narrow}"
+                             for s in scores))
+    return line
 
 
 def load_library(sweep_dirs: Sequence[str | Path] = (), published: bool = True,

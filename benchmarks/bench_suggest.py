@@ -165,7 +165,7 @@ def evaluate(cell: atlas.Cell, held: Cell, library: Sequence[Cell], root: Path
     rec: dict[str, Any] = {
         "cell": cell.name, "env": cell.env, "delay": cell.delay, "noise": cell.noise,
         "algo": cell.algo, "candidates": grid, "race_best": full_best,
-        "race_plausible": list(held.plausible), "exact": exact_set,
+        "race_plausible": list(held.plausible), "narrowed": held.narrowed, "exact": exact_set,
         "full_env_steps": full_steps, "library_size": len(library),
     }
     preds = predictions(task_of(held), library)
@@ -247,8 +247,7 @@ def summary(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         exact = [r["hits"][k]["exact"] for r in predicted
                  if k in r["hits"] and r["hits"][k]["exact"] is not None]
         # A cell whose race kept every candidate plausible is hit by any set: counted apart.
-        narrow = [r["hits"][k]["race"] for r in predicted if k in r["hits"]
-                  and len(r["race_plausible"]) < len(r["candidates"])]
+        narrow = [r["hits"][k]["race"] for r in predicted if k in r["hits"] and r["narrowed"]]
         hits[k] = {"race": [sum(race), len(race)], "exact": [sum(exact), len(exact)],
                    "narrowed": [sum(narrow), len(narrow)]}
     replayed = [r for r in records if r["status"] == "replayed"]

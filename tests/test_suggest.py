@@ -30,9 +30,10 @@ from adrl.suggest import (
 
 
 def cell(env: str, delay: int, noise: float, best: int, plausible: tuple[int, ...],
-         algo: str = "ad-dqn", budget: int | None = 100_000, kwargs: str = "{}") -> Cell:
+         algo: str = "ad-dqn", budget: int | None = 100_000, kwargs: str = "{}",
+         grid: tuple[int, ...] = ()) -> Cell:
     return Cell(env, delay, noise, algo, budget, best, plausible, "measured", "hand",
-                kwargs)
+                kwargs, grid)
 
 
 # A: env E at Δ = 10 and 40 (p = 0.1) and Δ = 10 (p = 0), env F at Δ = 10 (p = 0.1).
@@ -126,10 +127,10 @@ def test_baselines_by_hand() -> None:
 
 
 def test_leave_one_cell_out_on_a_hand_built_library() -> None:
-    a = cell("E", 10, 0.1, 3, (3, 4))
-    b = cell("E", 20, 0.1, 6, (6,))
-    c = cell("E", 10, 0.0, 0, (0, 1))
-    d = cell("E", 10, 0.1, 4, (4,), budget=200_000)  # task a at another budget
+    a = cell("E", 10, 0.1, 3, (3, 4), grid=(0, 1, 2, 3, 4, 5))
+    b = cell("E", 20, 0.1, 6, (6,), grid=(0, 3, 6, 9))
+    c = cell("E", 10, 0.0, 0, (0, 1), grid=(0, 1))  # its whole grid plausible: not narrowed
+    d = cell("E", 10, 0.1, 4, (4,), budget=200_000, grid=(0, 2, 4))  # task a, another budget
     # held a (d leaves with it): from b alone, 6·10/20 = 3 → set {0, 3}, Δτ 3; truth {3, 4}:
     #   set hit, Δτ hit, 0 miss, middle 2 miss, nearest cell 6 miss.
     # held d: the same prediction; truth {4}: all miss.
@@ -144,24 +145,34 @@ def test_leave_one_cell_out_on_a_hand_built_library() -> None:
     assert scores["rule: candidate set"].mean_size == pytest.approx((2 + 2 + 3 + 3) / 4)
     assert scores["rule: candidate set"].rate == pytest.approx(0.75)
     assert all(s.mean_size == 1 for k, s in scores.items() if k != "rule: candidate set")
+    # On the narrowed cells a, b, d (c kept its whole grid, so any set hits it): set a, b;
+    # Δτ a, b; always 0 none (its one hit was c).
+    assert {k: (s.narrowed_hits, s.narrowed) for k, s in scores.items()} == {
+        "rule: candidate set": (2, 3), "rule: suggested Δτ": (2, 3), "always 0": (0, 3),
+        "middle of range": (0, 3), "nearest cell": (0, 3)}
     assert math.isnan(leave_one_out([a])[0].rate)  # nothing left to learn from: not counted
     # What every suggestion prints: the same counts, in one line.
     assert hit_rate_line([a, b, c, d], "the hand library") == (
         "hit rate, leave-one-cell-out on the hand library (4 cells, 4 predicted): rule: "
         "candidate set 3/4 (mean size 2.5); rule: suggested Δτ 2/4; always 0 1/4; middle of "
-        "range 0/4; nearest cell 0/4")
+        "range 0/4; nearest cell 0/4; on the 3 whose plausible set is narrower than the grid: "
+        "candidate set 2/3, suggested Δτ 2/3, always 0 0/3, middle of range 0/3, nearest cell "
+        "0/3")
+    # Every held-out cell narrowed: the line has nothing to add.
+    wide = cell("E", 10, 0.0, 0, (0, 1), grid=(0, 1, 2))
+    assert "narrower" not in hit_rate_line([a, b, wide, d])
     assert "not measured" in hit_rate_line([a])
 
 
 def test_the_atlas_cells_round_trip_through_the_shipped_file() -> None:
-    a = cell("toy-tradeoff", 5, 0.0, 3, (3, 4), algo="ad-ql")
-    b = cell("toy-tradeoff", 5, 0.1, 4, (4,), algo="ad-ql", kwargs='{"q": 0.3}')
+    a = cell("toy-tradeoff", 5, 0.0, 3, (3, 4), algo="ad-ql", grid=(0, 1, 2, 3, 4))
+    b = cell("toy-tradeoff", 5, 0.1, 4, (4,), algo="ad-ql", kwargs='{"q": 0.3}', grid=(3, 4))
     text = atlas_csv([("c-a", a), ("c-b", b)])
     assert text.startswith("# Measured by adrl")
     back = atlas_cells(text)
-    assert [(c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible, c.env_kwargs)
-            for c in back] == [(c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible,
-                                c.env_kwargs) for c in (a, b)]
+    assert [(c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible, c.env_kwargs,
+             c.grid) for c in back] == [(c.env, c.delay, c.noise, c.algo, c.budget, c.best,
+                                         c.plausible, c.env_kwargs, c.grid) for c in (a, b)]
     assert [c.origin for c in back] == ["adrl atlas, cell c-a", "adrl atlas, cell c-b"]
     assert all(c.source == "measured" for c in back)
     shipped = atlas_cells()
@@ -179,6 +190,8 @@ def test_the_published_rows_are_the_papers_table() -> None:
     assert all((c.delay, c.noise, c.algo, c.budget, c.source, c.plausible)
                == (50, 0.1, "ad-sac", 1_000_000, "published", (c.best,))
                for c in cells.values())
+    # One Δτ_best named from a grid the paper does not list: a hit on it is informative.
+    assert all(c.narrowed and c.grid == () for c in cells.values())
     text = "# a comment\nenv,delay,noise,algo,total_steps,aux_delay_best\nX,5,0,ad-ql,10,2\n"
     assert [(c.env, c.best) for c in published_cells(text)] == [("X", 2)]
 
@@ -197,21 +210,23 @@ def _sweep_dir(path, answers, rows=()):
     return path
 
 
-def _answer(env, delay, noise, algo, best, plausible):
+def _answer(env, delay, noise, algo, best, plausible, grid=()):
     return {"env": env, "delay": delay, "noise": noise, "algo": algo, "best": best,
-            "plausible": plausible}
+            "plausible": plausible, "evidence": {str(x): {} for x in grid}}
 
 
 def test_a_sweep_directory_gives_its_finished_groups_as_measured_cells(tmp_path) -> None:
     d = _sweep_dir(tmp_path / "s", {
-        "Acrobot-v1_d10_p0.1_ad-dqn": _answer("Acrobot-v1", 10, 0.1, "ad-dqn", 3, [2, 3]),
+        "Acrobot-v1_d10_p0.1_ad-dqn": _answer("Acrobot-v1", 10, 0.1, "ad-dqn", 3, [2, 3],
+                                              grid=[0, 2, 3, 5]),
         "Acrobot-v1_d10_p0.1_dqn": _answer("Acrobot-v1", 10, 0.1, "dqn", None, [None])},
         rows=[{"env": "Acrobot-v1", "delay": 10, "noise": 0.1, "algo": "ad-dqn",
                "total_steps": 300_000, "env_kwargs": '{"x": 1}'}])
     (c,) = sweep_cells(d)
     assert (c.env, c.delay, c.noise, c.algo, c.budget, c.best, c.plausible, c.source,
-            c.env_kwargs) == ("Acrobot-v1", 10, 0.1, "ad-dqn", 300_000, 3, (2, 3), "measured",
-                              '{"x": 1}')
+            c.env_kwargs, c.grid) == ("Acrobot-v1", 10, 0.1, "ad-dqn", 300_000, 3, (2, 3),
+                                      "measured", '{"x": 1}', (0, 2, 3, 5))
+    assert c.narrowed
     bare = _sweep_dir(tmp_path / "bare", {"k": _answer("E", 4, 0.0, "ad-ql", 1, [1])})
     assert [x.budget for x in sweep_cells(bare)] == [None]
     assert len(load_library([d, bare])) == len(published_cells()) + len(atlas_cells()) + 2

@@ -132,18 +132,18 @@ def test_a_replay_lacking_stored_data_needs_training_and_says_how_much(bench):
 def test_render_and_summary_on_hand_made_records(bench):
     hits = {k: {"race": True, "exact": None, "set": [0]} for k in bench.PREDICTORS}
     recs = [
-        {"cell": "a", "candidates": [0, 1], "race_plausible": [1], "exact": None,
+        {"cell": "a", "candidates": [0, 1], "race_plausible": [1], "narrowed": True, "exact": None,
          "status": "replayed", "suggested": 1, "candidate_set": [0, 1], "hits": hits,
          "replay_candidates": [0, 1], "replay": {"best": 1, "plausible": [1],
                                                  "env_steps": 30},
          "agrees": True, "full_best_plausible": True, "compute_saved": 0.25,
          "full_env_steps": 40},
-        {"cell": "b", "candidates": [0, 1], "race_plausible": [1], "exact": [1],
+        {"cell": "b", "candidates": [0, 1], "race_plausible": [1], "narrowed": True, "exact": [1],
          "status": "needs training", "suggested": 1, "candidate_set": [0, 1], "hits": hits,
          "replay_candidates": [0, 1], "replay": {"finished": False, "pending": [],
                                                  "pending_seed_steps": 150},
          "full_env_steps": 40},
-        {"cell": "c", "candidates": [0], "race_plausible": [0], "exact": None,
+        {"cell": "c", "candidates": [0], "race_plausible": [0], "narrowed": False, "exact": None,
          "status": "no usable library", "hits": {}, "full_env_steps": 10},
     ]
     s = bench.summary(recs)
@@ -152,7 +152,7 @@ def test_render_and_summary_on_hand_made_records(bench):
     assert s["mean_compute_saved"] == 0.25 and s["hits"]["always 0"]["race"] == [2, 2]
     # "a" and "b" narrowed {0, 1} to {1}; a cell keeping its whole grid would not count there.
     assert s["hits"]["always 0"]["narrowed"] == [2, 2]
-    wide = dict(recs[0], cell="w", race_plausible=[0, 1])
+    wide = dict(recs[0], cell="w", race_plausible=[0, 1], narrowed=False)
     assert bench.summary([*recs, wide])["hits"]["always 0"]["narrowed"] == [2, 2]
     assert bench.summary([*recs, wide])["hits"]["always 0"]["race"] == [3, 3]
     text = bench.render(recs, [("d", "not finished")])
