@@ -27,11 +27,12 @@ The rule (:func:`suggest`), pure and checkable by hand:
    {0} ∪ {suggested} ∪ the nearest cells' mapped plausible sets.
 
 Its hit rate is judged by :func:`leave_one_out` (hit: the candidate set holds a member of the
-held-out cell's plausible set) beside three baselines: always Δτ = 0, the middle of the
-default range 0..min(5, Δ−1), and the nearest cell's Δτ_best unmapped; every suggestion
-prints it, measured on the shipped library (:func:`hit_rate_line`), also on the held-out cells
-where a hit is informative (:attr:`Cell.narrowed`: a race that kept its whole grid plausible
-is hit by any set).
+held-out cell's plausible set) beside four baselines (:func:`predictions`): the smallest Δτ,
+0, 1, …, as many as the rule's set holds; always Δτ = 0; the middle of the default range
+0..min(5, Δ−1); the nearest cell's Δτ_best unmapped. Every suggestion prints it, measured on
+the shipped library (:func:`hit_rate_lines`), also on the held-out cells where a hit is
+informative (:attr:`Cell.narrowed`: a race that kept its whole grid plausible is hit by any
+set).
 
 Reads the sweep directory through :mod:`adrl.results` only; imports neither wing.
 """
@@ -53,15 +54,18 @@ from adrl.algos import ALGOS
 from adrl.errors import ConfigError
 from adrl.results import RACE_FILE, ResultsError, answer_label, race_path, read_table
 
-__all__ = ["ATLAS_FILE", "PUBLISHED_FILE", "Cell", "Score", "Suggestion", "Task", "atlas_cells",
-           "atlas_csv", "baselines", "hit_rate_line", "leave_one_out", "load_library", "nearest",
-           "no_library_line", "published_cells", "scaled", "suggest", "sweep_cells"]
+__all__ = ["ATLAS_FILE", "PREDICTORS", "PUBLISHED_FILE", "Cell", "Score", "Suggestion", "Task",
+           "atlas_cells", "atlas_csv", "baselines", "hit_rate_lines", "leave_one_out",
+           "load_library", "nearest", "no_library_line", "predictions", "published_cells",
+           "scaled", "suggest", "sweep_cells"]
 
 PUBLISHED_FILE = "published_best_aux_delays.csv"
 PUBLISHED_SOURCE = "Wu et al. ICML 2024, stochastic MuJoCo table, 'Table 4'"
 ATLAS_FILE = "atlas_cells.csv"
 ATLAS_COLUMNS = ("cell", "env", "env_kwargs", "delay", "noise", "algo", "total_steps",
                  "aux_delay_best", "plausible", "candidates")
+PREDICTORS = ("rule: candidate set", "lowest Δτ, same size", "rule: suggested Δτ", "always 0",
+              "middle of range", "nearest cell")
 POOLS = ("same env and algorithm", "same env, another algorithm",
          "other envs, same algorithm")
 _TOL = 1e-9
@@ -174,7 +178,7 @@ class Suggestion:
         out.append("from " + " and ".join(sources) + " cells" + (
             " (published: the paper's numbers, not measured by adrl)"
             if "published" in sources else ""))
-        out.append(hit_rate_line())
+        out.extend(hit_rate_lines())
         return out
 
 
@@ -257,15 +261,26 @@ def baselines(task: Task, cells: Sequence[Cell]) -> dict[str, set[int]]:
     return out
 
 
+def predictions(task: Task, cells: Sequence[Cell]) -> dict[str, set[int]] | None:
+    """Each predictor's set of Δτ for a task (keys in :data:`PREDICTORS` order; "nearest cell"
+    absent without nearest cells), or None where the rule finds no usable library. Beside
+    the rule's set, its size-matched baseline: the smallest Δτ, 0, 1, …, as many as the rule's
+    set holds (at most Δ of them), since a larger set hits more easily."""
+    s = suggest(task, cells)
+    if s is None:
+        return None
+    k = min(len(s.candidates), int(task.delay))
+    return {"rule: candidate set": set(s.candidates), "lowest Δτ, same size": set(range(k)),
+            "rule: suggested Δτ": {s.aux_delay}, **baselines(task, cells)}
+
+
 def leave_one_out(cells: Sequence[Cell]) -> list[Score]:
     """Leave-one-cell-out: each cell is held out with every cell of its task (other budgets
     of it would give the answer away) and predicted from the rest; a hit is a predicted set
-    holding a member of the held-out plausible set. Scores, in order: the rule's candidate
-    set, the rule's one Δτ, then the baselines of :func:`baselines`, each also counted on the
-    held-out cells that are :attr:`Cell.narrowed`. Cells with nothing left to learn from are
-    not counted."""
-    names = ["rule: candidate set", "rule: suggested Δτ", "always 0", "middle of range",
-             "nearest cell"]
+    holding a member of the held-out plausible set. Scores, one per :data:`PREDICTORS`
+    (:func:`predictions`), each also counted on the held-out cells that are
+    :attr:`Cell.narrowed`. Cells with nothing left to learn from are not counted."""
+    names = list(PREDICTORS)
     hits = dict.fromkeys(names, 0)
     narrow_hits = dict.fromkeys(names, 0)
     sizes = dict.fromkeys(names, 0)
@@ -273,13 +288,11 @@ def leave_one_out(cells: Sequence[Cell]) -> list[Score]:
     for held in cells:
         rest = [c for c in cells if c.task != held.task]
         task = Task(held.env, held.delay, held.noise, held.algo, held.env_kwargs)
-        s = suggest(task, rest)
-        if s is None:
+        preds = predictions(task, rest)
+        if preds is None:
             continue
         n += 1
         narrow += held.narrowed
-        preds = {"rule: candidate set": set(s.candidates), "rule: suggested Δτ": {s.aux_delay},
-                 **baselines(task, rest)}
         for k, pred in preds.items():
             hit = bool(pred & set(held.plausible))
             hits[k] += hit
@@ -402,25 +415,28 @@ def no_library_line(task: Task) -> str:
             "or run adrl sweep on the task")
 
 
-def hit_rate_line(cells: Sequence[Cell] | None = None, what: str = "the shipped library"
-                  ) -> str:
+def hit_rate_lines(cells: Sequence[Cell] | None = None, what: str = "the shipped library"
+                   ) -> list[str]:
     """The rule's measured hit rate: leave-one-cell-out (:func:`leave_one_out`) on ``cells``
-    (default: the shipped library, published and atlas cells), beside the baselines."""
+    (default: the shipped library, published and atlas cells), beside the baselines, one line
+    per predictor: its hits, its mean set size, and its hits on the narrowed cells (where a
+    hit says something) when some cell kept its whole grid plausible."""
     cells = load_library() if cells is None else cells
     scores = leave_one_out(cells)
     if not scores or not scores[0].n:
-        return "hit rate: not measured (no cell of the library has another to learn from)"
+        return ["hit rate: not measured (no cell of the library has another to learn from)"]
     n, narrow = scores[0].n, scores[0].narrowed
-    parts = [f"{s.name} {s.hits}/{n}" + (f" (mean size {s.mean_size:.1f})"
-                                           if s.name == "rule: candidate set" else "")
-             for s in scores]
-    line = (f"hit rate, leave-one-cell-out on {what} ({len(cells)} cells, {n} predicted): "
-            + "; ".join(parts))
+    head = f"hit rate, leave-one-cell-out on {what} ({len(cells)} cells, {n} predicted"
     if narrow < n:  # some held-out cells kept their whole grid plausible: any set hits them
-        line += (f"; on the {narrow} whose plausible set is narrower than the grid: "
-                 + ", ".join(f"{s.name.removeprefix('rule: ')} {s.narrowed_hits}/{narrow}"
-                             for s in scores))
-    return line
+        head += f"; {narrow} narrowed: their plausible set is narrower than the grid"
+    out = [head + "):"]
+    width = max(len(s.name) for s in scores)
+    for s in scores:
+        line = f"  {s.name:<{width}}  {s.hits:>{len(str(n))}}/{n}"
+        if narrow < n:
+            line += f"  narrowed {s.narrowed_hits:>{len(str(narrow))}}/{narrow}"
+        out.append(line + f"  (mean size {s.mean_size:.1f})")
+    return out
 
 
 def load_library(sweep_dirs: Sequence[str | Path] = (), published: bool = True,

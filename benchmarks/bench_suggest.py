@@ -10,8 +10,9 @@ is not finished under the current code, e.g. one being re-run now, is skipped an
    library".
 2. *Hits*: does a predicted set hold a member of (a) the held-out race's plausible set
    (race.json), (b) the exact solver's optimum over the cell's candidates
-   (:func:`atlas.exact_answer`, toys only)? For the rule's candidate set, the rule's one Δτ
-   and the three baselines of :func:`adrl.suggest.baselines`.
+   (:func:`atlas.exact_answer`, toys only)? For every predictor of
+   :func:`adrl.suggest.predictions`: the rule's candidate set, its size-matched baseline (the
+   smallest Δτ, as many), the rule's one Δτ and the three baselines.
 3. *Replay*: the cell's spec rebuilt from its sweep.json identity
    (:func:`adrl.sweep.check.spec_from_identity`), its group's candidates restricted to
    {0} ∪ (suggested set ∩ the cell's candidates) (:func:`restrict`), and
@@ -44,11 +45,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import atlas
 from adrl.errors import ConfigError
 from adrl.results import ResultsError, read_table
-from adrl.suggest import Cell, Task, baselines, published_cells, suggest, sweep_cells
+from adrl.suggest import PREDICTORS, Cell, Task, predictions, published_cells, suggest, sweep_cells
 
-PREDICTORS = ("rule: candidate set", "rule: suggested Δτ", "always 0", "middle of range",
-              "nearest cell")
 RACE_STATES = ("COMPLETE", "PRUNED")
+SAME_SIZE = "lowest Δτ, same size"  # adrl.suggest.predictions' size-matched baseline
 
 
 # ---------------------------------------------------------------------------- pure pieces
@@ -61,17 +61,6 @@ def library_without(held: Cell, others: Iterable[Cell], published: Iterable[Cell
 
 def task_of(cell: Cell) -> Task:
     return Task(cell.env, cell.delay, cell.noise, cell.algo, cell.env_kwargs)
-
-
-def predictions(task: Task, library: Sequence[Cell]) -> dict[str, tuple[int, ...]] | None:
-    """Each predictor's set of Δτ (:data:`PREDICTORS`; "nearest cell" absent without nearest
-    cells), or None when the rule finds no usable library."""
-    s = suggest(task, library)
-    if s is None:
-        return None
-    out = {"rule: candidate set": tuple(s.candidates), "rule: suggested Δτ": (s.aux_delay,)}
-    out.update({k: tuple(sorted(v)) for k, v in baselines(task, list(library)).items()})
-    return out
 
 
 def hit(pred: Iterable[int], target: Iterable[int] | None) -> bool | None:
@@ -182,7 +171,7 @@ def evaluate(cell: atlas.Cell, held: Cell, library: Sequence[Cell], root: Path
     rec["learned_from"] = sorted(f"{c.env} Δ={c.delay} p={c.noise:g} {c.algo} ({c.source})"
                                  for c in s.cells)
     rec["hits"] = {k: {"race": hit(v, held.plausible), "exact": hit(v, exact_set),
-                       "set": list(v)} for k, v in preds.items()}
+                       "set": sorted(v)} for k, v in preds.items()}
     cands = restrict(s.candidates, grid)
     if settings is None:
         rec.update(status="no race", replay=None, replay_candidates=list(cands))
@@ -192,6 +181,11 @@ def evaluate(cell: atlas.Cell, held: Cell, library: Sequence[Cell], root: Path
     rep = replay(settings, cands, spec.seeds, resolved.steps, curves, failed)
     rec["replay_candidates"] = list(cands)
     rec["replay"] = rep
+    # The size-matched baseline raced the same way: what the library's choice of members buys.
+    same = restrict(sorted(preds[SAME_SIZE]), grid)
+    brep = replay(settings, same, spec.seeds, resolved.steps, curves, failed)
+    rec["baseline_replay"] = {"candidates": list(same), **brep, **(
+        compare_replay(brep, full_best, full_steps) if brep["finished"] else {})}
     if rep["finished"]:
         rec.update(status="replayed", **compare_replay(rep, full_best, full_steps))
     else:
@@ -252,19 +246,29 @@ def summary(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                    "narrowed": [sum(narrow), len(narrow)]}
     replayed = [r for r in records if r["status"] == "replayed"]
     saved = [r["compute_saved"] for r in replayed if r["compute_saved"] is not None]
+    base = [r["baseline_replay"] for r in records if (r.get("baseline_replay") or {}).get(
+        "finished")]
+    base_saved = [b["compute_saved"] for b in base if b["compute_saved"] is not None]
     return {"cells": len(records), "predicted": len(predicted),
             "no_library": sum(r["status"] == "no usable library" for r in records),
             "hits": hits, "replayed": len(replayed),
             "agree": sum(r["agrees"] for r in replayed),
             "full_best_plausible": sum(r["full_best_plausible"] for r in replayed),
             "mean_compute_saved": sum(saved) / len(saved) if saved else None,
-            "needs_training": sum(r["status"] == "needs training" for r in records)}
+            "needs_training": sum(r["status"] == "needs training" for r in records),
+            "baseline": {"replayed": len(base), "agree": sum(b["agrees"] for b in base),
+                         "mean_compute_saved": (sum(base_saved) / len(base_saved)
+                                                if base_saved else None),
+                         "needs_training": sum(
+                             (r.get("baseline_replay") or {}).get("finished") is False
+                             for r in records)}}
 
 
 def render(records: Sequence[Mapping[str, Any]], skipped: Sequence[tuple[str, str]]) -> str:
     out = ["# adrl suggest, leave-one-cell-out on the atlas", "",
            "| cell | grid | race plausible | exact | suggested Δτ | candidate set | set hit "
-           "(race/exact) | Δτ hit (race/exact) | baselines hit race: 0 / mid / nearest | "
+           "(race/exact) | Δτ hit (race/exact) | baselines hit race: same size / 0 / mid / "
+           "nearest | "
            "replay on | replay best | = race best | race best plausible | env steps "
            "replay / full | compute saved |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -276,7 +280,8 @@ def render(records: Sequence[Mapping[str, Any]], skipped: Sequence[tuple[str, st
             continue
         h = r["hits"]
         base = " / ".join(_yn(h[k]["race"]) if k in h else "—"
-                          for k in ("always 0", "middle of range", "nearest cell"))
+                          for k in ("lowest Δτ, same size", "always 0", "middle of range",
+                                    "nearest cell"))
         row = (head + f"{r['suggested']} | {_set(r['candidate_set'])} | "
                f"{_yn(h['rule: candidate set']['race'])}/{_yn(h['rule: candidate set']['exact'])}"
                f" | {_yn(h['rule: suggested Δτ']['race'])}/{_yn(h['rule: suggested Δτ']['exact'])}"
@@ -310,6 +315,11 @@ def render(records: Sequence[Mapping[str, Any]], skipped: Sequence[tuple[str, st
                f"{s['replayed']}; mean compute saved "
                + ("—" if ms is None else f"{ms:.1%}")
                + f"; {s['needs_training']} need training (not trained)")
+    b = s["baseline"]
+    out.append(f"- replay of {SAME_SIZE}: {b['replayed']} replayable, Δτ_best agrees in "
+               f"{b['agree']}/{b['replayed']}; mean compute saved "
+               + ("—" if b["mean_compute_saved"] is None else f"{b['mean_compute_saved']:.1%}")
+               + f"; {b['needs_training']} need training (not trained)")
     if skipped:
         out.append("- skipped: " + "; ".join(f"`{n}` ({why})" for n, why in skipped))
     return "\n".join(out) + "\n"

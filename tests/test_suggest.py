@@ -19,7 +19,7 @@ from adrl.suggest import (
     atlas_cells,
     atlas_csv,
     baselines,
-    hit_rate_line,
+    hit_rate_lines,
     leave_one_out,
     load_library,
     published_cells,
@@ -113,8 +113,9 @@ def test_the_answer_names_its_cells_and_its_measured_hit_rate() -> None:
     assert "suggested Δτ = 1; candidate set {0, 1, 6, 8}" in text
     assert "E Δ=10 p=0.1 ad-dqn, 100000 steps: Δτ_best = 3 (→ 6 at Δ=20)" in text
     assert "measured (hand)" in text and "published" not in text
-    assert s.lines()[-1] == hit_rate_line() == hit_rate_line(load_library())
-    assert s.lines()[-1].startswith("hit rate, leave-one-cell-out on the shipped library")
+    block = hit_rate_lines()
+    assert s.lines()[-len(block):] == block == hit_rate_lines(load_library())
+    assert block[0].startswith("hit rate, leave-one-cell-out on the shipped library")
 
 
 def test_baselines_by_hand() -> None:
@@ -139,29 +140,37 @@ def test_leave_one_cell_out_on_a_hand_built_library() -> None:
     # held c: p = 0.1 for all; Δ = 10: a, d → mapped [3, 4] → 3; set {0, 3, 4}; truth {0, 1}:
     #   set hit, Δτ miss, 0 hit, middle 2 miss, nearest cell 3 miss.
     scores = {s.name: s for s in leave_one_out([a, b, c, d])}
+    # Lowest Δτ, same size: held a, d {0, 1}, held b {0, 1, 2}, held c {0, 1, 2}: only c hit.
     got = {k: (s.hits, s.n) for k, s in scores.items()}
-    assert got == {"rule: candidate set": (3, 4), "rule: suggested Δτ": (2, 4),
-                   "always 0": (1, 4), "middle of range": (0, 4), "nearest cell": (0, 4)}
+    assert got == {"rule: candidate set": (3, 4), "lowest Δτ, same size": (1, 4),
+                   "rule: suggested Δτ": (2, 4), "always 0": (1, 4), "middle of range": (0, 4),
+                   "nearest cell": (0, 4)}
+    assert scores["lowest Δτ, same size"].mean_size == scores["rule: candidate set"].mean_size
     assert scores["rule: candidate set"].mean_size == pytest.approx((2 + 2 + 3 + 3) / 4)
     assert scores["rule: candidate set"].rate == pytest.approx(0.75)
-    assert all(s.mean_size == 1 for k, s in scores.items() if k != "rule: candidate set")
+    assert all(s.mean_size == 1 for k, s in scores.items()
+               if k not in ("rule: candidate set", "lowest Δτ, same size"))
     # On the narrowed cells a, b, d (c kept its whole grid, so any set hits it): set a, b;
     # Δτ a, b; always 0 none (its one hit was c).
     assert {k: (s.narrowed_hits, s.narrowed) for k, s in scores.items()} == {
-        "rule: candidate set": (2, 3), "rule: suggested Δτ": (2, 3), "always 0": (0, 3),
-        "middle of range": (0, 3), "nearest cell": (0, 3)}
+        "rule: candidate set": (2, 3), "lowest Δτ, same size": (0, 3),
+        "rule: suggested Δτ": (2, 3), "always 0": (0, 3), "middle of range": (0, 3),
+        "nearest cell": (0, 3)}
     assert math.isnan(leave_one_out([a])[0].rate)  # nothing left to learn from: not counted
     # What every suggestion prints: the same counts, in one line.
-    assert hit_rate_line([a, b, c, d], "the hand library") == (
-        "hit rate, leave-one-cell-out on the hand library (4 cells, 4 predicted): rule: "
-        "candidate set 3/4 (mean size 2.5); rule: suggested Δτ 2/4; always 0 1/4; middle of "
-        "range 0/4; nearest cell 0/4; on the 3 whose plausible set is narrower than the grid: "
-        "candidate set 2/3, suggested Δτ 2/3, always 0 0/3, middle of range 0/3, nearest cell "
-        "0/3")
-    # Every held-out cell narrowed: the line has nothing to add.
+    assert hit_rate_lines([a, b, c, d], "the hand library") == [
+        "hit rate, leave-one-cell-out on the hand library (4 cells, 4 predicted; 3 narrowed: "
+        "their plausible set is narrower than the grid):",
+        "  rule: candidate set   3/4  narrowed 2/3  (mean size 2.5)",
+        "  lowest Δτ, same size  1/4  narrowed 0/3  (mean size 2.5)",
+        "  rule: suggested Δτ    2/4  narrowed 2/3  (mean size 1.0)",
+        "  always 0              1/4  narrowed 0/3  (mean size 1.0)",
+        "  middle of range       0/4  narrowed 0/3  (mean size 1.0)",
+        "  nearest cell          0/4  narrowed 0/3  (mean size 1.0)"]
+    # Every held-out cell narrowed: nothing to count apart.
     wide = cell("E", 10, 0.0, 0, (0, 1), grid=(0, 1, 2))
-    assert "narrower" not in hit_rate_line([a, b, wide, d])
-    assert "not measured" in hit_rate_line([a])
+    assert not any("narrow" in line for line in hit_rate_lines([a, b, wide, d]))
+    assert hit_rate_lines([a])[0].startswith("hit rate: not measured")
 
 
 def test_the_atlas_cells_round_trip_through_the_shipped_file() -> None:

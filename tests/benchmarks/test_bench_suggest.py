@@ -58,8 +58,9 @@ def test_the_held_out_suggestion_by_hand(bench):
     lib = bench.library_without(held, [other_budget, near, far_p, other_env, held])
     assert lib == [near, far_p, other_env]
     preds = bench.predictions(bench.task_of(held), lib)
-    assert preds == {"rule: candidate set": (0, 3, 4), "rule: suggested Δτ": (3,),
-                     "always 0": (0,), "middle of range": (2,), "nearest cell": (4,)}
+    assert preds == {"rule: candidate set": {0, 3, 4}, "lowest Δτ, same size": {0, 1, 2},
+                     "rule: suggested Δτ": {3}, "always 0": {0}, "middle of range": {2},
+                     "nearest cell": {4}}
     assert bench.hit(preds["rule: candidate set"], held.plausible) is True
     assert bench.hit(preds["always 0"], held.plausible) is False
     assert bench.hit((0,), None) is None
@@ -146,7 +147,11 @@ def test_render_and_summary_on_hand_made_records(bench):
         {"cell": "c", "candidates": [0], "race_plausible": [0], "narrowed": False, "exact": None,
          "status": "no usable library", "hits": {}, "full_env_steps": 10},
     ]
+    recs[0]["baseline_replay"] = {"finished": True, "agrees": False, "compute_saved": 0.5}
+    recs[1]["baseline_replay"] = {"finished": False}
     s = bench.summary(recs)
+    assert s["baseline"] == {"replayed": 1, "agree": 0, "mean_compute_saved": 0.5,
+                             "needs_training": 1}
     assert (s["predicted"], s["no_library"], s["replayed"], s["agree"],
             s["needs_training"]) == (2, 1, 1, 1, 1)
     assert s["mean_compute_saved"] == 0.25 and s["hits"]["always 0"]["race"] == [2, 2]
@@ -159,6 +164,8 @@ def test_render_and_summary_on_hand_made_records(bench):
     assert "needs training (150 seed-steps pending)" in text and "no usable library" in text
     assert "`d` (not finished)" in text and "| 25% |" in text
     assert "hits the race's plausible set 2/2 (2/2 where the race narrowed the grid)" in text
+    assert ("replay of lowest Δτ, same size: 1 replayable, Δτ_best agrees in 0/1; mean compute "
+            "saved 50.0%; 1 need training") in text
 
 
 # ---------------------------------------------------------------------------- the atlas
@@ -197,6 +204,10 @@ def test_a_run_over_the_atlas_is_deterministic_and_imports_no_ray(bench, tmp_pat
             assert set(r["replay_candidates"]) <= set(r["candidates"])
         if r["status"] == "replayed":
             assert r["replay"]["env_steps"] <= r["full_env_steps"] or r["compute_saved"] < 0
+        if r["status"] != "no usable library":  # the size-matched prefix, raced the same way
+            k = min(len(r["candidate_set"]), r["delay"])
+            assert r["baseline_replay"]["candidates"] == list(
+                bench.restrict(tuple(range(k)), r["candidates"]))
     assert bench.render(first, skipped).count("\n| `") == len(first)
     # As a script, in a fresh interpreter: the same records, and Ray never imported.
     code = ("import json, sys; sys.argv = ['bench_suggest.py']; "
