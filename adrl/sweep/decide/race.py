@@ -387,7 +387,8 @@ class _Race:
         open_ = [c for c in plausible if c != leader and c not in self.settled]
         decisive = finished and bool(plausible) and not open_
         needed_by = {} if (decisive or not finished) else {
-            c: _needed(self.latest[c], settings.epsilon, self.last_level)
+            c: _beyond(self.latest[c], _needed(self.latest[c], settings.epsilon,
+                                               self.last_level))
             for c in open_ if c in self.latest}
         needed = None if not needed_by or any(n is None for n in needed_by.values()) else max(
             n for n in needed_by.values() if n is not None)
@@ -421,6 +422,15 @@ class _Race:
         ss = self.seeds_at(c, at)
         return float(interquartile_mean(np.array([self.score(c, s, at) for s in ss]))) if ss \
             else -math.inf
+
+
+def _beyond(look: Look, needed: int | None) -> int | None:
+    """An open comparison's seed need, at least one more than it was just tested on: the race
+    found ``look.n`` paired seeds not enough, while the estimate (at the last look's level
+    for all of α, the most lenient of Holm's steps, and at the pair's own spread where the
+    test may pool) can come out at or below ``look.n``, which would offer the seeds already
+    spent."""
+    return None if needed is None else max(needed, look.n + 1)
 
 
 def _needed(look: Look, epsilon: float, level: float, optimistic: bool = False

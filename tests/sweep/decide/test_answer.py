@@ -80,3 +80,23 @@ def test_a_not_decisive_answer_offers_the_seeds_that_settle_its_nearest_comparis
     done = run_race(s, [0, 3], range(4), STEPS, data)
     assert done.decisive and continuation(done, s) is None
     assert "To settle" not in answer_line("g", done, s)
+
+
+def test_an_open_comparison_never_asks_for_the_seeds_it_already_had():
+    """Holm tested Δτ = 1 against 3 at α/2 and it stayed open on 4 paired seeds, while the
+    estimate at all of α says 4 would do: the answer asks for at least 5, so the
+    continuation is never "the same command" the race already ran."""
+    from adrl.sweep.decide.answer import continuation
+    from adrl.sweep.decide.race import RaceSettings, _needed
+
+    data = curves({3: [80.0, 80.5, 79.5, 80.0], 0: [75.9, 74.8, 76.4, 72.1],
+                   1: [77.0, 78.6, 76.8, 79.8], 2: [80.7, 78.3, 77.5, 78.7]})
+    s = RaceSettings(rungs=(1.0,), confidence=0.9, seeds_min=4, seeds_max=4)
+    res = run_race(s, [0, 1, 2, 3], range(4), STEPS, data)
+    assert res.best == 3 and res.open == (1, 2) and set(res.dropped) == {0}
+    (look,) = [x for x in res.looks if x.aux == 1]
+    assert look.n == 4 and _needed(look, s.epsilon, 0.1) == 4  # the raw estimate: 4
+    assert res.seeds_needed_by[1] == 5 and res.seeds_needed_by[2] > 5
+    cont = continuation(res, s)
+    assert cont is not None and cont["seeds"] == 5 and cont["vs"] == 1
+    assert cont["env_steps"] == 3 * 1 * 100  # best, 1 and 2 each train one more seed
