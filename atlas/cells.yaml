@@ -29,6 +29,7 @@ cells:
   - {name: acrobot-d5-p0, env: Acrobot-v1, delay: 5, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
   - {name: acrobot-d20-p0, env: Acrobot-v1, delay: 20, noise: 0.0, algo: ad-dqn, spec: atlas/acrobot.yaml, profile: quick}
   - {name: cartpole-d8-p0.1-300k, env: CartPole-v1, delay: 8, noise: 0.1, algo: ad-dqn, spec: atlas/dqn.yaml, profile: paper}
+  - {name: invertedpendulum-d5-p0.1-50k, env: InvertedPendulum-v4, delay: 5, noise: 0.1, algo: ad-sac, spec: atlas/sac.yaml, profile: paper}
 # Tasks planned but not yet given a spec and budget ({env, delays, noises, algo} each);
 # docs/atlas.md lists them, and the cells above that are not finished, as still to run.
 planned: []

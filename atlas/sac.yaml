@@ -1,6 +1,8 @@
 # The atlas's AD-SAC cells (atlas/cells.yaml): Pendulum-v1 and InvertedPendulum-v4 at Δ=5,
-# p=0.1, at 20k env steps, where AD-SAC learns these tasks (Pendulum-v1 Δ=5 with Δτ=0 is
-# solved by 10k, docs/evidence/sac-parity.md). A 2k uniform warm-up, so the race's first
+# p=0.1. `quick`: 20k env steps, where AD-SAC learns Pendulum-v1 (Δ=5 with Δτ=0 is solved by
+# 10k, docs/evidence/sac-parity.md) but not InvertedPendulum-v4 (its atlas cell: 0.013
+# normalized at the best Δτ); `paper` here: 50k, the issue's budget for a MuJoCo task, not yet
+# measured to learn. A 2k uniform warm-up, so the race's first
 # look (a quarter of the budget) already sees learned policies; 3 seeds first, 2 more where
 # needed, 3 fresh confirmation seeds. ε = 20 return units: both tasks' returns span about
 # 1000 (Pendulum-v1 Δ=5: random −1188, solved −144, docs/evidence/sac-measurements.md;
@@ -19,6 +21,12 @@ profiles:
           hparams: {learning_starts: 500}}
   quick:
     total_steps: 20000
+    eval_interval: 2500
+    eval_episodes: 5
+    seeds: 5
+    hparams: {learning_starts: 2000}
+  paper:
+    total_steps: 50000
     eval_interval: 2500
     eval_episodes: 5
     seeds: 5

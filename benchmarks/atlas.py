@@ -47,6 +47,11 @@ IMG = REPO / "docs" / "img"
 CELL_KEYS = ("name", "env", "delay", "noise", "algo", "spec", "profile")
 PLANNED_KEYS = ("env", "delays", "noises", "algo")
 _NAME = re.compile(r"^[a-z0-9][a-z0-9.-]*$")
+# A cell whose Δτ_best scores below this normalized IQM (a tenth of the way from random to
+# delay-free) barely learns at its budget: every Δτ is about as bad, so its Δτ_best and
+# plausible set say nothing about the task. The page marks it and the shipped library leaves
+# it out (a longer budget of the task is the cure).
+LEARNS = 0.1
 
 
 @dataclass(frozen=True)
@@ -144,12 +149,14 @@ def finished(cell: Cell, root: Path = SWEEPS) -> bool:
     return not identity.get("confirm_seeds") or "confirm" in a
 
 
-def library_csv(cells: Sequence[Cell], root: Path = SWEEPS) -> str:
-    """The finished cells as ``adrl suggest``'s shipped library (adrl/data/atlas_cells.csv),
-    read from their sweep directories by the reader ``--library DIR`` uses."""
-    found = [(c.name, sc) for c in cells if finished(c, root)
-             for sc in sweep_cells(c.directory(root)) if (sc.env, sc.delay, sc.noise, sc.algo)
-             == (c.env, c.delay, c.noise, c.algo)]
+def library_csv(rows: Sequence[Row], root: Path = SWEEPS) -> str:
+    """The measured rows that learn (:meth:`Row.learns`) as ``adrl suggest``'s shipped library
+    (adrl/data/atlas_cells.csv), read from their sweep directories by the reader
+    ``--library DIR`` uses."""
+    found = [(r.cell.name, sc) for r in rows if r.learns
+             for sc in sweep_cells(r.cell.directory(root))
+             if (sc.env, sc.delay, sc.noise, sc.algo)
+             == (r.cell.env, r.cell.delay, r.cell.noise, r.cell.algo)]
     return atlas_csv(found)
 
 
@@ -282,6 +289,12 @@ class Row:
     confirm: str
     spend: str
     cpu_s: float
+    normalized: float | None = None  # Δτ_best's normalized IQM (None: no score scale)
+
+    @property
+    def learns(self) -> bool:
+        """False where Δτ_best scores below :data:`LEARNS` normalized (unknown: True)."""
+        return self.normalized is None or self.normalized >= LEARNS
 
 
 def measured_row(cell: Cell, root: Path = SWEEPS) -> Row | None:
@@ -301,10 +314,11 @@ def measured_row(cell: Cell, root: Path = SWEEPS) -> Row | None:
     best = an.best_aux_delay
     best = best[(best["env"] == cell.env) & (best["delay"] == cell.delay)
                 & (best["algo"] == cell.algo)]
-    score = "—"
+    score, normalized = "—", None
     if len(best):
         b = best.iloc[0]
         if b["scale"] == "normalized":
+            normalized = float(b["iqm"])
             score = f"{b['iqm']:.3f} [{b['iqm_lo']:.3f}, {b['iqm_hi']:.3f}]"
         else:
             score = f"{b['iqm']:.2f} raw (no scale)"
@@ -332,7 +346,7 @@ def measured_row(cell: Cell, root: Path = SWEEPS) -> Row | None:
     return Row(cell, int(table["total_steps"].max()), int(a["best"]),
                tuple(sorted(int(x) for x in a.get("plausible") or [a["best"]])),
                verdicts(a), score, exact_text, exact_set, _confirm_text(a), spend_text,
-               cpu_seconds(table))
+               cpu_seconds(table), normalized)
 
 
 # ---------------------------------------------------------------------------------- the page
@@ -435,11 +449,20 @@ def render_page(cells: Sequence[Cell], planned: Sequence[dict[str, Any]],
     ]
     for r in rows:
         c = r.cell
+        mark = "" if r.learns else " (barely learns)"
         out.append(f"| `{c.name}` | {c.env} | {c.delay} | {c.noise:g} | {c.algo} | "
-                   f"{r.budget:,} | {r.best} | {_set(r.plausible)} | {r.verdicts} | {r.score} "
-                   f"| {r.exact} | {r.confirm} | {r.spend} | {r.cpu_s / 3600:.3f} |")
+                   f"{r.budget:,} | {r.best} | {_set(r.plausible)} | {r.verdicts} | {r.score}"
+                   f"{mark} | {r.exact} | {r.confirm} | {r.spend} | {r.cpu_s / 3600:.3f} |")
     if not rows:
         out.append("| none finished yet | | | | | | | | | | | | | |")
+    weak = [r for r in rows if not r.learns]
+    if weak:
+        out += ["", "*Barely learns*: " + ", ".join(f"`{r.cell.name}`" for r in weak)
+                + f" score below {LEARNS:g} normalized at Δτ_best: at "
+                + ("this budget" if len(weak) == 1 else "these budgets")
+                + " every Δτ is about as bad, so the row says nothing about which Δτ to "
+                "use; `adrl suggest` leaves it out of its library, and a longer budget of the "
+                "task is its cure."]
     out += [
         "",
         "## Published cells",
@@ -560,7 +583,7 @@ def main(argv: list[str]) -> int:
         return 0
     rows = [r for r in (measured_row(c) for c in cells) if r is not None]
     PAGE.write_text(render_page(cells, planned))
-    LIBRARY.write_text(library_csv(cells))
+    LIBRARY.write_text(library_csv(rows))
     print(f"wrote {LIBRARY.relative_to(REPO)}")
     for path in write_plots(rows):
         print(f"wrote {path.relative_to(REPO)}")

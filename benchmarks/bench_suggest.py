@@ -1,7 +1,8 @@
 """``adrl suggest`` judged on the atlas: leave-one-cell-out hits, agreement and compute saved.
 
-For each finished atlas cell (benchmarks/atlas.py: ``atlas.finished``; a cell whose directory
-is not finished under the current code, e.g. one being re-run now, is skipped and listed):
+For each finished atlas cell that learns (benchmarks/atlas.py: ``atlas.finished``,
+``Row.learns``; a cell whose directory is not finished under the current code, e.g. one being
+re-run now, or one that barely learns at its budget, is skipped and listed):
 
 1. *Library without it*: the published rows and every other finished atlas cell, read from
    their sweep directories (:func:`adrl.suggest.sweep_cells`, not the shipped CSV), less any
@@ -203,6 +204,10 @@ def run(cells: Sequence[atlas.Cell] | None = None, root: Path = atlas.SWEEPS
     for c in cells:
         if not atlas.finished(c, root):
             skipped.append((c.name, "not finished (no answer yet, or being re-run)"))
+            continue
+        row = atlas.measured_row(c, root)
+        if row is not None and not row.learns:  # as the shipped library leaves it out
+            skipped.append((c.name, f"barely learns (below {atlas.LEARNS:g} normalized)"))
             continue
         try:
             measured[c.name] = _measured(c, root)

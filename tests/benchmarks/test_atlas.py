@@ -3,6 +3,7 @@ Ray, and docs/atlas.md is exactly what the generator writes from the committed r
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import shutil
@@ -76,6 +77,23 @@ def test_the_page_is_what_the_generator_writes_from_the_committed_results(atlas)
     rows = [r for r in (atlas.measured_row(c) for c in cells) if r is not None]
     for env in atlas.plot_envs(rows):
         assert (REPO / "docs" / "img" / atlas.image_name(env)).is_file()
+    # The shipped library is the rows that learn, regenerated with the page.
+    shipped = (REPO / "adrl" / "data" / "atlas_cells.csv").read_text()
+    assert shipped == atlas.library_csv(rows), "adrl/data/atlas_cells.csv is stale"
+    for r in rows:
+        assert (f"\n{r.cell.name}," in shipped) == r.learns
+        assert ("(barely learns)" in next(line for line in page.splitlines()
+                                          if line.startswith(f"| `{r.cell.name}` |"))) \
+            == (not r.learns)
+
+
+def test_a_row_learns_from_a_tenth_of_the_way_to_delay_free(atlas):
+    cell = atlas.Cell("c", "toy-tradeoff", 3, 0.0, "ad-ql", "atlas/toy.yaml", "quick")
+    row = atlas.Row(cell, 100, 0, (0,), "", "", "", None, "", "", 0.0)
+    assert atlas.LEARNS == 0.1 and row.learns  # no score scale: not judged
+    assert not dataclasses.replace(row, normalized=0.099).learns
+    assert dataclasses.replace(row, normalized=0.1).learns
+    assert not dataclasses.replace(row, normalized=-0.2).learns
 
 
 @pytest.mark.smoke  # a subprocess

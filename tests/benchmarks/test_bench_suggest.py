@@ -180,8 +180,9 @@ def _finished_copy(bench, tmp_path: Path) -> tuple[list, Path]:
             continue
         src, dst = c.directory(), c.directory(root)
         dst.mkdir(parents=True)
-        for name in ("race.json", "sweep.json", "results.parquet"):
-            shutil.copy2(src / name, dst / name)
+        for name in ("race.json", "sweep.json", "results.parquet", "references.json"):
+            if (src / name).is_file():
+                shutil.copy2(src / name, dst / name)
         if (src / "race").is_dir():
             shutil.copytree(src / "race", dst / "race")
         if atlas.finished(c, root):  # finished still after the copy (not re-run meanwhile)
@@ -195,8 +196,12 @@ def test_a_run_over_the_atlas_is_deterministic_and_imports_no_ray(bench, tmp_pat
         pytest.skip("no atlas cell is finished now: the units above still ran")
     first, skipped = bench.run(done, root)
     second, _ = bench.run(done, root)
-    assert not skipped and first == second
-    assert [r["cell"] for r in first] == [c.name for c in done]
+    assert first == second
+    # Only cells that barely learn are left out, as the shipped library leaves them out.
+    weak = [c.name for c in done if not bench.atlas.measured_row(c, root).learns]
+    assert skipped == [(n, f"barely learns (below {bench.atlas.LEARNS:g} normalized)")
+                       for n in weak]
+    assert [r["cell"] for r in first] == [c.name for c in done if c.name not in weak]
     for r in first:
         assert r["status"] in ("replayed", "needs training", "no usable library")
         if r["status"] != "no usable library":
