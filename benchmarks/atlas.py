@@ -499,9 +499,11 @@ def write_plots(rows: Sequence[Row], img: Path = IMG) -> list[Path]:
         mine = sorted((r for r in rows if r.cell.env == env), key=lambda r: r.cell.delay)
         fig, ax = plt.subplots(figsize=(4.8, 3.4), dpi=100)
         noises = sorted({r.cell.noise for r in mine})
+        # Each p's points side by side (2 % of the Δ axis apart): equal answers stay visible.
+        span = max(r.cell.delay for r in mine) - min(r.cell.delay for r in mine)
         for i, noise in enumerate(noises):
             line = [r for r in mine if r.cell.noise == noise]
-            color, shift = f"C{2 * i}", 0.08 * (i - (len(noises) - 1) / 2)
+            color, shift = f"C{2 * i}", 0.02 * span * (i - (len(noises) - 1) / 2)
             for j, r in enumerate(line):
                 ax.scatter([r.cell.delay + shift] * len(r.plausible), r.plausible, marker="s",
                            color=color, alpha=0.3, s=110, zorder=2,
