@@ -285,8 +285,7 @@ def render(records: Sequence[Mapping[str, Any]], skipped: Sequence[tuple[str, st
             continue
         h = r["hits"]
         base = " / ".join(_yn(h[k]["race"]) if k in h else "—"
-                          for k in ("lowest Δτ, same size", "always 0", "middle of range",
-                                    "nearest cell"))
+                          for k in (SAME_SIZE, "always 0", "middle of range", "nearest cell"))
         row = (head + f"{r['suggested']} | {_set(r['candidate_set'])} | "
                f"{_yn(h['rule: candidate set']['race'])}/{_yn(h['rule: candidate set']['exact'])}"
                f" | {_yn(h['rule: suggested Δτ']['race'])}/{_yn(h['rule: suggested Δτ']['exact'])}"
